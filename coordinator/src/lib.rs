@@ -1,0 +1,1 @@
+//! The coordinator: Powell searches over layer densities (SPEC section 7).

@@ -1,0 +1,1 @@
+//! Wire types shared by the worker and the coordinator (API.md).
