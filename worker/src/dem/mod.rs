@@ -1,5 +1,26 @@
 //! Discrete element simulation of the FCC bead column (SPEC sections 1-4).
+//!
+//! Prepare once per column ([`prepare`]), plan once per experiment ([`Plan::new`]: scales and
+//! time step), simulate once per density vector ([`simulate`]).
 
+mod assembly;
+mod chain;
+mod column;
+mod contact;
+mod neighbours;
+mod prepare;
+mod pulse;
 mod recording;
+mod timestep;
+mod velocity;
 
+pub use assembly::{Assembly, Drive, Energy};
+pub use chain::simulate_chain;
+pub use column::{Column, Role};
+pub use contact::{ContactOutput, ContactState, HertzMindlin, Kinematics};
+pub use neighbours::{find_pairs, Pair};
+pub use prepare::{prepare, PreparedColumn, STRESS_TOLERANCE};
+pub use pulse::{simulate, Plan};
 pub use recording::Recording;
+pub use timestep::stiffest_mode;
+pub use velocity::group_velocity;

@@ -1,0 +1,87 @@
+//! The linearised 1D chain of SPEC section 4: one mass per particle layer (the per-sphere mass
+//! of that layer), springs `k_mode` between neighbouring layers, the first two layers driven
+//! as the actuator grip and the last two fixed. An exact reference model for the DEM column
+//! in the linear, frictionless regime.
+
+use super::pulse::Plan;
+use super::recording::Recording;
+use crate::experiment::Experiment;
+
+/// Sends the plan's pulse through the chain with the same step and sampling as the DEM run.
+pub fn simulate_chain(exp: &Experiment, plan: &Plan, densities: &[f64]) -> Recording {
+    let layers = exp.column.particle_layers();
+    let cell = exp.cell_layer_densities(densities);
+    let mass: Vec<f64> = (0..layers)
+        .map(|k| exp.material.mass(cell[k / 2]))
+        .collect();
+    let k = plan.k_mode;
+    let dt = plan.dt;
+    let period = plan.pulse_period;
+    let disp_at = |t: f64| {
+        if (0.0..period).contains(&t) {
+            plan.amplitude * (plan.w_p * t).sin()
+        } else {
+            0.0
+        }
+    };
+    let vel_at = |t: f64| {
+        if (0.0..period).contains(&t) {
+            plan.amplitude * plan.w_p * (plan.w_p * t).cos()
+        } else {
+            0.0
+        }
+    };
+    let driven = |i: usize| i < 2;
+    let fixed = |i: usize| i + 2 >= layers;
+    let mut u = vec![0.0; layers];
+    let mut v = vec![0.0; layers];
+    v[0] = vel_at(0.0);
+    v[1] = v[0];
+    let force = |u: &[f64], f: &mut [f64]| {
+        for i in 0..layers {
+            let left = if i > 0 { u[i - 1] - u[i] } else { 0.0 };
+            let right = if i + 1 < layers { u[i + 1] - u[i] } else { 0.0 };
+            f[i] = k * (left + right);
+        }
+    };
+    let mut f = vec![0.0; layers];
+    force(&u, &mut f);
+    let mut out = vec![0.0; layers * plan.samples];
+    let mut t = 0.0;
+    for l in 0..plan.samples {
+        if l > 0 {
+            for _ in 0..plan.steps_per_sample {
+                let t1 = t + dt;
+                for i in 0..layers {
+                    if driven(i) {
+                        u[i] = disp_at(t1);
+                    } else if !fixed(i) {
+                        v[i] += 0.5 * dt * f[i] / mass[i];
+                        u[i] += dt * v[i];
+                    }
+                }
+                force(&u, &mut f);
+                for i in 0..layers {
+                    if driven(i) {
+                        v[i] = vel_at(t1);
+                    } else if !fixed(i) {
+                        v[i] += 0.5 * dt * f[i] / mass[i];
+                    }
+                }
+                t = t1;
+            }
+        }
+        for i in 0..layers {
+            out[i * plan.samples + l] = v[i];
+        }
+    }
+    Recording {
+        layers,
+        samples: plan.samples,
+        dt_s: plan.dt_s,
+        w_ref: plan.w_ref,
+        w_travel: plan.w_travel,
+        pulse_period: plan.pulse_period,
+        velocity: out,
+    }
+}

@@ -1,0 +1,176 @@
+//! Preparation of the column under the confining stress (SPEC section 3): a fully periodic
+//! box compressed by a stress controller while local damping takes the kinetic energy out.
+//! Done once per (shape, material, stress) and reused for every density vector.
+
+use nalgebra::Vector3;
+
+use super::assembly::Assembly;
+use super::column::{Column, Role};
+use super::contact::HertzMindlin;
+use crate::error::{Error, Result};
+use crate::experiment::{ColumnShape, Material};
+
+type V3 = Vector3<f64>;
+
+/// Relative stress error the controller drives below. SPEC asks for 1e-4; we go two orders
+/// further, which costs a few controller steps, so checks at 1e-4 have a wide margin.
+pub const STRESS_TOLERANCE: f64 = 1e-6;
+/// Unbalanced force (mean net force over mean contact force) required at the end.
+pub const UNBALANCED_TOLERANCE: f64 = 1e-5;
+/// YADE local damping coefficient during relaxation (SPEC section 3).
+pub const PREPARATION_DAMPING: f64 = 0.2;
+/// The relaxation starts from the lattice whose overlap is this fraction of the analytic
+/// equilibrium, so the numerical controller has real work to do (SPEC: it "must run and agree").
+const START_FRACTION: f64 = 0.8;
+/// Fraction of the predicted strain correction applied per controller step.
+const GAIN: f64 = 0.5;
+/// Largest strain applied in one controller step.
+const MAX_STRAIN_STEP: f64 = 1e-4;
+const MAX_ITERATIONS: usize = 100_000;
+
+/// A column relaxed to the confining stress, at rest, fully periodic.
+#[derive(Debug, Clone)]
+pub struct PreparedColumn {
+    /// The shape it was built from.
+    pub shape: ColumnShape,
+    /// The material.
+    pub material: Material,
+    /// Confining stress `sigma`, Pa.
+    pub confining_stress: f64,
+    /// Box stress after relaxation (x, y, z), Pa.
+    pub stress: V3,
+    /// Mean contact overlap `u_eq`, m.
+    pub overlap: f64,
+    /// Mean normal contact force, N.
+    pub contact_force: f64,
+    /// Mean centre distance `l = 2R - u`, m.
+    pub contact_distance: f64,
+    /// Unbalanced force at the end.
+    pub unbalanced_force: f64,
+    /// Controller steps taken.
+    pub iterations: usize,
+    /// The relaxed fully periodic assembly (reference density everywhere, at rest).
+    pub assembly: Assembly,
+}
+
+/// Relaxes a `shape` column of `material` to isotropic stress `sigma` (SPEC section 3).
+pub fn prepare(shape: &ColumnShape, material: &Material, sigma: f64) -> Result<PreparedColumn> {
+    shape.validate()?;
+    material.validate()?;
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return Err(Error::invalid(
+            "confining_stress",
+            format!("must be finite and > 0, got {sigma}"),
+        ));
+    }
+    let law = HertzMindlin::new(material);
+    let r = material.radius;
+    let u_analytic = law.fcc_equilibrium_overlap(sigma);
+    let a = 2f64.sqrt() * (2.0 * r - START_FRACTION * u_analytic);
+    let column = Column::fcc(*shape, a);
+    let m0 = material.mass(1.0);
+    let masses = vec![m0; column.len()];
+    // A stable relaxation step: the stiffest mode of the lattice is below
+    // sqrt(60 k_n / M) (translations and rotations, k_s <= k_n), so 2 / that, times 0.2.
+    let kn = law.normal_stiffness(u_analytic);
+    let dt = 0.2 * 2.0 / (60.0 * kn / m0).sqrt();
+    let mut asm = Assembly::new(
+        law,
+        column.positions.clone(),
+        column.box_size,
+        [true, true, true],
+        &masses,
+        vec![Role::Free; column.len()],
+        column.particle_layer.clone(),
+        dt,
+    );
+    asm.set_damping(PREPARATION_DAMPING);
+
+    let mut iterations = 0;
+    loop {
+        let stress = asm.stress();
+        let rel = stress / sigma - V3::repeat(1.0);
+        let unbalanced = asm.unbalanced_force();
+        if rel.amax() < STRESS_TOLERANCE && unbalanced < UNBALANCED_TOLERANCE {
+            break;
+        }
+        if iterations >= MAX_ITERATIONS || !rel.amax().is_finite() {
+            return Err(Error::Simulation(format!(
+                "preparation did not converge after {iterations} steps \
+                 (stress error {:.3e}, unbalanced force {unbalanced:.3e})",
+                rel.amax()
+            )));
+        }
+        let modulus = asm.isotropic_modulus();
+        let mut factor = V3::zeros();
+        for ax in 0..3 {
+            let strain = if modulus[ax] > 0.0 {
+                GAIN * (stress[ax] - sigma) / modulus[ax]
+            } else {
+                // Nothing touches along this axis yet: close in at the largest step.
+                -MAX_STRAIN_STEP
+            };
+            factor[ax] = 1.0 + strain.clamp(-MAX_STRAIN_STEP, MAX_STRAIN_STEP);
+        }
+        asm.scale_box(factor);
+        asm.step();
+        iterations += 1;
+    }
+    asm.stop();
+    asm.set_damping(0.0);
+
+    let stress = asm.stress();
+    let unbalanced_force = asm.unbalanced_force();
+    let (_, states) = asm.contacts();
+    let touching: Vec<_> = states.iter().filter(|s| s.overlap > 0.0).collect();
+    let count = touching.len().max(1) as f64;
+    let overlap = touching.iter().map(|s| s.overlap).sum::<f64>() / count;
+    let contact_force = touching.iter().map(|s| s.normal_force).sum::<f64>() / count;
+    Ok(PreparedColumn {
+        shape: *shape,
+        material: *material,
+        confining_stress: sigma,
+        stress,
+        overlap,
+        contact_force,
+        contact_distance: 2.0 * r - overlap,
+        unbalanced_force,
+        iterations,
+        assembly: asm,
+    })
+}
+
+impl PreparedColumn {
+    /// Equilibrium normal and tangential contact stiffnesses `(k_n, k_s)` at `u_eq`
+    /// (`k_s = 0` without friction).
+    pub fn stiffness(&self) -> (f64, f64) {
+        let law = self.assembly.law();
+        (
+            law.normal_stiffness(self.overlap),
+            law.shear_stiffness(self.overlap),
+        )
+    }
+
+    /// Particle-layer spacing `h = a / 2`, m.
+    pub fn layer_spacing(&self) -> f64 {
+        self.assembly.box_size().x / self.shape.k as f64 / 2.0
+    }
+
+    /// The column ready for a pulse (SPEC section 3, step 2): contacts across z dropped,
+    /// grips rigid, no damping, sphere masses from the relative density of each cell layer.
+    pub fn pulse_assembly(&self, cell_layer_density: &[f64]) -> Assembly {
+        let mut asm = self.assembly.clone();
+        asm.open_axis(2);
+        let layers = asm.layers().to_vec();
+        let roles = layers.iter().map(|&l| Role::of(&self.shape, l)).collect();
+        let masses: Vec<f64> = layers
+            .iter()
+            .map(|&l| self.material.mass(cell_layer_density[Column::cell_layer(l)]))
+            .collect();
+        asm.set_roles(roles);
+        asm.set_masses(&masses);
+        asm.set_damping(0.0);
+        asm.refresh_forces();
+        asm
+    }
+}

@@ -1,0 +1,149 @@
+//! The pulse experiment (SPEC section 4): the scales it is measured in, the time step, and the
+//! simulation that records the layer-mean velocities.
+
+use super::assembly::Drive;
+use super::prepare::PreparedColumn;
+use super::recording::Recording;
+use super::timestep::stiffest_mode;
+use crate::error::{Error, Result};
+use crate::experiment::{Experiment, Wave};
+
+/// Everything about a pulse run that follows from the experiment alone (never from the
+/// densities being evaluated): scales, durations and the time step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan {
+    /// Equilibrium normal stiffness `k_n`, N/m.
+    pub k_n: f64,
+    /// Equilibrium tangential stiffness `k_s` (0 without friction), N/m.
+    pub k_s: f64,
+    /// Linearised chain stiffness per sphere: `2 (k_n + k_s)` for P, `k_n + 3 k_s` for S.
+    pub k_mode: f64,
+    /// Reference-density sphere mass `M0`, kg.
+    pub m0: f64,
+    /// `w_ref = sqrt(k_mode / M0)`, rad/s.
+    pub w_ref: f64,
+    /// Long-wave speed in layers/s: `w_ref` (P) or `sqrt((k_n + k_s) / M0)` (S).
+    pub w_travel: f64,
+    /// Pulse angular frequency `w_p = frequency_ratio * 2 w_ref`, rad/s.
+    pub w_p: f64,
+    /// Pulse amplitude `A = amplitude_ratio * u_eq`, m.
+    pub amplitude: f64,
+    /// Pulse period `T_p`, s.
+    pub pulse_period: f64,
+    /// Duration `T = T_p + 1.2 * 2N / w_travel`, s.
+    pub duration: f64,
+    /// Sampling interval `dt_s = pi / (4 w_ref)`, s.
+    pub dt_s: f64,
+    /// Samples recorded, `floor(T / dt_s) + 1`.
+    pub samples: usize,
+    /// `w_max` of the column at the lightest admissible density, rad/s.
+    pub omega_max: f64,
+    /// Steps per sampling interval.
+    pub steps_per_sample: usize,
+    /// The time step `dt_s / steps_per_sample`, s.
+    pub dt: f64,
+    /// Total steps, `(samples - 1) * steps_per_sample`.
+    pub steps: usize,
+}
+
+impl Plan {
+    /// Works out the plan of `exp` on its prepared column (SPEC sections 2 and 4).
+    pub fn new(prepared: &PreparedColumn, exp: &Experiment) -> Result<Plan> {
+        exp.validate()?;
+        let (k_n, k_s) = prepared.stiffness();
+        let m0 = exp.material.mass(1.0);
+        let k_mode = match exp.wave {
+            Wave::P => 2.0 * (k_n + k_s),
+            Wave::S => k_n + 3.0 * k_s,
+        };
+        let w_ref = (k_mode / m0).sqrt();
+        let w_travel = match exp.wave {
+            Wave::P => w_ref,
+            Wave::S => ((k_n + k_s) / m0).sqrt(),
+        };
+        let w_p = exp.pulse.frequency_ratio * 2.0 * w_ref;
+        let pulse_period = 2.0 * std::f64::consts::PI / w_p;
+        let duration = pulse_period + 1.2 * 2.0 * exp.column.n as f64 / w_travel;
+        let dt_s = std::f64::consts::PI / (4.0 * w_ref);
+        let samples = (duration / dt_s).floor() as usize + 1;
+
+        // The stiffest mode at the lightest admissible density (SPEC section 2).
+        let lightest = vec![exp.density_range.0; exp.column.n];
+        let asm = prepared.pulse_assembly(&lightest);
+        let omega_max = stiffest_mode(&asm);
+        if !(omega_max.is_finite() && omega_max > 0.0) {
+            return Err(Error::Simulation(format!(
+                "no stiff mode found (w_max = {omega_max})"
+            )));
+        }
+        let dt_max = exp.time_step_safety * 2.0 / omega_max;
+        let steps_per_sample = (dt_s / dt_max).ceil().max(1.0) as usize;
+        let dt = dt_s / steps_per_sample as f64;
+        Ok(Plan {
+            k_n,
+            k_s,
+            k_mode,
+            m0,
+            w_ref,
+            w_travel,
+            w_p,
+            amplitude: exp.pulse.amplitude_ratio * prepared.overlap,
+            pulse_period,
+            duration,
+            dt_s,
+            samples,
+            omega_max,
+            steps_per_sample,
+            dt,
+            steps: (samples - 1) * steps_per_sample,
+        })
+    }
+}
+
+/// Sends the pulse of `exp` through the prepared column with crystal `densities` and records
+/// the layer-mean velocity along the pulse axis (SPEC section 4).
+pub fn simulate(
+    prepared: &PreparedColumn,
+    exp: &Experiment,
+    plan: &Plan,
+    densities: &[f64],
+) -> Result<Recording> {
+    exp.validate()?;
+    exp.validate_densities(densities)?;
+    let layers = exp.column.particle_layers();
+    let mut asm = prepared.pulse_assembly(&exp.cell_layer_densities(densities));
+    asm.set_dt(plan.dt);
+    asm.set_drive(Some(Drive {
+        axis: exp.wave.axis(),
+        amplitude: plan.amplitude,
+        omega: plan.w_p,
+    }));
+    let axis = exp.wave.axis();
+    let mut velocity = vec![0.0; layers * plan.samples];
+    let mut means = vec![0.0; layers];
+    for l in 0..plan.samples {
+        if l > 0 {
+            for _ in 0..plan.steps_per_sample {
+                asm.step();
+            }
+        }
+        asm.layer_mean_velocity(axis, layers, &mut means);
+        for (k, &v) in means.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(Error::Simulation(format!(
+                    "unstable: layer {k} velocity is {v} at sample {l}"
+                )));
+            }
+            velocity[k * plan.samples + l] = v;
+        }
+    }
+    Ok(Recording {
+        layers,
+        samples: plan.samples,
+        dt_s: plan.dt_s,
+        w_ref: plan.w_ref,
+        w_travel: plan.w_travel,
+        pulse_period: plan.pulse_period,
+        velocity,
+    })
+}
