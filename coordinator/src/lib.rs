@@ -1,1 +1,3 @@
 //! The coordinator: Powell searches over layer densities (SPEC section 7).
+
+pub mod powell;

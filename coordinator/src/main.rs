@@ -1,1 +1,3 @@
+//! The `coordinator` command line (issue 5 builds it out).
+
 fn main() {}
