@@ -1,1 +1,43 @@
 //! Wire types shared by the worker and the coordinator (API.md).
+//!
+//! Everything here is a plain serde struct: what crosses a process boundary as JSON. Field
+//! names are fixed by `shared/API.md`; a field may be added, none renamed.
+//!
+//! Conventions:
+//! - Request types reject unknown fields (`deny_unknown_fields`), so a typo never runs a
+//!   silently different experiment. Response types accept unknown fields, so an older client
+//!   can read a newer server's answer.
+//! - Every field of an [`Experiment`] may be omitted and takes its SPEC.md default; `{}` is
+//!   the default experiment.
+//! - No validation of physics happens here: the worker's `TryFrom<&proto::Experiment>` does
+//!   that and names the offending field.
+//! - Timestamps are RFC 3339 UTC strings ([`timestamp`]).
+//!
+//! Modules:
+//! - [`experiment`]: [`Experiment`] and its parts.
+//! - [`fingerprint`]: the stable hash of an experiment ([`Experiment::fingerprint`]).
+//! - [`evaluation`]: the worker's `POST /v1/evaluate` request and response, [`Band`].
+//! - [`job`]: the coordinator's jobs, results and evaluation rows.
+//! - [`workers`]: worker registration and the worker list, the worker's `/v1/info`.
+//! - [`error`]: the error body every endpoint returns.
+
+#![deny(missing_docs)]
+
+pub mod error;
+pub mod evaluation;
+pub mod experiment;
+pub mod fingerprint;
+pub mod job;
+mod map_only;
+pub mod timestamp;
+pub mod workers;
+
+pub use error::{codes, ErrorBody, ErrorDetail};
+pub use evaluation::{Band, EvaluationRequest, EvaluationResponse, SpectrumGrid};
+pub use experiment::{Column, Direction, Experiment, Material, Pulse, Taper, Wave, Window};
+pub use fingerprint::FINGERPRINT_VERSION;
+pub use job::{
+    Best, EvaluationRow, EvaluationSource, EvaluationsQuery, Job, JobRequest, JobResult, JobStatus,
+    OptimizerMethod, OptimizerOptions,
+};
+pub use workers::{WorkerInfo, WorkerRegistration, WorkerView};

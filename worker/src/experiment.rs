@@ -80,7 +80,10 @@ impl ColumnShape {
         if self.k < 2 {
             return Err(Error::invalid(
                 "column.k",
-                format!("must be at least 2 (a sphere would touch its own periodic image), got {}", self.k),
+                format!(
+                    "must be at least 2 (a sphere would touch its own periodic image), got {}",
+                    self.k
+                ),
             ));
         }
         if self.crystal < 1 {
@@ -95,7 +98,10 @@ impl ColumnShape {
         if self.n < 4 {
             return Err(Error::invalid(
                 "column.n",
-                format!("must be at least 4 (two grips, a crystal and a detector), got {}", self.n),
+                format!(
+                    "must be at least 4 (two grips, a crystal and a detector), got {}",
+                    self.n
+                ),
             ));
         }
         let inner = self.buffer + self.crystal + self.detector;
@@ -152,7 +158,10 @@ fn positive(field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(Error::invalid(field, format!("must be finite and > 0, got {v}")))
+        Err(Error::invalid(
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
     }
 }
 
@@ -160,7 +169,10 @@ fn non_negative(field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(Error::invalid(field, format!("must be finite and >= 0, got {v}")))
+        Err(Error::invalid(
+            field,
+            format!("must be finite and >= 0, got {v}"),
+        ))
     }
 }
 
@@ -430,7 +442,10 @@ mod tests {
 
         let mut e = Experiment::default();
         e.material.poisson = 0.5;
-        assert_eq!(e.validate().expect_err("nu").field(), Some("material.poisson"));
+        assert_eq!(
+            e.validate().expect_err("nu").field(),
+            Some("material.poisson")
+        );
 
         let mut e = Experiment::default();
         e.material.young = f64::NAN;

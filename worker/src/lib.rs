@@ -12,10 +12,12 @@
 //!
 //! Invariant: `dem` and `spectrum` do no IO and know nothing of HTTP, tokio or serde.
 
+pub mod bench;
 pub mod dem;
 pub mod error;
 pub mod experiment;
 pub mod spectrum;
+pub mod wire;
 
 pub use error::{Error, Result};
 pub use experiment::Experiment;

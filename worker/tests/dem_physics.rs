@@ -52,7 +52,11 @@ fn prepared_state_matches_analytic_equilibrium() {
     // The relaxation really ran: it started 20% away from the analytic overlap.
     assert!(p.iterations > 5, "iterations {}", p.iterations);
     let u = dem::HertzMindlin::new(&exp.material).fcc_equilibrium_overlap(sigma);
-    assert!((p.overlap / u - 1.0).abs() < 1e-4, "overlap {} vs {u}", p.overlap);
+    assert!(
+        (p.overlap / u - 1.0).abs() < 1e-4,
+        "overlap {} vs {u}",
+        p.overlap
+    );
     assert!(p.unbalanced_force < 1e-5);
 }
 
@@ -94,7 +98,9 @@ fn energy_is_conserved_without_damping_or_friction() {
     let plan = Plan::new(&p, &exp).expect("plan");
     let (err, drift) = energy_error(&p, plan.dt, 10_000);
     let (err_half, drift_half) = energy_error(&p, plan.dt / 2.0, 20_000);
-    println!("energy error {err:.3e} drift {drift:.3e}; half step {err_half:.3e} drift {drift_half:.3e}");
+    println!(
+        "energy error {err:.3e} drift {drift:.3e}; half step {err_half:.3e} drift {drift_half:.3e}"
+    );
     // Velocity Verlet's energy error oscillates with amplitude ~ (w dt)^2 / 4 of the modal
     // energy and does not drift; at the default step (w_max dt = 0.2 at the lightest density,
     // 0.13 here) it must stay within 1 % of the perturbation (issue 2).
@@ -170,10 +176,22 @@ fn wave_speed_scales_as_hertz_theory() {
     }
     let poisson_exp = fitted_exponent(&xs, &vs);
     println!("exponents: sigma {sigma_exp} density {density_exp} E* (E) {young_exp} E* (nu) {poisson_exp}");
-    assert!((sigma_exp - 1.0 / 6.0).abs() < 0.01, "sigma exponent {sigma_exp}");
-    assert!((density_exp + 0.5).abs() < 0.01, "density exponent {density_exp}");
-    assert!((young_exp - 1.0 / 3.0).abs() < 0.01, "E exponent {young_exp}");
-    assert!((poisson_exp - 1.0 / 3.0).abs() < 0.01, "nu exponent {poisson_exp}");
+    assert!(
+        (sigma_exp - 1.0 / 6.0).abs() < 0.01,
+        "sigma exponent {sigma_exp}"
+    );
+    assert!(
+        (density_exp + 0.5).abs() < 0.01,
+        "density exponent {density_exp}"
+    );
+    assert!(
+        (young_exp - 1.0 / 3.0).abs() < 0.01,
+        "E exponent {young_exp}"
+    );
+    assert!(
+        (poisson_exp - 1.0 / 3.0).abs() < 0.01,
+        "nu exponent {poisson_exp}"
+    );
 }
 
 #[test]
@@ -188,8 +206,14 @@ fn p_pulse_travels_like_the_linear_chain() {
     let chain_rec = simulate_chain(&exp, &plan, &densities);
     let v_dem = group_velocity(&dem_rec).expect("dem speed");
     let v_chain = group_velocity(&chain_rec).expect("chain speed");
-    println!("group velocity: dem {v_dem:.6e} chain {v_chain:.6e} w_ref {:.6e}", plan.w_ref);
-    assert!((v_dem / v_chain - 1.0).abs() < 0.01, "dem {v_dem} chain {v_chain}");
+    println!(
+        "group velocity: dem {v_dem:.6e} chain {v_chain:.6e} w_ref {:.6e}",
+        plan.w_ref
+    );
+    assert!(
+        (v_dem / v_chain - 1.0).abs() < 0.01,
+        "dem {v_dem} chain {v_chain}"
+    );
 }
 
 #[test]
@@ -248,7 +272,10 @@ fn long_s_waves_travel_at_the_rolling_speed() {
     let rolling = ((plan.k_n + plan.k_s) / plan.m0).sqrt();
     let sliding = ((plan.k_n + 3.0 * plan.k_s) / plan.m0).sqrt();
     println!("S speed {v:.5e} layers/s; rolling {rolling:.5e}, rotation-free {sliding:.5e}");
-    assert!((v / rolling - 1.0).abs() < 0.02, "measured {v}, rolling {rolling}");
+    assert!(
+        (v / rolling - 1.0).abs() < 0.02,
+        "measured {v}, rolling {rolling}"
+    );
 }
 
 #[test]

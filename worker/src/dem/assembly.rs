@@ -264,8 +264,10 @@ impl Assembly {
                 *o = law.interact(s, &k, dt);
             });
         let out = &self.out;
+        let state = &self.state;
         let adj = &self.adj;
         let start = &self.adj_start;
+        let rolling = law.rolling_stiffness > 0.0;
         self.force
             .par_iter_mut()
             .zip(self.torque.par_iter_mut())
@@ -275,13 +277,19 @@ impl Assembly {
                 let mut fsum = V3::zeros();
                 let mut tsum = V3::zeros();
                 for &e in &adj[start[p] as usize..start[p + 1] as usize] {
-                    let o = &out[(e >> 1) as usize];
+                    let c = (e >> 1) as usize;
+                    let o = &out[c];
+                    tsum += o.torque;
                     if e & 1 == 1 {
                         fsum += o.force_j;
-                        tsum += o.torque_j;
+                        if rolling {
+                            tsum += state[c].moment;
+                        }
                     } else {
                         fsum -= o.force_j;
-                        tsum += o.torque_i;
+                        if rolling {
+                            tsum -= state[c].moment;
+                        }
                     }
                 }
                 *f = fsum;

@@ -99,15 +99,14 @@ pub struct ContactState {
 }
 
 /// What one contact exerts this step: the force on `j` (the force on `i` is its opposite) and
-/// the torques on both spheres.
+/// the torque of the tangential force, which is the same on both spheres for equal radii.
+/// A rolling moment, when on, is kept in [`ContactState::moment`] and acts `+` on `j`, `-` on `i`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ContactOutput {
     /// Force on sphere `j`, N.
     pub force_j: V3,
-    /// Torque on sphere `i`, N m.
-    pub torque_i: V3,
-    /// Torque on sphere `j`, N m.
-    pub torque_j: V3,
+    /// Torque of the tangential force on each sphere, N m.
+    pub torque: V3,
 }
 
 /// Kinematics of one contact for one step.
@@ -142,27 +141,28 @@ impl HertzMindlin {
             };
             return ContactOutput::default();
         }
-        let n = k.branch / dist;
+        let n = k.branch * (1.0 / dist);
         let sqrt_u = u.sqrt();
         let fn_mag = self.normal_coef * u * sqrt_u;
-        let mut force_j = n * fn_mag;
-        let arm = self.radius - 0.5 * u;
-        let mut torque = V3::zeros();
+        let mut out = ContactOutput {
+            force_j: n * fn_mag,
+            torque: V3::zeros(),
+        };
         let fresh = s.normal == V3::zeros();
+        // The contact frame turned by `s.normal x n` (the normal's change) plus the twist of
+        // the pair about n by its mean spin; applied as one small rotation (ScGeom::rotate
+        // applies the two in turn: the difference is their product, ~1e-12 here).
+        let turn = if fresh {
+            V3::zeros()
+        } else {
+            s.normal.cross(&n) + n * (0.5 * dt * (k.wi + k.wj).dot(&n))
+        };
 
         if self.shear_coef > 0.0 {
             let mut shear = s.shear;
-            if !fresh {
-                // Frame rotation: the normal turned from s.normal to n, and the pair twisted
-                // about n by the mean spin (ScGeom::rotate).
-                let axis = s.normal.cross(&n);
-                shear -= shear.cross(&axis);
-                let twist = n * (0.5 * dt * (k.wi + k.wj).dot(&n));
-                shear -= shear.cross(&twist);
-            }
-            // Relative velocity of j's contact point with respect to i's.
-            let r = self.radius;
-            let vc = k.dv - k.wj.cross(&n) * r - k.wi.cross(&n) * r;
+            shear -= shear.cross(&turn);
+            // Velocity of j's contact point relative to i's (arms of full radius).
+            let vc = k.dv - (k.wi + k.wj).cross(&n) * self.radius;
             let vt = vc - n * vc.dot(&n);
             shear -= vt * (self.shear_coef * sqrt_u * dt);
             let cap = self.friction * fn_mag;
@@ -171,39 +171,28 @@ impl HertzMindlin {
                 shear *= cap / mag2.sqrt();
             }
             s.shear = shear;
-            force_j += shear;
-            // Torque of the force on i at the contact point: (arm n) x (-force_j); the same
-            // torque acts on j for equal radii, since its arm is -arm n and its force +force_j.
-            torque = -(n * arm).cross(&shear);
+            out.force_j += shear;
+            // Torque of the force on i at the overlap's middle, (arm n) x (-shear); j has the
+            // arm -arm n and the force +shear, hence the same torque.
+            out.torque = shear.cross(&n) * (self.radius - 0.5 * u);
         }
 
-        let mut torque_i = torque;
-        let mut torque_j = torque;
         if self.rolling_stiffness > 0.0 {
             let mut m = s.moment;
-            if !fresh {
-                let axis = s.normal.cross(&n);
-                m -= m.cross(&axis);
-            }
+            m -= m.cross(&turn);
             m -= (k.wj - k.wi) * (self.rolling_stiffness * dt);
             let cap = self.rolling_cap * fn_mag;
             let mag2 = m.norm_squared();
             if mag2 > cap * cap {
-                m *= if mag2 > 0.0 { cap / mag2.sqrt() } else { 0.0 };
+                m *= cap / mag2.sqrt();
             }
             s.moment = m;
-            torque_j += m;
-            torque_i -= m;
         }
 
         s.normal = n;
         s.overlap = u;
         s.normal_force = fn_mag;
-        ContactOutput {
-            force_j,
-            torque_i,
-            torque_j,
-        }
+        out
     }
 }
 

@@ -190,12 +190,17 @@ mod tests {
             let mut s = 12345u64;
             for p in &mut c.positions {
                 for a in 0..3 {
-                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    s = s
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
                     p[a] += ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.3;
                 }
             }
             let fast = find_pairs(&c.positions, c.box_size, [true, true, false], cut);
-            assert_eq!(fast, brute(&c.positions, c.box_size, [true, true, false], cut));
+            assert_eq!(
+                fast,
+                brute(&c.positions, c.box_size, [true, true, false], cut)
+            );
         }
     }
 

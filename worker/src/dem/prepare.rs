@@ -165,7 +165,10 @@ impl PreparedColumn {
         let roles = layers.iter().map(|&l| Role::of(&self.shape, l)).collect();
         let masses: Vec<f64> = layers
             .iter()
-            .map(|&l| self.material.mass(cell_layer_density[Column::cell_layer(l)]))
+            .map(|&l| {
+                self.material
+                    .mass(cell_layer_density[Column::cell_layer(l)])
+            })
             .collect();
         asm.set_roles(roles);
         asm.set_masses(&masses);

@@ -1,0 +1,490 @@
+//! The coordinator's jobs (API.md "Coordinator"): a [`JobRequest`] creates a [`Job`], a Powell
+//! search over the crystal densities (SPEC section 7) whose every evaluated point is an
+//! [`EvaluationRow`] and whose end is a [`JobResult`].
+//!
+//! Request types ([`JobRequest`], [`OptimizerOptions`], [`EvaluationsQuery`]) reject unknown
+//! fields; views accept them. Timestamps are RFC 3339 UTC strings ([`crate::timestamp`]).
+
+use crate::map_only::map_only;
+use serde::{Deserialize, Serialize};
+
+use crate::evaluation::Band;
+use crate::experiment::Experiment;
+
+/// Body of `POST /v1/jobs` (also the content of `JOB.json` / `JOB.toml` for
+/// `coordinator run`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JobRequest {
+    /// Human-readable name, e.g. `run-04`; omitted or `null` lets the coordinator choose one
+    /// (the job id).
+    pub name: Option<String>,
+    /// The experiment searched over; omitted means the default experiment.
+    pub experiment: Experiment,
+    /// The band whose normalised energy `L^` is minimised. Required.
+    pub band: Band,
+    /// Optimizer options; omitted means all defaults.
+    pub optimizer: OptimizerOptions,
+}
+
+#[derive(Deserialize)]
+#[serde(remote = "JobRequest", deny_unknown_fields)]
+struct JobRequestDe {
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    experiment: Experiment,
+    band: Band,
+    #[serde(default)]
+    optimizer: OptimizerOptions,
+}
+
+map_only!(JobRequest, JobRequestDe);
+
+/// The search method. Only Powell exists; it is spelled `"powell"` (`"Powell"`, SciPy's
+/// spelling, is accepted too).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub enum OptimizerMethod {
+    /// Powell's conjugate-direction method with Brent line searches, as SciPy's.
+    #[default]
+    #[serde(rename = "powell", alias = "Powell")]
+    Powell,
+}
+
+/// Options of the search, named and defaulted as SciPy's
+/// `minimize(method="Powell", options=...)` (SPEC section 7).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OptimizerOptions {
+    /// `"powell"` (default, and the only method).
+    pub method: OptimizerMethod,
+    /// Tolerance on `X` of the line searches (default `1e-4`).
+    pub xtol: f64,
+    /// Relative tolerance on the objective for convergence (default `1e-4`).
+    pub ftol: f64,
+    /// Maximum number of iterations; `null` means SciPy's default (`1000 Nc` when `maxfev` is
+    /// also `null`).
+    pub maxiter: Option<u64>,
+    /// Maximum number of objective evaluations; `null` means SciPy's default (`1000 Nc` when
+    /// `maxiter` is also `null`).
+    pub maxfev: Option<u64>,
+    /// Starting point, length `column.crystal`; `null` means all `pi / 2` (the homogeneous
+    /// column).
+    pub x0: Option<Vec<f64>>,
+    /// Initial set of direction vectors, `Nc` rows of length `Nc`; `null` means the identity.
+    pub direc: Option<Vec<Vec<f64>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(
+    remote = "OptimizerOptions",
+    default = "OptimizerOptions::default",
+    deny_unknown_fields
+)]
+struct OptimizerOptionsDe {
+    method: OptimizerMethod,
+    xtol: f64,
+    ftol: f64,
+    maxiter: Option<u64>,
+    maxfev: Option<u64>,
+    x0: Option<Vec<f64>>,
+    direc: Option<Vec<Vec<f64>>>,
+}
+
+map_only!(OptimizerOptions, OptimizerOptionsDe);
+
+impl Default for OptimizerOptions {
+    fn default() -> Self {
+        OptimizerOptions {
+            method: OptimizerMethod::Powell,
+            xtol: 1e-4,
+            ftol: 1e-4,
+            maxiter: None,
+            maxfev: None,
+            x0: None,
+            direc: None,
+        }
+    }
+}
+
+/// Life cycle of a job: `queued` -> `running` -> `succeeded` | `failed` | `cancelled`
+/// (`resume` moves a failed or cancelled job back to `queued`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JobStatus {
+    /// Accepted, waiting for capacity.
+    Queued,
+    /// Being searched.
+    Running,
+    /// Finished; `result` is set.
+    Succeeded,
+    /// Stopped by an error.
+    Failed,
+    /// Stopped by `POST /v1/jobs/{id}/cancel`.
+    Cancelled,
+}
+
+impl JobStatus {
+    /// Every status, in life-cycle order.
+    pub const ALL: [JobStatus; 5] = [
+        JobStatus::Queued,
+        JobStatus::Running,
+        JobStatus::Succeeded,
+        JobStatus::Failed,
+        JobStatus::Cancelled,
+    ];
+
+    /// The wire name, e.g. `"running"` (also for storage).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Cancelled => "cancelled",
+        }
+    }
+
+    /// Whether the job has stopped (succeeded, failed or cancelled).
+    pub fn is_terminal(self) -> bool {
+        matches!(
+            self,
+            JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled
+        )
+    }
+}
+
+impl std::fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A string that is not a [`JobStatus`] wire name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown job status `{0}`")]
+pub struct UnknownJobStatus(pub String);
+
+impl std::str::FromStr for JobStatus {
+    type Err = UnknownJobStatus;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        JobStatus::ALL
+            .into_iter()
+            .find(|st| st.as_str() == s)
+            .ok_or_else(|| UnknownJobStatus(s.to_owned()))
+    }
+}
+
+/// The best point found so far.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Best {
+    /// Normalised objective `L^` at `x`.
+    pub fun: f64,
+    /// Unknowns `X`.
+    pub x: Vec<f64>,
+    /// Relative densities `d(X)`.
+    pub densities: Vec<f64>,
+}
+
+/// The outcome of a finished search, as SciPy's `OptimizeResult` names it; `fun` is `delta`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobResult {
+    /// Final unknowns `X_f`.
+    pub x: Vec<f64>,
+    /// `delta = L^(X_f)`.
+    pub fun: f64,
+    /// Objective evaluations (cache hits included, as SciPy counts calls).
+    pub nfev: u64,
+    /// Powell iterations.
+    pub nit: u64,
+    /// SciPy's status: 0 converged, 1 `maxfev` reached, 2 `maxiter` reached, 3 NaN met.
+    pub status: i32,
+    /// SciPy's message, e.g. `Optimization terminated successfully.`
+    pub message: String,
+    /// Final direction set, `Nc` rows of length `Nc`.
+    pub direc: Vec<Vec<f64>>,
+}
+
+/// A job as `GET /v1/jobs` and `GET /v1/jobs/{id}` show it (`POST /v1/jobs` answers 201 with
+/// it). `GET /v1/jobs` answers a bare JSON array of these, newest first.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Job {
+    /// Opaque job id.
+    pub id: String,
+    /// The request's name, or the id when it had none.
+    pub name: String,
+    /// Where the job is in its life cycle.
+    pub status: JobStatus,
+    /// RFC 3339 UTC creation time.
+    pub created_at: String,
+    /// RFC 3339 UTC time of the last change.
+    pub updated_at: String,
+    /// Objective evaluations so far.
+    pub nfev: u64,
+    /// Powell iterations so far.
+    pub nit: u64,
+    /// `L(X0, band)`, the homogeneous column's band energy that normalises the objective;
+    /// `null` until measured.
+    #[serde(default)]
+    pub baseline: Option<f64>,
+    /// Best point so far; `null` before the first evaluation.
+    #[serde(default)]
+    pub best: Option<Best>,
+    /// The result once the search has finished, else `null`.
+    #[serde(default)]
+    pub result: Option<JobResult>,
+}
+
+/// Where an evaluated value came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EvaluationSource {
+    /// Simulated by a worker for this request.
+    Worker,
+    /// Found in the coordinator's cache of earlier evaluations (same
+    /// [`Experiment::evaluation_key`]).
+    Cache,
+}
+
+/// One evaluated point of a job, as `GET /v1/jobs/{id}/evaluations` lists them (a bare JSON
+/// array, in `seq` order).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvaluationRow {
+    /// Position in the job's evaluation sequence, increasing from 0 without gaps.
+    pub seq: u64,
+    /// Unknowns `X`.
+    pub x: Vec<f64>,
+    /// Relative densities `d(X)`.
+    pub densities: Vec<f64>,
+    /// `L(X, band)` for the job's band (not normalised).
+    pub band_energy: f64,
+    /// Normalised objective `L^ = band_energy / baseline`.
+    pub value: f64,
+    /// `"worker"` or `"cache"`.
+    pub source: EvaluationSource,
+    /// URL of the worker that simulated it; `null` for a cache hit.
+    #[serde(default)]
+    pub worker: Option<String>,
+    /// The worker's `elapsed_s` for a worker evaluation; 0 for a cache hit.
+    pub elapsed_s: f64,
+    /// RFC 3339 UTC time the value was recorded.
+    pub created_at: String,
+}
+
+/// Query of `GET /v1/jobs/{id}/evaluations?after=SEQ&limit=N`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvaluationsQuery {
+    /// Only rows with `seq > after`; omitted means from the first row.
+    pub after: Option<u64>,
+    /// At most this many rows; omitted means the server's default page size.
+    pub limit: Option<u32>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn band() -> serde_json::Value {
+        json!({"omega": [0.0, 2.0], "mu_over_pi": [0.6, 0.8]})
+    }
+
+    #[test]
+    fn api_md_job_request_parses() {
+        let r: JobRequest = serde_json::from_value(json!({
+            "name": "run-04", "experiment": {}, "band": band(),
+            "optimizer": {"method": "powell", "xtol": 1e-4, "ftol": 1e-4, "maxiter": null,
+                          "maxfev": null, "x0": null}
+        }))
+        .expect("parse");
+        assert_eq!(r.name.as_deref(), Some("run-04"));
+        assert_eq!(r.experiment, Experiment::default());
+        assert_eq!(r.band.mu_over_pi, [0.6, 0.8]);
+        assert_eq!(r.optimizer, OptimizerOptions::default());
+    }
+
+    #[test]
+    fn job_request_defaults() {
+        let r: JobRequest = serde_json::from_value(json!({"band": band()})).expect("parse");
+        assert_eq!(r.name, None);
+        assert_eq!(r.experiment, Experiment::default());
+        let o = r.optimizer;
+        assert_eq!(o.method, OptimizerMethod::Powell);
+        assert_eq!((o.xtol, o.ftol), (1e-4, 1e-4));
+        assert_eq!((o.maxiter, o.maxfev), (None, None));
+        assert_eq!((o.x0, o.direc), (None, None));
+
+        let err = serde_json::from_value::<JobRequest>(json!({"name": "x"}))
+            .expect_err("band required")
+            .to_string();
+        assert!(err.contains("missing field `band`"), "{err}");
+    }
+
+    #[test]
+    fn optimizer_options_parse() {
+        let o: OptimizerOptions = serde_json::from_value(json!({
+            "method": "Powell", "maxiter": 3, "maxfev": 100, "x0": [1.0, 2.0],
+            "direc": [[1.0, 0.0], [0.0, 1.0]]
+        }))
+        .expect("parse");
+        assert_eq!(o.maxiter, Some(3));
+        assert_eq!(o.maxfev, Some(100));
+        assert_eq!(o.x0, Some(vec![1.0, 2.0]));
+        assert_eq!(o.direc, Some(vec![vec![1.0, 0.0], vec![0.0, 1.0]]));
+        assert_eq!(
+            serde_json::to_value(OptimizerMethod::Powell).expect("serialize"),
+            json!("powell")
+        );
+    }
+
+    #[test]
+    fn job_request_rejects_unknown_and_wrong_fields() {
+        for (v, name) in [
+            (json!({"band": band(), "nmae": "x"}), "nmae"),
+            (json!({"band": band(), "optimizer": {"tol": 1e-3}}), "tol"),
+            (
+                json!({"band": band(), "experiment": {"pulse": {"amp": 1}}}),
+                "amp",
+            ),
+            (
+                json!({"band": {"omega": [0, 2], "mu_over_pi": [0, 1], "x": 1}}),
+                "x",
+            ),
+        ] {
+            let err = serde_json::from_value::<JobRequest>(v)
+                .expect_err("unknown")
+                .to_string();
+            assert!(err.contains(&format!("unknown field `{name}`")), "{err}");
+        }
+        for v in [
+            json!({"band": band(), "optimizer": {"method": "nelder-mead"}}),
+            json!({"band": band(), "optimizer": {"maxiter": -1}}),
+            json!({"band": band(), "optimizer": {"maxfev": 1.5}}),
+            json!({"band": band(), "optimizer": {"x0": [[1.0]]}}),
+            json!({"band": band(), "name": 4}),
+        ] {
+            assert!(
+                serde_json::from_value::<JobRequest>(v.clone()).is_err(),
+                "{v}"
+            );
+        }
+    }
+
+    #[test]
+    fn job_request_round_trip() {
+        let r = JobRequest {
+            name: Some("run-04".into()),
+            experiment: Experiment::default(),
+            band: Band {
+                omega: [0.0, 2.0],
+                mu_over_pi: [0.2, 0.4],
+            },
+            optimizer: OptimizerOptions {
+                maxfev: Some(500),
+                x0: Some(vec![1.5; 8]),
+                ..OptimizerOptions::default()
+            },
+        };
+        let s = serde_json::to_string(&r).expect("serialize");
+        assert_eq!(serde_json::from_str::<JobRequest>(&s).expect("parse"), r);
+    }
+
+    #[test]
+    fn job_view_shape_and_round_trip() {
+        let j: Job = serde_json::from_value(json!({
+            "id": "j1", "name": "run-04", "status": "running",
+            "created_at": "2024-05-01T12:00:00Z", "updated_at": "2024-05-01T12:03:00Z",
+            "nfev": 143, "nit": 3, "baseline": 1.23e-9,
+            "best": {"fun": 0.21, "x": [1.0], "densities": [1.0]},
+            "result": null
+        }))
+        .expect("parse");
+        assert_eq!(j.status, JobStatus::Running);
+        assert_eq!(j.best.as_ref().map(|b| b.fun), Some(0.21));
+        let back: Job =
+            serde_json::from_str(&serde_json::to_string(&j).expect("serialize")).expect("parse");
+        assert_eq!(back, j);
+
+        let finished = Job {
+            status: JobStatus::Succeeded,
+            result: Some(JobResult {
+                x: vec![0.1, 0.2],
+                fun: 0.039,
+                nfev: 300,
+                nit: 4,
+                status: 0,
+                message: "Optimization terminated successfully.".into(),
+                direc: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+            }),
+            ..j
+        };
+        let v = serde_json::to_value(&finished).expect("serialize");
+        assert_eq!(v["status"], "succeeded");
+        for k in ["x", "fun", "nfev", "nit", "status", "message", "direc"] {
+            assert!(v["result"].get(k).is_some(), "result.{k}");
+        }
+        assert_eq!(serde_json::from_value::<Job>(v).expect("parse"), finished);
+    }
+
+    #[test]
+    fn statuses() {
+        for s in JobStatus::ALL {
+            let v = serde_json::to_value(s).expect("serialize");
+            assert_eq!(v, json!(s.as_str()));
+            assert_eq!(s.as_str().parse::<JobStatus>().expect("parse"), s);
+            assert_eq!(s.to_string(), s.as_str());
+        }
+        assert!("Running".parse::<JobStatus>().is_err());
+        assert!(!JobStatus::Queued.is_terminal());
+        assert!(!JobStatus::Running.is_terminal());
+        assert!(JobStatus::Succeeded.is_terminal());
+        assert!(JobStatus::Failed.is_terminal());
+        assert!(JobStatus::Cancelled.is_terminal());
+    }
+
+    #[test]
+    fn evaluation_row_round_trip() {
+        let rows = vec![
+            EvaluationRow {
+                seq: 0,
+                x: vec![std::f64::consts::FRAC_PI_2; 2],
+                densities: vec![1.0; 2],
+                band_energy: 1.23e-9,
+                value: 1.0,
+                source: EvaluationSource::Worker,
+                worker: Some("http://127.0.0.1:7001".into()),
+                elapsed_s: 0.08,
+                created_at: "2024-05-01T12:00:00Z".into(),
+            },
+            EvaluationRow {
+                seq: 1,
+                x: vec![0.0; 2],
+                densities: vec![0.4; 2],
+                band_energy: 2.0e-10,
+                value: 0.16,
+                source: EvaluationSource::Cache,
+                worker: None,
+                elapsed_s: 0.0,
+                created_at: "2024-05-01T12:00:01.250Z".into(),
+            },
+        ];
+        let v = serde_json::to_value(&rows).expect("serialize");
+        assert_eq!(v[0]["source"], "worker");
+        assert_eq!(v[1]["source"], "cache");
+        assert_eq!(v[1]["worker"], serde_json::Value::Null);
+        assert_eq!(
+            serde_json::from_value::<Vec<EvaluationRow>>(v).expect("parse"),
+            rows
+        );
+    }
+
+    #[test]
+    fn evaluations_query() {
+        let q: EvaluationsQuery =
+            serde_json::from_value(json!({"after": 10, "limit": 50})).expect("parse");
+        assert_eq!((q.after, q.limit), (Some(10), Some(50)));
+        let q: EvaluationsQuery = serde_json::from_value(json!({})).expect("parse");
+        assert_eq!(q, EvaluationsQuery::default());
+        assert!(serde_json::from_value::<EvaluationsQuery>(json!({"offset": 1})).is_err());
+    }
+}

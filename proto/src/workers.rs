@@ -1,0 +1,107 @@
+//! Workers as the coordinator sees them (API.md "Coordinator": `GET`/`POST /v1/workers`) and
+//! as they describe themselves (API.md "Worker": `GET /v1/info`).
+
+use crate::map_only::map_only;
+use serde::{Deserialize, Serialize};
+
+/// Body of `POST /v1/workers`: a worker announces itself, and repeats it as a heartbeat.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct WorkerRegistration {
+    /// Base URL the coordinator reaches the worker at, e.g. `http://127.0.0.1:7001`.
+    pub url: String,
+    /// Evaluations the worker runs at once.
+    pub slots: u32,
+}
+
+#[derive(Deserialize)]
+#[serde(remote = "WorkerRegistration", deny_unknown_fields)]
+struct WorkerRegistrationDe {
+    url: String,
+    slots: u32,
+}
+
+map_only!(WorkerRegistration, WorkerRegistrationDe);
+
+/// One entry of `GET /v1/workers` (a bare JSON array of these).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WorkerView {
+    /// Base URL of the worker.
+    pub url: String,
+    /// Evaluations it runs at once.
+    pub slots: u32,
+    /// Evaluations the coordinator has in flight on it now.
+    pub in_flight: u32,
+    /// Whether the coordinator currently sends it work (recent heartbeat, no recent failure).
+    pub healthy: bool,
+    /// RFC 3339 UTC time of its last registration or heartbeat.
+    pub last_seen: String,
+    /// Evaluations it has answered successfully.
+    pub evaluations: u64,
+    /// Evaluations that failed on it (transport errors and 5xx answers).
+    pub failures: u64,
+}
+
+/// Response of the worker's `GET /v1/info`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WorkerInfo {
+    /// The worker's crate version.
+    pub version: String,
+    /// Evaluations it runs at once.
+    pub slots: u32,
+    /// CPU cores available to it.
+    pub cores: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn registration() {
+        let r: WorkerRegistration =
+            serde_json::from_value(json!({"url": "http://127.0.0.1:7001", "slots": 4}))
+                .expect("parse");
+        assert_eq!(r.slots, 4);
+        assert_eq!(
+            serde_json::from_value::<WorkerRegistration>(
+                serde_json::to_value(&r).expect("serialize")
+            )
+            .expect("parse"),
+            r
+        );
+        let err = serde_json::from_value::<WorkerRegistration>(
+            json!({"url": "http://x", "slots": 1, "token": "t"}),
+        )
+        .expect_err("unknown")
+        .to_string();
+        assert!(err.contains("unknown field `token`"), "{err}");
+        assert!(serde_json::from_value::<WorkerRegistration>(json!({"url": "http://x"})).is_err());
+        assert!(serde_json::from_value::<WorkerRegistration>(
+            json!({"url": "http://x", "slots": -1})
+        )
+        .is_err());
+    }
+
+    #[test]
+    fn views_round_trip() {
+        let w = WorkerView {
+            url: "http://127.0.0.1:7001".into(),
+            slots: 4,
+            in_flight: 2,
+            healthy: true,
+            last_seen: "2024-05-01T12:00:00Z".into(),
+            evaluations: 10,
+            failures: 0,
+        };
+        let s = serde_json::to_string(&w).expect("serialize");
+        assert_eq!(serde_json::from_str::<WorkerView>(&s).expect("parse"), w);
+        let i = WorkerInfo {
+            version: "0.1.0".into(),
+            slots: 4,
+            cores: 8,
+        };
+        let s = serde_json::to_string(&i).expect("serialize");
+        assert_eq!(serde_json::from_str::<WorkerInfo>(&s).expect("parse"), i);
+    }
+}

@@ -1,0 +1,565 @@
+//! Conversions between the wire types of `proto` (API.md) and the worker's validated domain
+//! types.
+//!
+//! - `proto::Experiment` -> [`Experiment`] with `TryFrom`, which runs [`Experiment::validate`]:
+//!   an `Experiment` obtained here is always valid, and an error names the offending field
+//!   the way API.md spells it (`column.k`, `material.poisson`, `density_range`).
+//! - `proto::Band` -> [`Band`] with `From` (no checks) or [`band_from_wire`] /
+//!   [`bands_from_wire`] (checked by [`validate_band`]).
+//! - `proto::EvaluationRequest` -> [`EvaluationInput`], everything a `POST /v1/evaluate`
+//!   needs, checked as a whole.
+//! - [`Experiment`] -> `proto::Experiment` with `TryFrom` (counts must fit the wire's `u32`).
+//! - [`Error`] -> `proto::ErrorBody` and an HTTP status with [`error_body`] / [`http_status`].
+
+use crate::error::{Error, Result};
+use crate::experiment::{ColumnShape, Direction, Experiment, Material, Pulse, Taper, Wave, Window};
+use crate::spectrum::Band;
+
+fn count_from_wire(field: &str, v: u32) -> Result<usize> {
+    usize::try_from(v)
+        .map_err(|_| Error::invalid(field, format!("must fit this platform's usize, got {v}")))
+}
+
+fn count_to_wire(field: &str, v: usize) -> Result<u32> {
+    u32::try_from(v).map_err(|_| Error::invalid(field, format!("must fit a u32, got {v}")))
+}
+
+fn wave_from_wire(w: proto::Wave) -> Wave {
+    match w {
+        proto::Wave::P => Wave::P,
+        proto::Wave::S => Wave::S,
+    }
+}
+
+fn wave_to_wire(w: Wave) -> proto::Wave {
+    match w {
+        Wave::P => proto::Wave::P,
+        Wave::S => proto::Wave::S,
+    }
+}
+
+fn window_from_wire(w: proto::Window) -> Window {
+    match w {
+        proto::Window::Detector => Window::Detector,
+        proto::Window::Full => Window::Full,
+    }
+}
+
+fn window_to_wire(w: Window) -> proto::Window {
+    match w {
+        Window::Detector => proto::Window::Detector,
+        Window::Full => proto::Window::Full,
+    }
+}
+
+fn direction_from_wire(d: proto::Direction) -> Direction {
+    match d {
+        proto::Direction::Forward => Direction::Forward,
+        proto::Direction::Backward => Direction::Backward,
+        proto::Direction::Both => Direction::Both,
+    }
+}
+
+fn direction_to_wire(d: Direction) -> proto::Direction {
+    match d {
+        Direction::Forward => proto::Direction::Forward,
+        Direction::Backward => proto::Direction::Backward,
+        Direction::Both => proto::Direction::Both,
+    }
+}
+
+fn taper_from_wire(t: proto::Taper) -> Taper {
+    match t {
+        proto::Taper::None => Taper::None,
+        proto::Taper::Hann => Taper::Hann,
+    }
+}
+
+fn taper_to_wire(t: Taper) -> proto::Taper {
+    match t {
+        Taper::None => proto::Taper::None,
+        Taper::Hann => proto::Taper::Hann,
+    }
+}
+
+impl TryFrom<&proto::Experiment> for Experiment {
+    type Error = Error;
+
+    /// Converts and validates: the result always passes [`Experiment::validate`].
+    fn try_from(w: &proto::Experiment) -> Result<Self> {
+        let c = &w.column;
+        let m = &w.material;
+        let e = Experiment {
+            column: ColumnShape {
+                k: count_from_wire("column.k", c.k)?,
+                n: count_from_wire("column.n", c.n)?,
+                buffer: count_from_wire("column.buffer", c.buffer)?,
+                crystal: count_from_wire("column.crystal", c.crystal)?,
+                detector: count_from_wire("column.detector", c.detector)?,
+            },
+            material: Material {
+                radius: m.radius,
+                young: m.young,
+                poisson: m.poisson,
+                density: m.density,
+                friction_angle_deg: m.friction_angle_deg,
+                rolling_stiffness: m.rolling_stiffness,
+                rolling_friction: m.rolling_friction,
+            },
+            confining_stress: w.confining_stress,
+            wave: wave_from_wire(w.wave),
+            pulse: Pulse {
+                frequency_ratio: w.pulse.frequency_ratio,
+                amplitude_ratio: w.pulse.amplitude_ratio,
+            },
+            window: window_from_wire(w.window),
+            direction: direction_from_wire(w.direction),
+            taper: taper_from_wire(w.taper),
+            density_range: (w.density_range[0], w.density_range[1]),
+            time_step_safety: w.time_step_safety,
+        };
+        e.validate()?;
+        Ok(e)
+    }
+}
+
+impl TryFrom<proto::Experiment> for Experiment {
+    type Error = Error;
+
+    /// As `TryFrom<&proto::Experiment>`.
+    fn try_from(w: proto::Experiment) -> Result<Self> {
+        Experiment::try_from(&w)
+    }
+}
+
+impl TryFrom<&Experiment> for proto::Experiment {
+    type Error = Error;
+
+    /// The wire form, e.g. to compute a fingerprint; fails only if a count exceeds `u32`.
+    /// Does not validate: an invalid domain experiment gives the same invalid wire form.
+    fn try_from(e: &Experiment) -> Result<Self> {
+        let c = &e.column;
+        let m = &e.material;
+        Ok(proto::Experiment {
+            column: proto::Column {
+                k: count_to_wire("column.k", c.k)?,
+                n: count_to_wire("column.n", c.n)?,
+                buffer: count_to_wire("column.buffer", c.buffer)?,
+                crystal: count_to_wire("column.crystal", c.crystal)?,
+                detector: count_to_wire("column.detector", c.detector)?,
+            },
+            material: proto::Material {
+                radius: m.radius,
+                young: m.young,
+                poisson: m.poisson,
+                density: m.density,
+                friction_angle_deg: m.friction_angle_deg,
+                rolling_stiffness: m.rolling_stiffness,
+                rolling_friction: m.rolling_friction,
+            },
+            confining_stress: e.confining_stress,
+            wave: wave_to_wire(e.wave),
+            pulse: proto::Pulse {
+                frequency_ratio: e.pulse.frequency_ratio,
+                amplitude_ratio: e.pulse.amplitude_ratio,
+            },
+            window: window_to_wire(e.window),
+            direction: direction_to_wire(e.direction),
+            taper: taper_to_wire(e.taper),
+            density_range: [e.density_range.0, e.density_range.1],
+            time_step_safety: e.time_step_safety,
+        })
+    }
+}
+
+impl From<&proto::Band> for Band {
+    /// Field-for-field, unchecked; see [`band_from_wire`] for the checked form.
+    fn from(b: &proto::Band) -> Self {
+        Band {
+            omega: (b.omega[0], b.omega[1]),
+            mu_over_pi: (b.mu_over_pi[0], b.mu_over_pi[1]),
+        }
+    }
+}
+
+/// Checks a band: both intervals finite with `min < max`. `field` names the band in the
+/// request (`bands[3]` in an evaluation, `band` in a job); errors name the interval, e.g.
+/// `bands[3].omega`.
+///
+/// Intervals reaching outside the spectrum (negative `Omega`, `mu / pi` above 1) are allowed:
+/// they only cover fewer cells.
+pub fn validate_band(field: &str, band: &proto::Band) -> Result<()> {
+    for (name, [lo, hi]) in [("omega", band.omega), ("mu_over_pi", band.mu_over_pi)] {
+        if !(lo.is_finite() && hi.is_finite()) {
+            return Err(Error::invalid(
+                format!("{field}.{name}"),
+                format!("must be finite, got [{lo}, {hi}]"),
+            ));
+        }
+        if lo >= hi {
+            return Err(Error::invalid(
+                format!("{field}.{name}"),
+                format!("must be [min, max) with min < max, got [{lo}, {hi}]"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// [`validate_band`], then the conversion.
+pub fn band_from_wire(field: &str, band: &proto::Band) -> Result<Band> {
+    validate_band(field, band)?;
+    Ok(Band::from(band))
+}
+
+/// Checks and converts the `bands` of an evaluation request; errors name `bands[i]`.
+pub fn bands_from_wire(bands: &[proto::Band]) -> Result<Vec<Band>> {
+    bands
+        .iter()
+        .enumerate()
+        .map(|(i, b)| band_from_wire(&format!("bands[{i}]"), b))
+        .collect()
+}
+
+/// A checked `POST /v1/evaluate` request: a valid experiment, densities that fit it, valid
+/// bands.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvaluationInput {
+    /// The validated experiment.
+    pub experiment: Experiment,
+    /// Relative crystal densities, checked by [`Experiment::validate_densities`].
+    pub densities: Vec<f64>,
+    /// Checked bands, in request order.
+    pub bands: Vec<Band>,
+    /// Whether the response carries the spectrum grid.
+    pub spectrum: bool,
+    /// `proto::Experiment::fingerprint` of the request's experiment.
+    pub fingerprint: String,
+}
+
+impl TryFrom<&proto::EvaluationRequest> for EvaluationInput {
+    type Error = Error;
+
+    /// Checks the experiment, then the densities against it, then the bands.
+    fn try_from(r: &proto::EvaluationRequest) -> Result<Self> {
+        let experiment = Experiment::try_from(&r.experiment)?;
+        experiment.validate_densities(&r.densities)?;
+        let bands = bands_from_wire(&r.bands)?;
+        Ok(EvaluationInput {
+            experiment,
+            densities: r.densities.clone(),
+            bands,
+            spectrum: r.spectrum,
+            fingerprint: r.experiment.fingerprint(),
+        })
+    }
+}
+
+/// Whether an [`Error::Invalid`] is about the request around the experiment (densities,
+/// bands, the job's band) rather than the experiment itself.
+fn is_request_field(field: &str) -> bool {
+    ["densities", "bands", "band"].iter().any(|p| {
+        field == *p || field.starts_with(&format!("{p}[")) || field.starts_with(&format!("{p}."))
+    })
+}
+
+/// The API.md error body for a worker error: code `invalid_experiment` for an experiment
+/// field, `invalid_request` for densities and bands, `too_large`, or `simulation_failed`;
+/// the message is the error's display (`field: rule`).
+pub fn error_body(err: &Error) -> proto::ErrorBody {
+    let code = match err {
+        Error::Invalid { field, .. } if is_request_field(field) => proto::codes::INVALID_REQUEST,
+        Error::Invalid { .. } => proto::codes::INVALID_EXPERIMENT,
+        Error::TooLarge { .. } => proto::codes::TOO_LARGE,
+        Error::Simulation(_) => proto::codes::SIMULATION_FAILED,
+    };
+    proto::ErrorBody::new(code, err.to_string())
+}
+
+/// The HTTP status for a worker error: 400 invalid input, 413 over a cap, 500 a failed
+/// simulation.
+pub fn http_status(err: &Error) -> u16 {
+    match err {
+        Error::Invalid { .. } => 400,
+        Error::TooLarge { .. } => 413,
+        Error::Simulation(_) => 500,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn from_json(v: serde_json::Value) -> Result<Experiment> {
+        let w: proto::Experiment = serde_json::from_value(v).expect("wire parse");
+        Experiment::try_from(&w)
+    }
+
+    fn field_of(r: Result<impl std::fmt::Debug>) -> String {
+        r.expect_err("invalid")
+            .field()
+            .expect("has field")
+            .to_owned()
+    }
+
+    #[test]
+    fn wire_defaults_are_worker_defaults() {
+        let e = Experiment::try_from(&proto::Experiment::default()).expect("valid");
+        assert_eq!(e, Experiment::default());
+        assert_eq!(from_json(json!({})).expect("valid"), Experiment::default());
+    }
+
+    #[test]
+    fn every_field_is_carried_both_ways() {
+        let w: proto::Experiment = serde_json::from_value(json!({
+            "column": {"k": 4, "n": 200, "buffer": 2, "crystal": 64, "detector": 132},
+            "material": {"radius": 2e-3, "young": 1e11, "poisson": 0.3, "density": 7800,
+                         "friction_angle_deg": 0, "rolling_stiffness": 1e-6,
+                         "rolling_friction": 0.1},
+            "confining_stress": 2e5, "wave": "S",
+            "pulse": {"frequency_ratio": 0.15, "amplitude_ratio": 0.02},
+            "window": "full", "direction": "both", "taper": "hann",
+            "density_range": [0.5, 2.0], "time_step_safety": 0.2
+        }))
+        .expect("parse");
+        let e = Experiment::try_from(&w).expect("valid");
+        assert_eq!(
+            e.column,
+            ColumnShape {
+                k: 4,
+                n: 200,
+                buffer: 2,
+                crystal: 64,
+                detector: 132
+            }
+        );
+        assert_eq!(
+            e.material,
+            Material {
+                radius: 2e-3,
+                young: 1e11,
+                poisson: 0.3,
+                density: 7800.0,
+                friction_angle_deg: 0.0,
+                rolling_stiffness: 1e-6,
+                rolling_friction: 0.1,
+            }
+        );
+        assert_eq!(e.confining_stress, 2e5);
+        assert_eq!(e.wave, Wave::S);
+        assert_eq!(
+            e.pulse,
+            Pulse {
+                frequency_ratio: 0.15,
+                amplitude_ratio: 0.02
+            }
+        );
+        assert_eq!(
+            (e.window, e.direction, e.taper),
+            (Window::Full, Direction::Both, Taper::Hann)
+        );
+        assert_eq!(e.density_range, (0.5, 2.0));
+        assert_eq!(e.time_step_safety, 0.2);
+
+        let back = proto::Experiment::try_from(&e).expect("fits");
+        assert_eq!(back, w);
+        assert_eq!(back.fingerprint(), w.fingerprint());
+
+        for (wave, window, direction, taper) in [
+            (Wave::P, Window::Detector, Direction::Forward, Taper::None),
+            (Wave::S, Window::Full, Direction::Backward, Taper::Hann),
+        ] {
+            let e = Experiment {
+                wave,
+                window,
+                direction,
+                taper,
+                ..Experiment::default()
+            };
+            let w = proto::Experiment::try_from(&e).expect("fits");
+            assert_eq!(Experiment::try_from(&w).expect("valid"), e);
+        }
+    }
+
+    #[test]
+    fn partial_column_from_api_md() {
+        let e = from_json(json!({"column": {"n": 60, "detector": 48}})).expect("valid");
+        assert_eq!(e.column.n, 60);
+        assert_eq!(e.column.detector, 48);
+        assert_eq!(e.column.particles(), 4 * 9 * 60);
+    }
+
+    #[test]
+    fn invalid_experiments_name_the_field() {
+        let err = from_json(json!({"column": {"detector": 30}})).expect_err("sum");
+        assert_eq!(err.field(), Some("column"));
+        assert!(err.to_string().contains("2 + 8 + 30 vs 48"), "{err}");
+        for (v, field) in [
+            (json!({"column": {"k": 1}}), "column.k"),
+            (
+                json!({"column": {"crystal": 0, "detector": 46}}),
+                "column.crystal",
+            ),
+            (
+                json!({"column": {"n": 3, "buffer": 0, "crystal": 1, "detector": 0}}),
+                "column.detector",
+            ),
+            (json!({"material": {"radius": 0}}), "material.radius"),
+            (json!({"material": {"young": -1}}), "material.young"),
+            (json!({"material": {"poisson": 0.5}}), "material.poisson"),
+            (json!({"material": {"density": 0}}), "material.density"),
+            (
+                json!({"material": {"friction_angle_deg": 90}}),
+                "material.friction_angle_deg",
+            ),
+            (
+                json!({"material": {"rolling_stiffness": -1}}),
+                "material.rolling_stiffness",
+            ),
+            (
+                json!({"material": {"rolling_friction": -1}}),
+                "material.rolling_friction",
+            ),
+            (json!({"confining_stress": 0}), "confining_stress"),
+            (
+                json!({"pulse": {"frequency_ratio": 1.0}}),
+                "pulse.frequency_ratio",
+            ),
+            (
+                json!({"pulse": {"amplitude_ratio": 0}}),
+                "pulse.amplitude_ratio",
+            ),
+            (json!({"density_range": [0, 1]}), "density_range[0]"),
+            (json!({"density_range": [1.6, 0.4]}), "density_range"),
+            (json!({"time_step_safety": 1.5}), "time_step_safety"),
+        ] {
+            assert_eq!(field_of(from_json(v.clone())), field, "{v}");
+        }
+        // Non-finite values cannot come through JSON, but a Rust caller can build them.
+        let mut w = proto::Experiment::default();
+        w.material.young = f64::INFINITY;
+        assert_eq!(field_of(Experiment::try_from(&w)), "material.young");
+    }
+
+    fn band(omega: [f64; 2], mu_over_pi: [f64; 2]) -> proto::Band {
+        proto::Band { omega, mu_over_pi }
+    }
+
+    #[test]
+    fn bands_convert_and_validate() {
+        let b = band([0.0, 2.0], [0.6, 0.8]);
+        assert_eq!(
+            Band::from(&b),
+            Band {
+                omega: (0.0, 2.0),
+                mu_over_pi: (0.6, 0.8)
+            }
+        );
+        assert_eq!(band_from_wire("band", &b).expect("valid"), Band::from(&b));
+        assert!(validate_band("band", &band([-1.0, 5.0], [0.0, 1.5])).is_ok());
+
+        for (b, field) in [
+            (band([f64::NAN, 2.0], [0.0, 1.0]), "band.omega"),
+            (band([0.0, f64::INFINITY], [0.0, 1.0]), "band.omega"),
+            (band([2.0, 2.0], [0.0, 1.0]), "band.omega"),
+            (band([2.0, 1.0], [0.0, 1.0]), "band.omega"),
+            (band([0.0, 2.0], [0.0, f64::NAN]), "band.mu_over_pi"),
+            (band([0.0, 2.0], [0.8, 0.6]), "band.mu_over_pi"),
+        ] {
+            assert_eq!(field_of(validate_band("band", &b)), field, "{b:?}");
+        }
+
+        let bands = [
+            band([0.0, 2.0], [0.0, 0.2]),
+            band([0.0, 2.0], [0.2, 0.4]),
+            band([0.0, 2.0], [0.4, 0.4]),
+        ];
+        assert_eq!(bands_from_wire(&bands[..2]).expect("valid").len(), 2);
+        assert_eq!(field_of(bands_from_wire(&bands)), "bands[2].mu_over_pi");
+        assert_eq!(bands_from_wire(&[]).expect("valid"), vec![]);
+    }
+
+    fn request(v: serde_json::Value) -> proto::EvaluationRequest {
+        serde_json::from_value(v).expect("wire parse")
+    }
+
+    #[test]
+    fn evaluation_input_checks_everything() {
+        let r = request(json!({
+            "densities": [1.0, 0.4, 1.6, 1.0, 1.0, 1.0, 1.0, 0.7],
+            "bands": [{"omega": [0, 2], "mu_over_pi": [0.6, 0.8]}],
+            "spectrum": true
+        }));
+        let input = EvaluationInput::try_from(&r).expect("valid");
+        assert_eq!(input.experiment, Experiment::default());
+        assert_eq!(input.densities, r.densities);
+        assert_eq!(input.bands, vec![Band::from(&r.bands[0])]);
+        assert!(input.spectrum);
+        assert_eq!(
+            input.fingerprint,
+            proto::Experiment::default().fingerprint()
+        );
+
+        for (v, field) in [
+            (json!({"densities": vec![1.0; 7]}), "densities"),
+            (
+                json!({"densities": [1.0, 1.0, 1.0, 1.7, 1.0, 1.0, 1.0, 1.0]}),
+                "densities[3]",
+            ),
+            (
+                json!({"densities": vec![1.0; 8], "bands": [{"omega": [2, 0], "mu_over_pi": [0, 1]}]}),
+                "bands[0].omega",
+            ),
+            (
+                json!({"experiment": {"column": {"k": 1}}, "densities": vec![1.0; 8]}),
+                "column.k",
+            ),
+            (
+                json!({"experiment": {"column": {"crystal": 16, "detector": 30}}, "densities": vec![1.0; 8]}),
+                "densities",
+            ),
+        ] {
+            assert_eq!(
+                field_of(EvaluationInput::try_from(&request(v.clone()))),
+                field,
+                "{v}"
+            );
+        }
+    }
+
+    #[test]
+    fn errors_map_to_api_bodies() {
+        let e = from_json(json!({"column": {"detector": 30}})).expect_err("sum");
+        let body = error_body(&e);
+        assert_eq!(body.error.code, "invalid_experiment");
+        assert_eq!(
+            body.error.message,
+            "column: buffer + crystal + detector must be n - 2 (got 2 + 8 + 30 vs 48)"
+        );
+        assert_eq!(http_status(&e), 400);
+
+        for field in [
+            "densities",
+            "densities[3]",
+            "bands[0].omega",
+            "band.mu_over_pi",
+        ] {
+            let e = Error::invalid(field, "x");
+            assert_eq!(error_body(&e).error.code, "invalid_request", "{field}");
+        }
+        for field in ["column.k", "density_range", "density_range[0]", "bandwidth"] {
+            let e = Error::invalid(field, "x");
+            assert_eq!(error_body(&e).error.code, "invalid_experiment", "{field}");
+        }
+        let e = Error::TooLarge {
+            field: "column.n".into(),
+            rule: "at most 1000".into(),
+        };
+        assert_eq!(error_body(&e).error.code, "too_large");
+        assert_eq!(http_status(&e), 413);
+        let e = Error::Simulation("unstable".into());
+        assert_eq!(error_body(&e).error.code, "simulation_failed");
+        assert_eq!(http_status(&e), 500);
+    }
+}
