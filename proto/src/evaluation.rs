@@ -65,7 +65,8 @@ map_only!(EvaluationRequest, EvaluationRequestDe);
 /// `S = |V|^2` (not multiplied by the cell area `dOmega dmu`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SpectrumGrid {
-    /// Wavenumbers `mu_p = 2 pi p / n_z`, `p = 0 ..= n_z / 2`, in radians (not units of pi).
+    /// Wavenumbers in units of pi (as in every API, SPEC section 6): `mu_p / pi = 2 p / n_z`,
+    /// `p = 0 ..= n_z / 2`.
     pub mu: Vec<f64>,
     /// Normalised frequencies `Omega_q = 8 q / n_t`, `q = 0 .. ceil(n_t / 2)` (`q < n_t / 2`).
     pub omega: Vec<f64>,

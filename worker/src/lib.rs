@@ -15,6 +15,7 @@
 pub mod bench;
 pub mod dem;
 pub mod error;
+pub mod evaluation;
 pub mod experiment;
 pub mod spectrum;
 pub mod wire;

@@ -1,0 +1,82 @@
+//! One evaluation, end to end and pure: prepared column -> plan -> pulse -> spectrum -> band
+//! energies (SPEC sections 3-6). The service and the command line wrap this; nothing here
+//! does IO.
+
+use std::sync::Arc;
+
+use crate::dem::{self, group_velocity, Plan, PreparedColumn, Recording};
+use crate::error::Result;
+use crate::experiment::Experiment;
+use crate::spectrum::{Band, Spectrum};
+
+/// An experiment made ready: its relaxed column (shareable between experiments that differ
+/// only in wave, pulse or read-out) and its plan (scales and time step).
+#[derive(Debug, Clone)]
+pub struct PreparedExperiment {
+    /// The validated experiment.
+    pub experiment: Experiment,
+    /// The relaxed column it runs on.
+    pub column: Arc<PreparedColumn>,
+    /// Scales and time step, independent of the densities.
+    pub plan: Plan,
+}
+
+impl PreparedExperiment {
+    /// Prepares the column and plans the run.
+    pub fn new(experiment: &Experiment) -> Result<Self> {
+        experiment.validate()?;
+        let column = Arc::new(dem::prepare(
+            &experiment.column,
+            &experiment.material,
+            experiment.confining_stress,
+        )?);
+        Self::with_column(experiment, column)
+    }
+
+    /// Plans `experiment` on an already prepared column (which must have been prepared from
+    /// the same column, material and confining stress).
+    pub fn with_column(experiment: &Experiment, column: Arc<PreparedColumn>) -> Result<Self> {
+        let plan = Plan::new(&column, experiment)?;
+        Ok(PreparedExperiment {
+            experiment: experiment.clone(),
+            column,
+            plan,
+        })
+    }
+
+    /// Approximate heap size, bytes: what a cache of prepared experiments charges for it.
+    pub fn size_bytes(&self) -> usize {
+        // Per sphere ~12 vectors of 3 f64 plus scalars; per contact ~30 f64 of state.
+        let n = self.experiment.column.particles();
+        n * (12 * 24 + 64) + 6 * n * (30 * 8 + 16)
+    }
+}
+
+/// What one evaluation yields.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// The layer-mean velocities.
+    pub recording: Recording,
+    /// Their spectrum on the experiment's window and taper.
+    pub spectrum: Spectrum,
+    /// `L` for each band, on the experiment's direction (SPEC section 6).
+    pub band_energy: Vec<f64>,
+    /// Group velocity from the arrival-time fit, m/s (SPEC section 4); meaningful for a
+    /// homogeneous column.
+    pub group_velocity: Option<f64>,
+}
+
+/// Simulates `densities` on the prepared experiment and integrates `bands`.
+pub fn evaluate(prep: &PreparedExperiment, densities: &[f64], bands: &[Band]) -> Result<Evaluation> {
+    let exp = &prep.experiment;
+    let recording = dem::simulate(&prep.column, exp, &prep.plan, densities)?;
+    let spectrum = Spectrum::compute(&recording, &exp.column, exp.window, exp.taper)?;
+    let band_energy = spectrum.band_energies(bands, exp.direction);
+    let group_velocity = group_velocity(&recording).map(|v| v * prep.column.layer_spacing());
+    Ok(Evaluation {
+        recording,
+        spectrum,
+        band_energy,
+        group_velocity,
+    })
+}
