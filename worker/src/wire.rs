@@ -582,7 +582,7 @@ pub fn response(
     });
     proto::EvaluationResponse {
         band_energy: ev.band_energy.clone(),
-        group_velocity: ev.group_velocity.and_then(proto::finite),
+        group_velocity: ev.group_velocity.and_then(proto::evaluation::finite),
         time_step: prep.plan.dt,
         steps: prep.plan.steps as u64,
         particles: prep.experiment.column.particles() as u64,
