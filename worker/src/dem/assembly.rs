@@ -15,7 +15,8 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 
 use super::column::Role;
-use super::contact::{ContactOutput, ContactState, HertzMindlin, Kinematics};
+use super::contact::{ContactState, HertzMindlin};
+use super::kernel::{ContactBlock, ContactForce, Kin, StepInput, LANES};
 use super::neighbours::{find_pairs, Pair};
 
 type V3 = Vector3<f64>;
@@ -23,6 +24,8 @@ type V3 = Vector3<f64>;
 /// Rayon work items smaller than this are not split further: a step is ~100 us, and a split
 /// costs ~1 us, so a few large chunks per thread are enough.
 const MIN_CHUNK: usize = 256;
+/// The same for blocks of four contacts.
+const MIN_BLOCKS: usize = 64;
 
 /// The prescribed motion of the actuator grip: `u(t) = A sin(w t)` on `[0, T_p)`, then 0
 /// (SPEC section 4).
@@ -61,6 +64,14 @@ impl Drive {
     }
 }
 
+/// What the second half kick needs besides the per-sphere state.
+#[derive(Debug, Clone, Copy)]
+struct Kick {
+    half: f64,
+    axis: usize,
+    actuator_velocity: f64,
+}
+
 /// Spheres, contacts and the box: everything a step needs.
 #[derive(Debug, Clone)]
 pub struct Assembly {
@@ -74,11 +85,10 @@ pub struct Assembly {
     drive: Option<Drive>,
 
     x_ref: Vec<V3>,
-    disp: Vec<V3>,
+    /// Displacement and half-step velocities, packed: what the contact kernel reads.
+    kin: Vec<Kin>,
     vel: Vec<V3>,
     angvel: Vec<V3>,
-    vel_half: Vec<V3>,
-    angvel_half: Vec<V3>,
     force: Vec<V3>,
     torque: Vec<V3>,
     inv_mass: Vec<f64>,
@@ -86,12 +96,15 @@ pub struct Assembly {
     role: Vec<Role>,
     layer: Vec<u32>,
 
+    /// The pairs, in contact order: contact `c` is lane `c % 4` of block `c / 4`.
     pairs: Vec<Pair>,
-    branch_ref: Vec<V3>,
-    state: Vec<ContactState>,
-    out: Vec<ContactOutput>,
-    /// Adjacency in CSR form: `adj[adj_start[p]..adj_start[p+1]]` are `contact << 1 | is_j`.
+    blocks: Vec<ContactBlock>,
+    /// What each contact exerts (padded to whole blocks).
+    forces: Vec<ContactForce>,
+    /// Adjacency in CSR form: sphere `p` is `i` of the contacts `adj[adj_start[p]..adj_mid[p]]`
+    /// and `j` of `adj[adj_mid[p]..adj_start[p + 1]]`, each list in contact order.
     adj_start: Vec<u32>,
+    adj_mid: Vec<u32>,
     adj: Vec<u32>,
     disp_at_build: Vec<V3>,
     rebuilds: usize,
@@ -145,11 +158,9 @@ impl Assembly {
             time: 0.0,
             drive: None,
             x_ref: positions,
-            disp: vec![V3::zeros(); n],
+            kin: vec![Kin::default(); n],
             vel: vec![V3::zeros(); n],
             angvel: vec![V3::zeros(); n],
-            vel_half: vec![V3::zeros(); n],
-            angvel_half: vec![V3::zeros(); n],
             force: vec![V3::zeros(); n],
             torque: vec![V3::zeros(); n],
             inv_mass,
@@ -157,10 +168,10 @@ impl Assembly {
             role,
             layer,
             pairs: Vec::new(),
-            branch_ref: Vec::new(),
-            state: Vec::new(),
-            out: Vec::new(),
+            blocks: Vec::new(),
+            forces: Vec::new(),
             adj_start: Vec::new(),
+            adj_mid: Vec::new(),
             adj: Vec::new(),
             disp_at_build: vec![V3::zeros(); n],
             rebuilds: 0,
@@ -172,129 +183,203 @@ impl Assembly {
 
     /// Finds the pairs again, keeping the state of pairs that persist.
     fn rebuild_contacts(&mut self) {
-        let positions: Vec<V3> = self
-            .x_ref
-            .iter()
-            .zip(&self.disp)
-            .map(|(x, d)| x + d)
-            .collect();
+        let positions = self.positions();
         let cutoff = 2.0 * self.law.radius + self.skin;
         let pairs = find_pairs(&positions, self.box_size, self.periodic, cutoff);
-        let old: HashMap<Pair, ContactState> = self
-            .pairs
-            .iter()
-            .copied()
-            .zip(self.state.iter().copied())
-            .collect();
-        self.state = pairs
+        let old: HashMap<Pair, ContactState> =
+            self.pairs.iter().copied().zip(self.contact_states()).collect();
+        let states: Vec<ContactState> = pairs
             .iter()
             .map(|p| old.get(p).copied().unwrap_or_default())
             .collect();
-        self.pairs = pairs;
-        self.refresh_branches();
-        self.out = vec![ContactOutput::default(); self.pairs.len()];
-        self.build_adjacency();
-        self.disp_at_build.clone_from(&self.disp);
+        self.set_contacts(pairs, &states);
+        self.disp_at_build = self.kin.iter().map(|k| k.disp).collect();
         self.rebuilds += 1;
     }
 
+    /// Lays `pairs` with their `states` out in blocks and rebuilds the adjacency.
+    fn set_contacts(&mut self, pairs: Vec<Pair>, states: &[ContactState]) {
+        let nblocks = pairs.len().div_ceil(LANES);
+        self.blocks = vec![ContactBlock::default(); nblocks];
+        self.forces = vec![ContactForce::default(); nblocks * LANES];
+        for (c, (p, st)) in pairs.iter().zip(states).enumerate() {
+            let (b, l) = (&mut self.blocks[c / LANES], c % LANES);
+            b.i[l] = p.i;
+            b.j[l] = p.j;
+            for a in 0..3 {
+                b.shear[a][l] = st.shear[a];
+                b.moment[a][l] = st.moment[a];
+                b.normal[a][l] = st.normal[a];
+            }
+            b.overlap[l] = st.overlap;
+        }
+        self.pairs = pairs;
+        self.refresh_branches();
+        self.build_adjacency();
+    }
+
+    /// Recomputes the reference branch vectors from the reference positions and the box.
     fn refresh_branches(&mut self) {
         let l = self.box_size;
-        self.branch_ref = self
-            .pairs
-            .iter()
-            .map(|p| {
-                let img = V3::new(
-                    p.image[0] as f64 * l.x,
-                    p.image[1] as f64 * l.y,
-                    p.image[2] as f64 * l.z,
-                );
-                self.x_ref[p.j as usize] + img - self.x_ref[p.i as usize]
-            })
-            .collect();
+        for (c, p) in self.pairs.iter().enumerate() {
+            let img = V3::new(
+                p.image[0] as f64 * l.x,
+                p.image[1] as f64 * l.y,
+                p.image[2] as f64 * l.z,
+            );
+            let br = self.x_ref[p.j as usize] + img - self.x_ref[p.i as usize];
+            let (b, lane) = (&mut self.blocks[c / LANES], c % LANES);
+            for a in 0..3 {
+                b.branch[a][lane] = br[a];
+            }
+        }
     }
 
     fn build_adjacency(&mut self) {
         let n = self.x_ref.len();
+        let mut as_i = vec![0u32; n];
         let mut count = vec![0u32; n + 1];
         for p in &self.pairs {
+            as_i[p.i as usize] += 1;
             count[p.i as usize + 1] += 1;
             count[p.j as usize + 1] += 1;
         }
         for i in 0..n {
             count[i + 1] += count[i];
         }
-        let mut fill = count.clone();
+        let mid: Vec<u32> = (0..n).map(|p| count[p] + as_i[p]).collect();
+        let mut fill_i = count.clone();
+        let mut fill_j = mid.clone();
         let mut adj = vec![0u32; 2 * self.pairs.len()];
         for (c, p) in self.pairs.iter().enumerate() {
-            let c = c as u32;
-            adj[fill[p.i as usize] as usize] = c << 1;
-            fill[p.i as usize] += 1;
-            adj[fill[p.j as usize] as usize] = (c << 1) | 1;
-            fill[p.j as usize] += 1;
+            adj[fill_i[p.i as usize] as usize] = c as u32;
+            fill_i[p.i as usize] += 1;
+            adj[fill_j[p.j as usize] as usize] = c as u32;
+            fill_j[p.j as usize] += 1;
         }
         self.adj_start = count;
+        self.adj_mid = mid;
         self.adj = adj;
     }
 
-    /// Evaluates every contact with the current displacements and half-step velocities, then
-    /// sums forces and torques per sphere.
-    fn compute_forces(&mut self) {
+    /// The state of every contact, in contact order.
+    pub fn contact_states(&self) -> Vec<ContactState> {
+        (0..self.pairs.len())
+            .map(|c| {
+                let (b, l) = (&self.blocks[c / LANES], c % LANES);
+                let col = |m: &[[f64; LANES]; 3]| V3::new(m[0][l], m[1][l], m[2][l]);
+                let u = b.overlap[l];
+                ContactState {
+                    shear: col(&b.shear),
+                    moment: col(&b.moment),
+                    normal: col(&b.normal),
+                    overlap: u,
+                    normal_force: if u > 0.0 { self.law.normal_force(u) } else { 0.0 },
+                }
+            })
+            .collect()
+    }
+
+    /// Force on `j` of contact `c`.
+    fn contact_force(&self, c: usize) -> V3 {
+        V3::from(self.forces[c].force)
+    }
+
+    /// Current branch vector of contact `c`.
+    fn branch(&self, c: usize) -> V3 {
+        let p = self.pairs[c];
+        let (b, l) = (&self.blocks[c / LANES], c % LANES);
+        V3::new(b.branch[0][l], b.branch[1][l], b.branch[2][l])
+            + (self.kin[p.j as usize].disp - self.kin[p.i as usize].disp)
+    }
+
+    /// Evaluates every contact with the current displacements and half-step velocities.
+    fn compute_contacts(&mut self) {
         let law = self.law;
-        let dt = self.dt;
-        let disp = &self.disp;
-        let vh = &self.vel_half;
-        let wh = &self.angvel_half;
-        let pairs = &self.pairs;
-        let branch_ref = &self.branch_ref;
-        self.state
+        let input = StepInput {
+            kin: &self.kin,
+            dt: self.dt,
+        };
+        self.blocks
             .par_iter_mut()
-            .zip(self.out.par_iter_mut())
-            .enumerate()
-            .with_min_len(MIN_CHUNK)
-            .for_each(|(c, (s, o))| {
-                let p = pairs[c];
-                let (i, j) = (p.i as usize, p.j as usize);
-                let k = Kinematics {
-                    branch: branch_ref[c] + (disp[j] - disp[i]),
-                    dv: vh[j] - vh[i],
-                    wi: wh[i],
-                    wj: wh[j],
-                };
-                *o = law.interact(s, &k, dt);
-            });
-        let out = &self.out;
-        let state = &self.state;
+            .zip(self.forces.par_chunks_mut(LANES))
+            .with_min_len(MIN_BLOCKS)
+            .for_each(|(b, o)| law.interact_block(b, o, &input));
+    }
+
+    /// Evaluates the contacts, then per sphere sums its contacts in adjacency order and, with
+    /// `kick`, applies the second half kick (and local damping) in the same pass.
+    fn compute_forces_and_kick(&mut self, kick: Option<Kick>) {
+        self.compute_contacts();
+        let forces = &self.forces;
         let adj = &self.adj;
         let start = &self.adj_start;
-        let rolling = law.rolling_stiffness > 0.0;
+        let mid = &self.adj_mid;
+        let kin = &self.kin;
+        let role = &self.role;
+        let inv_mass = &self.inv_mass;
+        let inv_inertia = &self.inv_inertia;
+        let damping = self.damping;
         self.force
             .par_iter_mut()
             .zip(self.torque.par_iter_mut())
+            .zip(self.vel.par_iter_mut().zip(self.angvel.par_iter_mut()))
             .enumerate()
             .with_min_len(MIN_CHUNK)
-            .for_each(|(p, (f, t))| {
-                let mut fsum = V3::zeros();
-                let mut tsum = V3::zeros();
-                for &e in &adj[start[p] as usize..start[p + 1] as usize] {
-                    let c = (e >> 1) as usize;
-                    let o = &out[c];
-                    tsum += o.torque;
-                    if e & 1 == 1 {
-                        fsum += o.force_j;
-                        if rolling {
-                            tsum += state[c].moment;
+            .for_each(|(p, ((f, t), (v, w)))| {
+                let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
+                let (mut tx, mut ty, mut tz) = (0.0, 0.0, 0.0);
+                let (s, m, e) = (start[p] as usize, mid[p] as usize, start[p + 1] as usize);
+                for &c in &adj[s..m] {
+                    let o = &forces[c as usize];
+                    fx -= o.force[0];
+                    fy -= o.force[1];
+                    fz -= o.force[2];
+                    tx += o.torque_i[0];
+                    ty += o.torque_i[1];
+                    tz += o.torque_i[2];
+                }
+                for &c in &adj[m..e] {
+                    let o = &forces[c as usize];
+                    fx += o.force[0];
+                    fy += o.force[1];
+                    fz += o.force[2];
+                    tx += o.torque_j[0];
+                    ty += o.torque_j[1];
+                    tz += o.torque_j[2];
+                }
+                *f = V3::new(fx, fy, fz);
+                *t = V3::new(tx, ty, tz);
+                let Some(k) = kick else { return };
+                match role[p] {
+                    Role::Free => {
+                        let vh = kin[p].vel;
+                        let wh = kin[p].angvel;
+                        if damping > 0.0 {
+                            for a in 0..3 {
+                                f[a] *= 1.0 - damping * (f[a] * vh[a]).signum();
+                                t[a] *= 1.0 - damping * (t[a] * wh[a]).signum();
+                            }
                         }
-                    } else {
-                        fsum -= o.force_j;
-                        if rolling {
-                            tsum -= state[c].moment;
-                        }
+                        *v = vh + *f * (inv_mass[p] * k.half);
+                        *w = wh + *t * (inv_inertia[p] * k.half);
+                    }
+                    Role::Actuator => {
+                        let mut vv = V3::zeros();
+                        vv[k.axis] = k.actuator_velocity;
+                        *v = vv;
+                        *w = V3::zeros();
+                    }
+                    Role::Fixed => {
+                        *v = V3::zeros();
+                        *w = V3::zeros();
                     }
                 }
-                *f = fsum;
-                *t = tsum;
             });
+    }
+
+    fn compute_forces(&mut self) {
+        self.compute_forces_and_kick(None);
     }
 
     /// One velocity Verlet step of `dt`: half kick, drift, forces, half kick. Rigid grips
@@ -313,76 +398,53 @@ impl Assembly {
         let drive_axis = drive.map_or(2, |d| d.axis);
 
         // Half kick and drift.
+        let role = &self.role;
+        let vel = &self.vel;
+        let angvel = &self.angvel;
+        let force = &self.force;
+        let torque = &self.torque;
+        let inv_mass = &self.inv_mass;
+        let inv_inertia = &self.inv_inertia;
+        let at_build = &self.disp_at_build;
         let max_moved2 = self
-            .disp
+            .kin
             .par_iter_mut()
-            .zip(self.vel_half.par_iter_mut())
-            .zip(self.angvel_half.par_iter_mut())
             .enumerate()
             .with_min_len(MIN_CHUNK)
-            .map(|(p, ((d, vh), wh))| {
-                match self.role[p] {
+            .map(|(p, k)| {
+                match role[p] {
                     Role::Free => {
-                        *vh = self.vel[p] + self.force[p] * (self.inv_mass[p] * half);
-                        *wh = self.angvel[p] + self.torque[p] * (self.inv_inertia[p] * half);
-                        *d += *vh * dt;
+                        k.vel = vel[p] + force[p] * (inv_mass[p] * half);
+                        k.angvel = angvel[p] + torque[p] * (inv_inertia[p] * half);
+                        k.disp += k.vel * dt;
                     }
                     Role::Actuator => {
                         let mut v = V3::zeros();
                         v[drive_axis] = (ua1 - ua0) / dt;
-                        *vh = v;
-                        *wh = V3::zeros();
+                        k.vel = v;
+                        k.angvel = V3::zeros();
                         let mut u = V3::zeros();
                         u[drive_axis] = ua1;
-                        *d = u;
+                        k.disp = u;
                     }
                     Role::Fixed => {
-                        *vh = V3::zeros();
-                        *wh = V3::zeros();
+                        k.vel = V3::zeros();
+                        k.angvel = V3::zeros();
                     }
                 }
-                (*d - self.disp_at_build[p]).norm_squared()
+                (k.disp - at_build[p]).norm_squared()
             })
             .reduce(|| 0.0, f64::max);
         if 4.0 * max_moved2 > self.skin * self.skin {
             self.rebuild_contacts();
         }
 
-        self.compute_forces();
-
-        // Second half kick (with local damping when on).
-        let damping = self.damping;
-        let va1 = drive.map_or(0.0, |d| d.velocity(t1));
-        self.vel
-            .par_iter_mut()
-            .zip(self.angvel.par_iter_mut())
-            .zip(self.force.par_iter_mut().zip(self.torque.par_iter_mut()))
-            .enumerate()
-            .with_min_len(MIN_CHUNK)
-            .for_each(|(p, ((v, w), (f, t)))| match self.role[p] {
-                Role::Free => {
-                    let vh = self.vel_half[p];
-                    let wh = self.angvel_half[p];
-                    if damping > 0.0 {
-                        for a in 0..3 {
-                            f[a] *= 1.0 - damping * (f[a] * vh[a]).signum();
-                            t[a] *= 1.0 - damping * (t[a] * wh[a]).signum();
-                        }
-                    }
-                    *v = vh + *f * (self.inv_mass[p] * half);
-                    *w = wh + *t * (self.inv_inertia[p] * half);
-                }
-                Role::Actuator => {
-                    let mut vv = V3::zeros();
-                    vv[drive_axis] = va1;
-                    *v = vv;
-                    *w = V3::zeros();
-                }
-                Role::Fixed => {
-                    *v = V3::zeros();
-                    *w = V3::zeros();
-                }
-            });
+        // Forces, then the second half kick (with local damping when on), in one pass.
+        self.compute_forces_and_kick(Some(Kick {
+            half,
+            axis: drive_axis,
+            actuator_velocity: drive.map_or(0.0, |d| d.velocity(t1)),
+        }));
         self.time = t1;
     }
 
@@ -413,11 +475,10 @@ impl Assembly {
             kinetic += 0.5 * m * self.vel[p].norm_squared();
             rotational += 0.5 * 0.4 * m * r2 * self.angvel[p].norm_squared();
         }
-        let elastic = self
-            .state
-            .iter()
-            .filter(|s| s.overlap > 0.0)
-            .map(|s| self.law.normal_energy(s.overlap))
+        let elastic = (0..self.pairs.len())
+            .map(|c| self.blocks[c / LANES].overlap[c % LANES])
+            .filter(|&u| u > 0.0)
+            .map(|u| self.law.normal_energy(u))
             .sum();
         Energy {
             kinetic,
@@ -429,9 +490,8 @@ impl Assembly {
     /// Diagonal of the mean stress `sigma_aa = (1/V) sum_c F_a l_a` (compression positive), Pa.
     pub fn stress(&self) -> V3 {
         let mut s = V3::zeros();
-        for (c, p) in self.pairs.iter().enumerate() {
-            let l = self.branch_ref[c] + (self.disp[p.j as usize] - self.disp[p.i as usize]);
-            s += self.out[c].force_j.component_mul(&l);
+        for c in 0..self.pairs.len() {
+            s += self.contact_force(c).component_mul(&self.branch(c));
         }
         s / self.volume()
     }
@@ -440,14 +500,13 @@ impl Assembly {
     /// `(1/V) sum_c k_n l^2 n_a^2`, Pa. The stress controller's gain.
     pub fn isotropic_modulus(&self) -> V3 {
         let mut s = V3::zeros();
-        for (c, p) in self.pairs.iter().enumerate() {
-            let st = &self.state[c];
-            if st.overlap <= 0.0 {
+        for c in 0..self.pairs.len() {
+            let u = self.blocks[c / LANES].overlap[c % LANES];
+            if u <= 0.0 {
                 continue;
             }
-            let l = self.branch_ref[c] + (self.disp[p.j as usize] - self.disp[p.i as usize]);
-            let kn = self.law.normal_stiffness(st.overlap);
-            s += l.component_mul(&l) * kn;
+            let l = self.branch(c);
+            s += l.component_mul(&l) * self.law.normal_stiffness(u);
         }
         s / self.volume()
     }
@@ -462,8 +521,8 @@ impl Assembly {
             }
         }
         let (mut contact, mut m) = (0.0, 0usize);
-        for o in &self.out {
-            let f = o.force_j.norm();
+        for c in 0..self.pairs.len() {
+            let f = self.contact_force(c).norm();
             if f > 0.0 {
                 contact += f;
                 m += 1;
@@ -487,8 +546,8 @@ impl Assembly {
         for x in &mut self.x_ref {
             *x = x.component_mul(&factor);
         }
-        for d in &mut self.disp {
-            *d = d.component_mul(&factor);
+        for k in &mut self.kin {
+            k.disp = k.disp.component_mul(&factor);
         }
         for d in &mut self.disp_at_build {
             *d = d.component_mul(&factor);
@@ -516,22 +575,22 @@ impl Assembly {
     /// treating `axis` as periodic (SPEC section 3, step 2).
     pub fn open_axis(&mut self, axis: usize) {
         self.periodic[axis] = false;
-        let keep: Vec<bool> = self.pairs.iter().map(|p| p.image[axis] == 0).collect();
-        let mut k = keep.iter();
-        self.pairs.retain(|_| *k.next().unwrap_or(&false));
-        let mut k = keep.iter();
-        self.state.retain(|_| *k.next().unwrap_or(&false));
-        self.refresh_branches();
-        self.out = vec![ContactOutput::default(); self.pairs.len()];
-        self.build_adjacency();
+        let (pairs, states): (Vec<Pair>, Vec<ContactState>) = self
+            .pairs
+            .iter()
+            .copied()
+            .zip(self.contact_states())
+            .filter(|(p, _)| p.image[axis] == 0)
+            .unzip();
+        self.set_contacts(pairs, &states);
     }
 
     /// Current sphere centres, m.
     pub fn positions(&self) -> Vec<V3> {
         self.x_ref
             .iter()
-            .zip(&self.disp)
-            .map(|(x, d)| x + d)
+            .zip(&self.kin)
+            .map(|(x, k)| x + k.disp)
             .collect()
     }
 
@@ -550,9 +609,9 @@ impl Assembly {
         &self.angvel
     }
 
-    /// The contact list and its states, in the same order.
-    pub fn contacts(&self) -> (&[Pair], &[ContactState]) {
-        (&self.pairs, &self.state)
+    /// The contact pairs, in contact order (see [`Assembly::contact_states`]).
+    pub fn contacts(&self) -> &[Pair] {
+        &self.pairs
     }
 
     /// The contact law.
@@ -621,10 +680,13 @@ impl Assembly {
             .vel
             .iter_mut()
             .chain(self.angvel.iter_mut())
-            .chain(self.vel_half.iter_mut())
-            .chain(self.angvel_half.iter_mut())
+
         {
             *v = V3::zeros();
+        }
+        for k in &mut self.kin {
+            k.vel = V3::zeros();
+            k.angvel = V3::zeros();
         }
         self.compute_forces();
     }

@@ -83,117 +83,20 @@ impl HertzMindlin {
     }
 }
 
-/// The persistent state of one contact between steps.
+/// The state of one contact, as a plain view (the step keeps it in
+/// [`super::kernel::ContactBlock`]s).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ContactState {
     /// Accumulated tangential force on sphere `j`, N, kept in the current contact plane.
     pub shear: V3,
     /// Accumulated rolling moment on sphere `j`, N m.
     pub moment: V3,
-    /// Unit normal from `i` to `j` at the previous step (zero before the first touch).
+    /// Unit normal from `i` to `j` at the last evaluation (zero when apart).
     pub normal: V3,
-    /// Current overlap `u`, m (<= 0 when apart).
+    /// Overlap `u` at the last evaluation, m (<= 0 when apart).
     pub overlap: f64,
-    /// Current normal force magnitude, N.
+    /// Normal force magnitude `F_n(u)` (0 when apart), N.
     pub normal_force: f64,
-}
-
-/// What one contact exerts this step: the force on `j` (the force on `i` is its opposite) and
-/// the torque of the tangential force, which is the same on both spheres for equal radii.
-/// A rolling moment, when on, is kept in [`ContactState::moment`] and acts `+` on `j`, `-` on `i`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ContactOutput {
-    /// Force on sphere `j`, N.
-    pub force_j: V3,
-    /// Torque of the tangential force on each sphere, N m.
-    pub torque: V3,
-}
-
-/// Kinematics of one contact for one step.
-pub struct Kinematics {
-    /// Branch vector `x_j - x_i` (periodic image applied), m.
-    pub branch: V3,
-    /// Velocity of `j` minus velocity of `i` over the step, m/s.
-    pub dv: V3,
-    /// Angular velocities of `i` and `j` over the step, rad/s.
-    pub wi: V3,
-    /// See `wi`.
-    pub wj: V3,
-}
-
-impl HertzMindlin {
-    /// Advances one contact by a step `dt` and returns what it exerts (SPEC 2).
-    ///
-    /// Order as YADE: rotate the stored shear force with the contact frame (normal change and
-    /// twist), add `-k_s du_s` from the tangential relative displacement of the contact points,
-    /// cap at `tan(phi) F_n`; the rolling moment likewise with `k_m` and `R eta_m F_n`.
-    /// Torques act at the middle of the overlap; the incident velocity uses the full radius
-    /// (YADE's `avoidGranularRatcheting`).
-    #[inline]
-    pub fn interact(&self, s: &mut ContactState, k: &Kinematics, dt: f64) -> ContactOutput {
-        let dist2 = k.branch.norm_squared();
-        let dist = dist2.sqrt();
-        let u = 2.0 * self.radius - dist;
-        if u <= 0.0 {
-            *s = ContactState {
-                overlap: u,
-                ..ContactState::default()
-            };
-            return ContactOutput::default();
-        }
-        let n = k.branch * (1.0 / dist);
-        let sqrt_u = u.sqrt();
-        let fn_mag = self.normal_coef * u * sqrt_u;
-        let mut out = ContactOutput {
-            force_j: n * fn_mag,
-            torque: V3::zeros(),
-        };
-        let fresh = s.normal == V3::zeros();
-        // The contact frame turned by `s.normal x n` (the normal's change) plus the twist of
-        // the pair about n by its mean spin; applied as one small rotation (ScGeom::rotate
-        // applies the two in turn: the difference is their product, ~1e-12 here).
-        let turn = if fresh {
-            V3::zeros()
-        } else {
-            s.normal.cross(&n) + n * (0.5 * dt * (k.wi + k.wj).dot(&n))
-        };
-
-        if self.shear_coef > 0.0 {
-            let mut shear = s.shear;
-            shear -= shear.cross(&turn);
-            // Velocity of j's contact point relative to i's (arms of full radius).
-            let vc = k.dv - (k.wi + k.wj).cross(&n) * self.radius;
-            let vt = vc - n * vc.dot(&n);
-            shear -= vt * (self.shear_coef * sqrt_u * dt);
-            let cap = self.friction * fn_mag;
-            let mag2 = shear.norm_squared();
-            if mag2 > cap * cap {
-                shear *= cap / mag2.sqrt();
-            }
-            s.shear = shear;
-            out.force_j += shear;
-            // Torque of the force on i at the overlap's middle, (arm n) x (-shear); j has the
-            // arm -arm n and the force +shear, hence the same torque.
-            out.torque = shear.cross(&n) * (self.radius - 0.5 * u);
-        }
-
-        if self.rolling_stiffness > 0.0 {
-            let mut m = s.moment;
-            m -= m.cross(&turn);
-            m -= (k.wj - k.wi) * (self.rolling_stiffness * dt);
-            let cap = self.rolling_cap * fn_mag;
-            let mag2 = m.norm_squared();
-            if mag2 > cap * cap {
-                m *= cap / mag2.sqrt();
-            }
-            s.moment = m;
-        }
-
-        s.normal = n;
-        s.overlap = u;
-        s.normal_force = fn_mag;
-        out
-    }
 }
 
 #[cfg(test)]
@@ -219,40 +122,5 @@ mod tests {
         let l = 2.0e-3 - u;
         let f = 2f64.sqrt() * 1.0e5 * l * l / 4.0;
         assert!((law.normal_force(u) / f - 1.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn shear_force_is_capped_by_friction() {
-        let law = HertzMindlin::new(&Material::default());
-        let mut s = ContactState::default();
-        let k = Kinematics {
-            branch: V3::new(0.0, 0.0, 2.0e-3 - 2.5e-7),
-            dv: V3::new(1.0, 0.0, 0.0),
-            wi: V3::zeros(),
-            wj: V3::zeros(),
-        };
-        let out = law.interact(&mut s, &k, 1e-3);
-        let fs = (out.force_j - s.normal * s.normal_force).norm();
-        assert!((fs / (law.friction * s.normal_force) - 1.0).abs() < 1e-12);
-        // Resists the sliding of j along +x.
-        assert!(out.force_j.x < 0.0);
-    }
-
-    #[test]
-    fn separated_pair_exerts_nothing_and_forgets() {
-        let law = HertzMindlin::new(&Material::default());
-        let mut s = ContactState {
-            shear: V3::new(1.0, 0.0, 0.0),
-            ..Default::default()
-        };
-        let k = Kinematics {
-            branch: V3::new(0.0, 0.0, 2.1e-3),
-            dv: V3::zeros(),
-            wi: V3::zeros(),
-            wj: V3::zeros(),
-        };
-        let out = law.interact(&mut s, &k, 1e-9);
-        assert_eq!(out, ContactOutput::default());
-        assert_eq!(s.shear, V3::zeros());
     }
 }

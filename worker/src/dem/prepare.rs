@@ -121,7 +121,7 @@ pub fn prepare(shape: &ColumnShape, material: &Material, sigma: f64) -> Result<P
 
     let stress = asm.stress();
     let unbalanced_force = asm.unbalanced_force();
-    let (_, states) = asm.contacts();
+    let states = asm.contact_states();
     let touching: Vec<_> = states.iter().filter(|s| s.overlap > 0.0).collect();
     let count = touching.len().max(1) as f64;
     let overlap = touching.iter().map(|s| s.overlap).sum::<f64>() / count;

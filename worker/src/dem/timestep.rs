@@ -21,7 +21,8 @@ const LANCZOS_STEPS: usize = 80;
 /// `w_max`, rad/s, of the assembly's free spheres with its current masses; grips are rigid
 /// (their contacts act as springs to ground).
 pub fn stiffest_mode(asm: &Assembly) -> f64 {
-    let (pairs, states) = asm.contacts();
+    let pairs = asm.contacts();
+    let states = asm.contact_states();
     let (inv_mass, inv_inertia) = asm.inverse_inertia();
     let roles = asm.roles();
     let law = asm.law();
@@ -43,7 +44,7 @@ pub fn stiffest_mode(asm: &Assembly) -> f64 {
     let si: Vec<f64> = inv_inertia.iter().map(|m| m.sqrt()).collect();
     let contacts: Vec<(usize, usize, V3, f64, f64)> = pairs
         .iter()
-        .zip(states)
+        .zip(&states)
         .filter(|(_, s)| s.overlap > 0.0)
         .map(|(p, s)| {
             (

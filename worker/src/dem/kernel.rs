@@ -1,0 +1,453 @@
+//! The contact kernel: the Hertz-Mindlin law of [`HertzMindlin`] evaluated on four contacts
+//! at once (SIMD lanes of `wide::f64x4`), on contact state stored as blocks of four.
+//!
+//! Every lane performs exactly the IEEE operations, in exactly the order, of the scalar
+//! reference (`tests::reference`), so results are bit-identical whatever the SIMD width the
+//! binary was built for (SSE2 or AVX), and the tests check it lane by lane.
+
+use nalgebra::Vector3;
+use wide::{f64x4, CmpEq, CmpGt};
+
+use super::contact::HertzMindlin;
+
+type V3 = Vector3<f64>;
+
+/// Contacts per block (SIMD lanes).
+pub const LANES: usize = 4;
+
+/// Four contacts' identity and persistent state, structure-of-arrays.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactBlock {
+    /// First sphere of each lane.
+    pub i: [u32; LANES],
+    /// Second sphere of each lane.
+    pub j: [u32; LANES],
+    /// Reference branch vector `x_ref_j + image - x_ref_i` (x, y, z rows), m.
+    pub branch: [[f64; LANES]; 3],
+    /// Accumulated tangential force on `j`, N.
+    pub shear: [[f64; LANES]; 3],
+    /// Unit normal at the previous step (all zero before the first touch).
+    pub normal: [[f64; LANES]; 3],
+    /// Accumulated rolling moment on `j`, N m.
+    pub moment: [[f64; LANES]; 3],
+    /// Overlap at the last evaluation (<= 0 when apart), m.
+    pub overlap: [f64; LANES],
+}
+
+/// A lane no sphere pair occupies: its branch is far beyond any contact, so it never touches.
+const IDLE_BRANCH: f64 = 1e150;
+
+impl Default for ContactBlock {
+    fn default() -> Self {
+        ContactBlock {
+            i: [0; LANES],
+            j: [0; LANES],
+            branch: [[IDLE_BRANCH; LANES], [0.0; LANES], [0.0; LANES]],
+            shear: [[0.0; LANES]; 3],
+            normal: [[0.0; LANES]; 3],
+            moment: [[0.0; LANES]; 3],
+            overlap: [-IDLE_BRANCH; LANES],
+        }
+    }
+}
+
+/// What one contact exerts this step, laid out for the per-sphere sums: the force on `j`
+/// (`-` that on `i`) and the torque on each sphere (tangential force's torque, equal on both
+/// for equal radii, `-` / `+` the rolling moment).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactForce {
+    /// Force on `j`, N.
+    pub force: [f64; 3],
+    /// Torque on `i`, N m.
+    pub torque_i: [f64; 3],
+    /// Torque on `j`, N m.
+    pub torque_j: [f64; 3],
+}
+
+/// What the kernel reads of one sphere, packed so that one lookup serves all of it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Kin {
+    /// Displacement from the reference position, m.
+    pub disp: V3,
+    /// Velocity over the step (the half-step velocity of velocity Verlet), m/s.
+    pub vel: V3,
+    /// Angular velocity over the step, rad/s.
+    pub angvel: V3,
+}
+
+/// Per-sphere inputs of one step.
+pub struct StepInput<'a> {
+    /// Per-sphere kinematics.
+    pub kin: &'a [Kin],
+    /// The time step, s.
+    pub dt: f64,
+}
+
+/// The kinematics of the four spheres `idx` as lanes: displacement, velocity, spin (x, y, z).
+#[inline(always)]
+fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
+    let k = [
+        &kin[idx[0] as usize],
+        &kin[idx[1] as usize],
+        &kin[idx[2] as usize],
+        &kin[idx[3] as usize],
+    ];
+    let lane = |f: fn(&Kin) -> &V3, a: usize| {
+        f64x4::new([f(k[0])[a], f(k[1])[a], f(k[2])[a], f(k[3])[a]])
+    };
+    let mut out = [[f64x4::splat(0.0); 3]; 3];
+    for a in 0..3 {
+        out[0][a] = lane(|k| &k.disp, a);
+        out[1][a] = lane(|k| &k.vel, a);
+        out[2][a] = lane(|k| &k.angvel, a);
+    }
+    out
+}
+
+#[inline(always)]
+fn load(a: &[[f64; LANES]; 3]) -> [f64x4; 3] {
+    [f64x4::new(a[0]), f64x4::new(a[1]), f64x4::new(a[2])]
+}
+
+#[inline(always)]
+fn store(dst: &mut [[f64; LANES]; 3], v: [f64x4; 3]) {
+    for a in 0..3 {
+        dst[a] = v[a].to_array();
+    }
+}
+
+#[inline(always)]
+fn cross(a: [f64x4; 3], b: [f64x4; 3]) -> [f64x4; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+#[inline(always)]
+fn dot(a: [f64x4; 3], b: [f64x4; 3]) -> f64x4 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline(always)]
+fn sub(a: [f64x4; 3], b: [f64x4; 3]) -> [f64x4; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline(always)]
+fn scale(a: [f64x4; 3], s: f64x4) -> [f64x4; 3] {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+#[inline(always)]
+fn select(mask: f64x4, t: [f64x4; 3], f: [f64x4; 3]) -> [f64x4; 3] {
+    [mask.blend(t[0], f[0]), mask.blend(t[1], f[1]), mask.blend(t[2], f[2])]
+}
+
+impl HertzMindlin {
+    /// Advances the four contacts of `b` by one step and writes what they exert (SPEC 2).
+    ///
+    /// Order as YADE: rotate the stored shear force with the contact frame, add `-k_s du_s`
+    /// from the tangential relative displacement of the contact points, cap at
+    /// `tan(phi) F_n`; the rolling moment likewise with `k_m` and `R eta_m F_n`. The frame
+    /// rotation is `n_prev x n` (the normal's turn) plus the twist `n (dt/2) (w_i + w_j).n`,
+    /// applied as one small rotation (ScGeom::rotate applies the two in turn; the difference
+    /// is their product, ~1e-12 here). The incident velocity uses arms of the full radius
+    /// (YADE's `avoidGranularRatcheting`); torques act at the middle of the overlap.
+    #[inline]
+    pub fn interact_block(&self, b: &mut ContactBlock, out: &mut [ContactForce], s: &StepInput) {
+        let zero = f64x4::splat(0.0);
+        let [di, vi, wi] = gather(s.kin, &b.i);
+        let [dj, vj, wj] = gather(s.kin, &b.j);
+        let d = sub(dj, di);
+        let dv = sub(vj, vi);
+        let br = load(&b.branch);
+        let branch = [br[0] + d[0], br[1] + d[1], br[2] + d[2]];
+        let dist = dot(branch, branch).sqrt();
+        let u = f64x4::splat(2.0 * self.radius) - dist;
+        let touch = u.cmp_gt(zero);
+        let n = scale(branch, f64x4::splat(1.0) / dist);
+        let up = touch.blend(u, zero);
+        let sqrt_u = up.sqrt();
+        let fn_mag = f64x4::splat(self.normal_coef) * up * sqrt_u;
+        let mut force = scale(n, fn_mag);
+
+        let prev = load(&b.normal);
+        let fresh = prev[0].cmp_eq(zero) & prev[1].cmp_eq(zero) & prev[2].cmp_eq(zero);
+        let ws = [wi[0] + wj[0], wi[1] + wj[1], wi[2] + wj[2]];
+        let twist = f64x4::splat(0.5 * s.dt) * dot(ws, n);
+        let turned = cross(prev, n);
+        let turn = select(
+            fresh,
+            [zero; 3],
+            [
+                turned[0] + n[0] * twist,
+                turned[1] + n[1] * twist,
+                turned[2] + n[2] * twist,
+            ],
+        );
+
+        let mut torque = [zero; 3];
+        let mut shear = [zero; 3];
+        if self.shear_coef > 0.0 {
+            let s0 = load(&b.shear);
+            let s1 = sub(s0, cross(s0, turn));
+            let radius = f64x4::splat(self.radius);
+            let spin = cross(ws, n);
+            let vc = sub(dv, scale(spin, radius));
+            let vt = sub(vc, scale(n, dot(vc, n)));
+            let ks_dt = f64x4::splat(self.shear_coef) * sqrt_u * f64x4::splat(s.dt);
+            let s2 = sub(s1, scale(vt, ks_dt));
+            let cap = f64x4::splat(self.friction) * fn_mag;
+            let mag2 = dot(s2, s2);
+            let over = mag2.cmp_gt(cap * cap);
+            shear = select(over, scale(s2, cap / mag2.sqrt()), s2);
+            force = [force[0] + shear[0], force[1] + shear[1], force[2] + shear[2]];
+            let arm = radius - f64x4::splat(0.5) * up;
+            torque = scale(cross(shear, n), arm);
+        }
+        let mut moment = [zero; 3];
+        if self.rolling_stiffness > 0.0 {
+            let m0 = load(&b.moment);
+            let m1 = sub(m0, cross(m0, turn));
+            let k_dt = f64x4::splat(self.rolling_stiffness * s.dt);
+            let m2 = sub(m1, scale(sub(wj, wi), k_dt));
+            let cap = f64x4::splat(self.rolling_cap) * fn_mag;
+            let mag2 = dot(m2, m2);
+            let over = mag2.cmp_gt(cap * cap);
+            moment = select(over, scale(m2, cap / mag2.sqrt()), m2);
+        }
+
+        store(&mut b.shear, select(touch, shear, [zero; 3]));
+        store(&mut b.moment, select(touch, moment, [zero; 3]));
+        store(&mut b.normal, select(touch, n, [zero; 3]));
+        b.overlap = u.to_array();
+        let f = select(touch, force, [zero; 3]).map(f64x4::to_array);
+        let t = select(touch, torque, [zero; 3]).map(f64x4::to_array);
+        let m = if self.rolling_stiffness > 0.0 {
+            Some(b.moment)
+        } else {
+            None
+        };
+        for (l, o) in out.iter_mut().enumerate().take(LANES) {
+            o.force = [f[0][l], f[1][l], f[2][l]];
+            o.torque_i = [t[0][l], t[1][l], t[2][l]];
+            o.torque_j = o.torque_i;
+            if let Some(m) = &m {
+                for a in 0..3 {
+                    o.torque_i[a] = t[a][l] - m[a][l];
+                    o.torque_j[a] = t[a][l] + m[a][l];
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::Material;
+
+    /// The scalar reference: the same operations in the same order, one contact at a time.
+    #[allow(clippy::too_many_arguments)]
+    fn reference(
+        law: &HertzMindlin,
+        branch: [f64; 3],
+        dv: [f64; 3],
+        wi: [f64; 3],
+        wj: [f64; 3],
+        prev: [f64; 3],
+        shear0: [f64; 3],
+        moment0: [f64; 3],
+        dt: f64,
+    ) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3], [f64; 3], f64) {
+        let cross = |a: [f64; 3], b: [f64; 3]| {
+            [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ]
+        };
+        let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        let sc = |a: [f64; 3], s: f64| [a[0] * s, a[1] * s, a[2] * s];
+        let z = [0.0; 3];
+        let dist = dot(branch, branch).sqrt();
+        let u = 2.0 * law.radius - dist;
+        if u <= 0.0 {
+            return (z, z, z, z, z, u);
+        }
+        let n = sc(branch, 1.0 / dist);
+        let sqrt_u = u.sqrt();
+        let fn_mag = law.normal_coef * u * sqrt_u;
+        let mut force = sc(n, fn_mag);
+        let ws = [wi[0] + wj[0], wi[1] + wj[1], wi[2] + wj[2]];
+        let twist = (0.5 * dt) * dot(ws, n);
+        let t = cross(prev, n);
+        let turn = if prev == [0.0; 3] {
+            z
+        } else {
+            [t[0] + n[0] * twist, t[1] + n[1] * twist, t[2] + n[2] * twist]
+        };
+        let (mut shear, mut torque, mut moment) = (z, z, z);
+        if law.shear_coef > 0.0 {
+            let s1 = sub(shear0, cross(shear0, turn));
+            let vc = sub(dv, sc(cross(ws, n), law.radius));
+            let vt = sub(vc, sc(n, dot(vc, n)));
+            let s2 = sub(s1, sc(vt, law.shear_coef * sqrt_u * dt));
+            let cap = law.friction * fn_mag;
+            let mag2 = dot(s2, s2);
+            shear = if mag2 > cap * cap {
+                sc(s2, cap / mag2.sqrt())
+            } else {
+                s2
+            };
+            force = [force[0] + shear[0], force[1] + shear[1], force[2] + shear[2]];
+            torque = sc(cross(shear, n), law.radius - 0.5 * u);
+        }
+        if law.rolling_stiffness > 0.0 {
+            let m1 = sub(moment0, cross(moment0, turn));
+            let m2 = sub(m1, sc(sub(wj, wi), law.rolling_stiffness * dt));
+            let cap = law.rolling_cap * fn_mag;
+            let mag2 = dot(m2, m2);
+            moment = if mag2 > cap * cap {
+                sc(m2, cap / mag2.sqrt())
+            } else {
+                m2
+            };
+        }
+        (force, torque, shear, moment, n, u)
+    }
+
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        }
+    }
+
+    #[test]
+    fn lanes_equal_the_scalar_reference_bit_for_bit() {
+        let mut rng = Rng(42);
+        for rolling in [false, true] {
+            let law = HertzMindlin::new(&Material {
+                rolling_stiffness: if rolling { 1e-3 } else { 0.0 },
+                rolling_friction: if rolling { 0.05 } else { 0.0 },
+                ..Material::default()
+            });
+            for case in 0..200 {
+                // Eight spheres; four contacts between 0..4 and 4..8 with random kinematics.
+                let mut disp = vec![V3::zeros(); 8];
+                let mut vel = vec![V3::zeros(); 8];
+                let mut angvel = vec![V3::zeros(); 8];
+                for p in 0..8 {
+                    disp[p] = V3::new(rng.next(), rng.next(), rng.next()) * 1e-7;
+                    vel[p] = V3::new(rng.next(), rng.next(), rng.next()) * 1e-1;
+                    angvel[p] = V3::new(rng.next(), rng.next(), rng.next()) * 1e2;
+                }
+                let kin: Vec<Kin> = (0..8)
+                    .map(|p| Kin {
+                        disp: disp[p],
+                        vel: vel[p],
+                        angvel: angvel[p],
+                    })
+                    .collect();
+                let mut b = ContactBlock::default();
+                for l in 0..LANES {
+                    b.i[l] = l as u32;
+                    b.j[l] = (l + 4) as u32;
+                    // Overlaps from -1e-6 (apart) to 1e-6; some lanes fresh, some with a
+                    // large stored shear that the cap must cut.
+                    let dir = V3::new(rng.next(), rng.next(), rng.next()).normalize();
+                    let len = 2e-3 - 1e-6 * (2.0 * rng.next());
+                    for a in 0..3 {
+                        b.branch[a][l] = dir[a] * len;
+                        b.normal[a][l] = if (case + l) % 3 == 0 { 0.0 } else { dir[a] };
+                        b.shear[a][l] = rng.next() * if l == 2 { 10.0 } else { 1e-3 };
+                        b.moment[a][l] = rng.next() * 1e-6;
+                    }
+                }
+                let before = b;
+                let mut out = [ContactForce::default(); LANES];
+                let dt = 7e-8;
+                law.interact_block(
+                    &mut b,
+                    &mut out,
+                    &StepInput { kin: &kin, dt },
+                );
+                for l in 0..LANES {
+                    let (i, j) = (l, l + 4);
+                    let col = |m: &[[f64; LANES]; 3]| [m[0][l], m[1][l], m[2][l]];
+                    let d = disp[j] - disp[i];
+                    let branch = [
+                        before.branch[0][l] + d.x,
+                        before.branch[1][l] + d.y,
+                        before.branch[2][l] + d.z,
+                    ];
+                    let v = vel[j] - vel[i];
+                    let (f, t, s, m, n, u) = reference(
+                        &law,
+                        branch,
+                        [v.x, v.y, v.z],
+                        [angvel[i].x, angvel[i].y, angvel[i].z],
+                        [angvel[j].x, angvel[j].y, angvel[j].z],
+                        col(&before.normal),
+                        col(&before.shear),
+                        col(&before.moment),
+                        dt,
+                    );
+                    let bits = |a: [f64; 3]| a.map(f64::to_bits);
+                    assert_eq!(bits(out[l].force), bits(f), "force lane {l} case {case}");
+                    let ti = [t[0] - m[0], t[1] - m[1], t[2] - m[2]];
+                    let tj = [t[0] + m[0], t[1] + m[1], t[2] + m[2]];
+                    if rolling {
+                        assert_eq!(bits(out[l].torque_i), bits(ti), "torque i lane {l}");
+                        assert_eq!(bits(out[l].torque_j), bits(tj), "torque j lane {l}");
+                    } else {
+                        assert_eq!(bits(out[l].torque_i), bits(t), "torque lane {l}");
+                        assert_eq!(bits(out[l].torque_j), bits(t), "torque lane {l}");
+                    }
+                    assert_eq!(bits(col(&b.shear)), bits(s), "shear lane {l}");
+                    assert_eq!(bits(col(&b.moment)), bits(m), "moment lane {l}");
+                    assert_eq!(bits(col(&b.normal)), bits(n), "normal lane {l}");
+                    assert_eq!(b.overlap[l].to_bits(), u.to_bits(), "overlap lane {l}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn idle_lanes_exert_nothing() {
+        let law = HertzMindlin::new(&Material::default());
+        let mut b = ContactBlock::default();
+        let mut out = [ContactForce::default(); LANES];
+        let kin = vec![Kin::default(); 1];
+        law.interact_block(&mut b, &mut out, &StepInput { kin: &kin, dt: 1e-7 });
+        assert_eq!(out, [ContactForce::default(); LANES]);
+        assert!(b.overlap.iter().all(|&u| u < 0.0));
+    }
+
+    #[test]
+    fn shear_force_is_capped_by_friction() {
+        let law = HertzMindlin::new(&Material::default());
+        let mut b = ContactBlock::default();
+        b.i[0] = 0;
+        b.j[0] = 1;
+        b.branch[0][0] = 0.0;
+        b.branch[2][0] = 2.0e-3 - 2.5e-7;
+        let mut kin = vec![Kin::default(); 2];
+        kin[1].vel = V3::new(1.0, 0.0, 0.0);
+        let mut out = [ContactForce::default(); LANES];
+        law.interact_block(&mut b, &mut out, &StepInput { kin: &kin, dt: 1e-3 });
+        let fs = out[0].force[0].hypot(out[0].force[1]);
+        let fnm = law.normal_force(b.overlap[0]);
+        assert!((fs / (law.friction * fnm) - 1.0).abs() < 1e-12);
+        // It resists the sliding of j along +x.
+        assert!(out[0].force[0] < 0.0);
+    }
+}
