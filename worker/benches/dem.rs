@@ -35,7 +35,9 @@ fn bench_step(c: &mut Criterion) {
             .build()
             .expect("pool");
         group.bench_function(format!("default/threads={threads}"), |b| {
-            pool.install(|| b.iter(|| dem::simulate(&prepared, &exp, &plan, &densities).expect("run")))
+            pool.install(|| {
+                b.iter(|| dem::simulate(&prepared, &exp, &plan, &densities).expect("run"))
+            })
         });
     }
     group.finish();

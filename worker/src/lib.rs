@@ -17,6 +17,8 @@ pub mod dem;
 pub mod error;
 pub mod evaluation;
 pub mod experiment;
+pub mod plot;
+pub mod service;
 pub mod spectrum;
 pub mod wire;
 

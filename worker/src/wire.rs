@@ -286,6 +286,37 @@ pub fn http_status(err: &Error) -> u16 {
     }
 }
 
+/// The wire response of an evaluation (API.md "Worker"); the spectrum grid, when asked for,
+/// is the forward spectrum with `mu` in units of pi.
+pub fn response(
+    input: &EvaluationInput,
+    prep: &crate::evaluation::PreparedExperiment,
+    ev: &crate::evaluation::Evaluation,
+    elapsed_s: f64,
+) -> proto::EvaluationResponse {
+    let spectrum = input.spectrum.then(|| {
+        let g = ev.spectrum.energy(crate::experiment::Direction::Forward);
+        proto::SpectrumGrid {
+            mu: g.mu_over_pi,
+            omega: g.omega,
+            energy: g.energy,
+        }
+    });
+    proto::EvaluationResponse {
+        band_energy: ev.band_energy.clone(),
+        group_velocity: ev.group_velocity.and_then(proto::evaluation::finite),
+        time_step: prep.plan.dt,
+        steps: prep.plan.steps as u64,
+        particles: prep.experiment.column.particles() as u64,
+        w_ref: prep.plan.w_ref,
+        equilibrium_overlap: prep.column.overlap,
+        fingerprint: input.fingerprint.clone(),
+        elapsed_s,
+        spectrum,
+    }
+}
+
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -561,35 +592,5 @@ mod tests {
         let e = Error::Simulation("unstable".into());
         assert_eq!(error_body(&e).error.code, "simulation_failed");
         assert_eq!(http_status(&e), 500);
-    }
-}
-
-/// The wire response of an evaluation (API.md "Worker"); the spectrum grid, when asked for,
-/// is the forward spectrum with `mu` in units of pi.
-pub fn response(
-    input: &EvaluationInput,
-    prep: &crate::evaluation::PreparedExperiment,
-    ev: &crate::evaluation::Evaluation,
-    elapsed_s: f64,
-) -> proto::EvaluationResponse {
-    let spectrum = input.spectrum.then(|| {
-        let g = ev.spectrum.energy(crate::experiment::Direction::Forward);
-        proto::SpectrumGrid {
-            mu: g.mu_over_pi,
-            omega: g.omega,
-            energy: g.energy,
-        }
-    });
-    proto::EvaluationResponse {
-        band_energy: ev.band_energy.clone(),
-        group_velocity: ev.group_velocity.and_then(proto::evaluation::finite),
-        time_step: prep.plan.dt,
-        steps: prep.plan.steps as u64,
-        particles: prep.experiment.column.particles() as u64,
-        w_ref: prep.plan.w_ref,
-        equilibrium_overlap: prep.column.overlap,
-        fingerprint: input.fingerprint.clone(),
-        elapsed_s,
-        spectrum,
     }
 }

@@ -1,12 +1,220 @@
-//! `worker serve --listen ADDR --slots N`.
+//! `worker serve --listen ADDR --slots N ...`: the evaluation service (`worker::service`).
+//!
+//! Prints one line on stdout once bound, `listening on http://ADDR` (with the real port when
+//! `--listen` asks for port 0), and logs to stderr (`RUST_LOG`, default `info`). Exits 0
+//! after a graceful shutdown on SIGTERM or Ctrl-C, 2 on bad arguments (including a
+//! non-loopback address without a token and without `--insecure`), 1 if serving fails.
 
+use std::io::{IsTerminal as _, Write as _};
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
+
+use worker::service::{self, ServiceConfig};
 
 /// Arguments of `worker serve`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Address to listen on; port 0 picks a free port.
+    #[arg(long, default_value = "127.0.0.1:8081")]
+    listen: String,
+    /// Evaluations run at once; beyond them the worker answers 503 with Retry-After.
+    #[arg(long, default_value_t = 1)]
+    slots: usize,
+    /// Threads per slot [default: all cores / slots].
+    #[arg(long)]
+    threads_per_slot: Option<usize>,
+    /// File holding the bearer token required on /v1/* [default: $PCO_WORKER_TOKEN].
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    /// Allow a non-loopback listen address without a token.
+    #[arg(long)]
+    insecure: bool,
+    /// Largest column accepted, in particles 4 K^2 N [default: 100000].
+    #[arg(long)]
+    max_particles: Option<usize>,
+    /// Most time steps one evaluation may plan [default: 5000000].
+    #[arg(long)]
+    max_steps: Option<usize>,
+    /// Largest request body, bytes [default: 1048576].
+    #[arg(long)]
+    max_body_bytes: Option<usize>,
+    /// Memory for prepared columns, MiB [default: 512].
+    #[arg(long)]
+    cache_mb: Option<usize>,
+    /// Coordinator to register with (POST URL/v1/workers), repeated as a heartbeat;
+    /// sends $PCO_TOKEN as its bearer token when set.
+    #[arg(long)]
+    coordinator: Option<String>,
+    /// URL the coordinator should use for this worker [default: http://BOUND_ADDRESS].
+    #[arg(long)]
+    advertise_url: Option<String>,
+    /// Heartbeat period, seconds [default: 5].
+    #[arg(long)]
+    heartbeat_s: Option<f64>,
+    /// How long shutdown waits for in-flight evaluations, seconds [default: 60].
+    #[arg(long)]
+    shutdown_timeout_s: Option<f64>,
+}
 
-/// Not yet built.
-pub fn run(_args: Args) -> ExitCode {
-    super::fail("serve: not built yet")
+/// The token: `--token-file` (trimmed, must not be empty), else `PCO_WORKER_TOKEN` when set
+/// and not empty.
+fn token(args: &Args) -> Result<Option<String>, String> {
+    if let Some(path) = &args.token_file {
+        let t = std::fs::read_to_string(path)
+            .map_err(|e| format!("--token-file {}: {e}", path.display()))?;
+        let t = t.trim();
+        if t.is_empty() {
+            return Err(format!(
+                "--token-file {}: the file is empty",
+                path.display()
+            ));
+        }
+        return Ok(Some(t.to_owned()));
+    }
+    Ok(std::env::var("PCO_WORKER_TOKEN")
+        .ok()
+        .map(|t| t.trim().to_owned())
+        .filter(|t| !t.is_empty()))
+}
+
+fn seconds(flag: &str, v: Option<f64>, default: Duration) -> Result<Duration, String> {
+    match v {
+        None => Ok(default),
+        Some(s) => Duration::try_from_secs_f64(s)
+            .map_err(|_| format!("{flag}: must be a finite number of seconds >= 0, got {s}")),
+    }
+}
+
+fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
+    let d = ServiceConfig::default();
+    let cache_bytes = match args.cache_mb {
+        None => d.cache_bytes,
+        Some(mb) => mb
+            .checked_mul(1 << 20)
+            .ok_or_else(|| format!("--cache-mb: {mb} is too large"))?,
+    };
+    Ok(ServiceConfig {
+        slots: args.slots,
+        threads_per_slot: args.threads_per_slot,
+        token,
+        max_body_bytes: args.max_body_bytes.unwrap_or(d.max_body_bytes),
+        max_particles: args.max_particles.unwrap_or(d.max_particles),
+        max_steps: args.max_steps.unwrap_or(d.max_steps),
+        cache_bytes,
+        shutdown_timeout: seconds(
+            "--shutdown-timeout-s",
+            args.shutdown_timeout_s,
+            d.shutdown_timeout,
+        )?,
+        coordinator: args.coordinator.clone(),
+        advertise_url: args.advertise_url.clone(),
+        heartbeat: seconds("--heartbeat-s", args.heartbeat_s, d.heartbeat)?,
+    })
+}
+
+/// Resolves and checks the listen address (before anything binds).
+fn listen_address(args: &Args, has_token: bool) -> Result<SocketAddr, String> {
+    let addr = args
+        .listen
+        .to_socket_addrs()
+        .map_err(|e| format!("--listen {}: {e}", args.listen))?
+        .next()
+        .ok_or_else(|| format!("--listen {}: resolves to no address", args.listen))?;
+    if !addr.ip().is_loopback() && !has_token && !args.insecure {
+        return Err(format!(
+            "refusing to listen on non-loopback address {addr} without a token: set \
+             PCO_WORKER_TOKEN or --token-file, or pass --insecure to serve without auth"
+        ));
+    }
+    Ok(addr)
+}
+
+fn init_logs() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => tracing::info!("Ctrl-C"),
+        () = term => tracing::info!("SIGTERM"),
+    }
+}
+
+/// Runs `worker serve`.
+pub fn run(args: Args) -> ExitCode {
+    init_logs();
+    let token = match token(&args) {
+        Ok(t) => t,
+        Err(e) => return super::fail(&e),
+    };
+    let addr = match listen_address(&args, token.is_some()) {
+        Ok(a) => a,
+        Err(e) => return super::fail(&e),
+    };
+    if !addr.ip().is_loopback() && token.is_none() {
+        tracing::warn!(%addr, "--insecure: serving without a token on a non-loopback address");
+    }
+    let config = match config(&args, token) {
+        Ok(c) => c,
+        Err(e) => return super::fail(&e),
+    };
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: tokio runtime: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let result = runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .map_err(|e| format!("cannot listen on {addr}: {e}"))?;
+        let bound = listener
+            .local_addr()
+            .map_err(|e| format!("listener address: {e}"))?;
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "listening on http://{bound}");
+        let _ = out.flush();
+        drop(out);
+        service::run(listener, config, shutdown_signal())
+            .await
+            .map_err(|e| format!("serve: {e}"))
+    });
+    // Simulations still running past the shutdown timeout cannot be cancelled: leave them.
+    runtime.shutdown_background();
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
 }

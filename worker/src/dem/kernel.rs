@@ -95,13 +95,8 @@ fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
     let lane = |f: fn(&Kin) -> &V3, a: usize| {
         f64x4::new([f(k[0])[a], f(k[1])[a], f(k[2])[a], f(k[3])[a]])
     };
-    let mut out = [[f64x4::splat(0.0); 3]; 3];
-    for a in 0..3 {
-        out[0][a] = lane(|k| &k.disp, a);
-        out[1][a] = lane(|k| &k.vel, a);
-        out[2][a] = lane(|k| &k.angvel, a);
-    }
-    out
+    let axes = |f: fn(&Kin) -> &V3| [lane(f, 0), lane(f, 1), lane(f, 2)];
+    [axes(|k| &k.disp), axes(|k| &k.vel), axes(|k| &k.angvel)]
 }
 
 #[inline(always)]
@@ -249,6 +244,9 @@ mod tests {
     use super::*;
     use crate::experiment::Material;
 
+    /// Force, torque, shear, moment, normal and overlap of one contact.
+    type Lane = ([f64; 3], [f64; 3], [f64; 3], [f64; 3], [f64; 3], f64);
+
     /// The scalar reference: the same operations in the same order, one contact at a time.
     #[allow(clippy::too_many_arguments)]
     fn reference(
@@ -261,7 +259,7 @@ mod tests {
         shear0: [f64; 3],
         moment0: [f64; 3],
         dt: f64,
-    ) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3], [f64; 3], f64) {
+    ) -> Lane {
         let cross = |a: [f64; 3], b: [f64; 3]| {
             [
                 a[1] * b[2] - a[2] * b[1],
@@ -342,9 +340,9 @@ mod tests {
             });
             for case in 0..200 {
                 // Eight spheres; four contacts between 0..4 and 4..8 with random kinematics.
-                let mut disp = vec![V3::zeros(); 8];
-                let mut vel = vec![V3::zeros(); 8];
-                let mut angvel = vec![V3::zeros(); 8];
+                let mut disp = [V3::zeros(); 8];
+                let mut vel = [V3::zeros(); 8];
+                let mut angvel = [V3::zeros(); 8];
                 for p in 0..8 {
                     disp[p] = V3::new(rng.next(), rng.next(), rng.next()) * 1e-7;
                     vel[p] = V3::new(rng.next(), rng.next(), rng.next()) * 1e-1;

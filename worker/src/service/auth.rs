@@ -1,0 +1,57 @@
+//! Bearer-token access to `/v1/*` (API.md "Errors and access").
+//!
+//! With a token configured, a request without `Authorization: Bearer <token>` gets 401
+//! `unauthorized` (and `WWW-Authenticate: Bearer`) before its body is read. Without one,
+//! everything is open (the command line refuses that on a non-loopback address unless
+//! `--insecure`). `/healthz` and `/metrics` stay open for probes and scrapers: they carry
+//! counts, no experiment or result.
+
+use axum::extract::{Request, State};
+use axum::http::header::AUTHORIZATION;
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+
+use super::error::ApiError;
+use super::AppState;
+
+/// The middleware: passes the request on, or answers 401.
+pub(crate) async fn require_token(
+    State(state): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let Some(token) = state.token() else {
+        return next.run(req).await;
+    };
+    let presented = req
+        .headers()
+        .get(AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(str::trim);
+    match presented {
+        Some(p) if constant_time_eq(p.as_bytes(), token.as_bytes()) => next.run(req).await,
+        _ => {
+            tracing::info!(path = %req.uri().path(), "rejected: missing or wrong bearer token");
+            ApiError::Unauthorized.into_response()
+        }
+    }
+}
+
+/// Equality whose time depends on the lengths only, not on where the bytes differ.
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::constant_time_eq;
+
+    #[test]
+    fn compares_bytes() {
+        assert!(constant_time_eq(b"secret", b"secret"));
+        assert!(!constant_time_eq(b"secret", b"secreT"));
+        assert!(!constant_time_eq(b"secret", b"secre"));
+        assert!(constant_time_eq(b"", b""));
+    }
+}

@@ -1,0 +1,344 @@
+//! The worker service (API.md "Worker", issue 4): stateless evaluations over HTTP.
+//!
+//! [`router`] builds the axum app from an [`AppState`]; [`run`] serves it on a listener the
+//! caller bound, until the caller's shutdown future resolves. `worker serve` (the command
+//! line) and the coordinator's in-process workers both go through [`run`]; tests bind
+//! `127.0.0.1:0`.
+//!
+//! # Endpoints and statuses
+//!
+//! | route | status | code | when |
+//! |---|---|---|---|
+//! | `POST /v1/evaluate` | 200 | | the evaluation response |
+//! | | 400 | `invalid_request` | malformed JSON, a wrong type, an unknown or missing field (the message starts with the field's path, e.g. `experiment.column.K`); densities (count, range, finiteness) or bands invalid |
+//! | | 400 | `invalid_experiment` | the experiment breaks a rule (`column: buffer + crystal + detector must be n - 2 ...`) |
+//! | | 401 | `unauthorized` | a token is configured and the request lacks `Authorization: Bearer <token>` |
+//! | | 408 | `invalid_request` | the body took longer than 30 s to arrive |
+//! | | 413 | `too_large` | body over `max_body_bytes` (field `body`), `4 K^2 N` over `max_particles` (field `column`), planned time steps over `max_steps` (field `steps`); the message names the cap |
+//! | | 500 | `simulation_failed` | the simulation went unstable or did not converge |
+//! | | 500 | `internal` | our fault; the body says nothing more, the log has the cause |
+//! | | 503 | `unavailable` | every slot busy; `Retry-After: 1` |
+//! | `GET /v1/info` | 200 | | `proto::WorkerInfo` (`version`, `slots`, `cores`) plus `fingerprint_version`, `column_fingerprint_version`, `threads_per_slot`, the caps and `auth` |
+//! | | 401 | `unauthorized` | as above |
+//! | `GET /healthz` | 200 | | `{"status": "ok"}`; never needs a token (probes) |
+//! | `GET /metrics` | 200 | | Prometheus text; never needs a token (scrapers; counts only) |
+//! | anything else | 404 / 405 | `not_found` / `invalid_request` | |
+//!
+//! Invalid values get 400, not 422: `proto::codes::INVALID_REQUEST` says 422 is not used, and
+//! [`crate::wire::http_status`] stays the one mapping of library errors to statuses. A
+//! failed simulation is 500 although the densities caused it: they were inside the admissible
+//! range, so a valid request met a limitation of ours.
+//!
+//! # Slots and back-pressure
+//!
+//! The worker runs at most `slots` evaluations at once, each inside its own rayon pool of
+//! `threads_per_slot` threads, entered from `spawn_blocking`: no simulation, preparation or
+//! plan runs on an async thread. A request beyond the slots is **not queued**: it gets 503
+//! `unavailable` with `Retry-After: 1` at once, so the caller (the coordinator) decides
+//! whether to wait or go elsewhere, and a flood cannot pile up unbounded blocking work.
+//! The check comes after parsing and validation (a bad request gets its 4xx even when the
+//! worker is busy) and before any preparation. Results are bit-identical whatever
+//! `threads_per_slot` is (the library's reductions have a fixed order).
+//!
+//! # Prepared cache
+//!
+//! Prepared columns are cached in memory, keyed by `proto::Experiment::column_fingerprint`
+//! (column, material, confining stress), in an LRU bounded by `cache_bytes` as charged by
+//! `PreparedExperiment::size_bytes`; each column keeps the plans (time step, scales) of the
+//! last 16 experiments run on it, keyed by `proto::Experiment::fingerprint`. So a search
+//! prepares and plans once, and each further point costs one simulation. Concurrent
+//! requests for a column being prepared wait for that preparation instead of repeating it
+//! (single flight); they count as cache hits. A failed preparation is not cached. There is
+//! no durable state: a restarted worker is as good as new.
+//!
+//! # Access
+//!
+//! With [`ServiceConfig::token`] set, `/v1/*` needs `Authorization: Bearer <token>`; the
+//! command line takes it from `--token-file` or `PCO_WORKER_TOKEN` and refuses a non-loopback
+//! listen address without one unless `--insecure`. `/healthz` and `/metrics` stay open.
+//!
+//! # Shutdown and logs
+//!
+//! When the shutdown future resolves, the server stops accepting connections, closes idle
+//! ones, and waits for in-flight evaluations up to `shutdown_timeout`; then [`run`] returns
+//! `Ok`. Each evaluation logs inside a `tracing` span `evaluate` with `request_id` (the
+//! caller's `x-request-id` or a fresh UUID, echoed in the response header), `fingerprint`
+//! and `elapsed_s`.
+//!
+//! Invariant: the service holds no durable state and touches no file.
+
+mod auth;
+mod cache;
+mod error;
+mod handlers;
+mod json;
+mod metrics;
+mod register;
+mod slots;
+
+use std::future::{Future, IntoFuture};
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::extract::DefaultBodyLimit;
+use axum::routing::{get, post};
+use axum::{Extension, Router};
+
+pub use error::ApiError;
+pub use json::{ApiJson, BodyCap, BODY_TIMEOUT};
+
+use cache::Lru;
+use handlers::ColumnEntry;
+use metrics::{Gauges, Metrics};
+use slots::Slots;
+
+/// How a worker serves: slots, threads, access, caps, cache, shutdown and registration.
+/// Its `Debug` form hides the token.
+#[derive(Clone, PartialEq)]
+pub struct ServiceConfig {
+    /// Evaluations run at once (default 1); beyond them, 503.
+    pub slots: usize,
+    /// Threads of each slot's rayon pool (default: all cores / `slots`, at least 1).
+    pub threads_per_slot: Option<usize>,
+    /// Bearer token required on `/v1/*` (default none: open).
+    pub token: Option<String>,
+    /// Request body cap, bytes (default 1 MiB); 413 beyond.
+    pub max_body_bytes: usize,
+    /// Particle cap `4 K^2 N` (default 100 000, about 190 MB prepared); 413 beyond.
+    pub max_particles: usize,
+    /// Cap on planned time steps (default 5 000 000; the default experiment plans 3 440);
+    /// 413 beyond.
+    pub max_steps: usize,
+    /// Byte bound of the prepared-column cache (default 512 MiB).
+    pub cache_bytes: usize,
+    /// How long shutdown waits for in-flight evaluations (default 60 s).
+    pub shutdown_timeout: Duration,
+    /// Coordinator base URL to register with (`POST {url}/v1/workers`), default none.
+    pub coordinator: Option<String>,
+    /// URL to register as (default `http://` + the bound address).
+    pub advertise_url: Option<String>,
+    /// Registration heartbeat period (default 5 s).
+    pub heartbeat: Duration,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        ServiceConfig {
+            slots: 1,
+            threads_per_slot: None,
+            token: None,
+            max_body_bytes: 1 << 20,
+            max_particles: 100_000,
+            max_steps: 5_000_000,
+            cache_bytes: 512 << 20,
+            shutdown_timeout: Duration::from_secs(60),
+            coordinator: None,
+            advertise_url: None,
+            heartbeat: Duration::from_secs(5),
+        }
+    }
+}
+
+impl std::fmt::Debug for ServiceConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ServiceConfig")
+            .field("slots", &self.slots)
+            .field("threads_per_slot", &self.threads_per_slot)
+            .field("token", &self.token.as_ref().map(|_| "<redacted>"))
+            .field("max_body_bytes", &self.max_body_bytes)
+            .field("max_particles", &self.max_particles)
+            .field("max_steps", &self.max_steps)
+            .field("cache_bytes", &self.cache_bytes)
+            .field("shutdown_timeout", &self.shutdown_timeout)
+            .field("coordinator", &self.coordinator)
+            .field("advertise_url", &self.advertise_url)
+            .field("heartbeat", &self.heartbeat)
+            .finish()
+    }
+}
+
+struct Shared {
+    config: ServiceConfig,
+    cores: usize,
+    threads_per_slot: usize,
+    slots: Slots,
+    columns: Lru<ColumnEntry>,
+    metrics: Arc<Metrics>,
+}
+
+/// Everything the handlers share: configuration, slots, the prepared cache and the metrics.
+/// Cheap to clone.
+#[derive(Clone)]
+pub struct AppState(Arc<Shared>);
+
+fn invalid_config(msg: String) -> std::io::Error {
+    std::io::Error::new(std::io::ErrorKind::InvalidInput, msg)
+}
+
+impl AppState {
+    /// Builds the slots' thread pools and an empty cache. Fails on zero slots or threads, or
+    /// if a pool cannot be built.
+    pub fn new(config: ServiceConfig) -> std::io::Result<AppState> {
+        if config.slots == 0 {
+            return Err(invalid_config("slots must be at least 1".into()));
+        }
+        if config.threads_per_slot == Some(0) {
+            return Err(invalid_config("threads_per_slot must be at least 1".into()));
+        }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads_per_slot = config
+            .threads_per_slot
+            .unwrap_or((cores / config.slots).max(1));
+        let slots = Slots::new(config.slots, threads_per_slot)?;
+        Ok(AppState(Arc::new(Shared {
+            columns: Lru::new(config.cache_bytes),
+            config,
+            cores,
+            threads_per_slot,
+            slots,
+            metrics: Arc::new(Metrics::default()),
+        })))
+    }
+
+    /// The configuration served.
+    pub fn config(&self) -> &ServiceConfig {
+        &self.0.config
+    }
+
+    /// CPU cores available to the process.
+    pub fn cores(&self) -> usize {
+        self.0.cores
+    }
+
+    /// Threads of each slot's pool.
+    pub fn threads_per_slot(&self) -> usize {
+        self.0.threads_per_slot
+    }
+
+    /// The `GET /metrics` text.
+    pub fn render_metrics(&self) -> String {
+        self.0.metrics.render(&Gauges {
+            slots: self.0.config.slots,
+            threads_per_slot: self.0.threads_per_slot,
+            cache_bytes: self.0.columns.used(),
+            cache_capacity_bytes: self.0.config.cache_bytes,
+            cache_columns: self.0.columns.len(),
+        })
+    }
+
+    fn token(&self) -> Option<&str> {
+        self.0.config.token.as_deref()
+    }
+
+    fn slots(&self) -> &Slots {
+        &self.0.slots
+    }
+
+    fn columns(&self) -> &Lru<ColumnEntry> {
+        &self.0.columns
+    }
+
+    fn metrics(&self) -> &Arc<Metrics> {
+        &self.0.metrics
+    }
+}
+
+/// The worker's axum app (module docs list the routes).
+pub fn router(state: AppState) -> Router {
+    let cap = state.config().max_body_bytes;
+    let v1 = Router::new()
+        .route("/v1/evaluate", post(handlers::evaluate))
+        .route("/v1/info", get(handlers::info))
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::require_token,
+        ));
+    Router::new()
+        .merge(v1)
+        .route("/healthz", get(handlers::healthz))
+        .route("/metrics", get(handlers::metrics))
+        .fallback(handlers::not_found)
+        .method_not_allowed_fallback(handlers::method_not_allowed)
+        .layer(DefaultBodyLimit::max(cap))
+        .layer(Extension(BodyCap(cap)))
+        .with_state(state)
+}
+
+/// Serves the worker on `listener` until `shutdown` resolves, then drains in-flight
+/// evaluations for at most `config.shutdown_timeout` and returns `Ok`. With
+/// `config.coordinator` set, registers with it at start and every `config.heartbeat` until
+/// shutdown (failures are logged, never fatal). Errors: an invalid configuration, a thread
+/// pool that cannot be built, or the listener failing.
+pub async fn run(
+    listener: tokio::net::TcpListener,
+    config: ServiceConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let state = AppState::new(config)?;
+    let config = state.config().clone();
+    let addr = listener.local_addr()?;
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+
+    let heartbeat = config.coordinator.clone().map(|coordinator| {
+        let url = config
+            .advertise_url
+            .clone()
+            .unwrap_or_else(|| format!("http://{addr}"));
+        if config.advertise_url.is_none() && addr.ip().is_unspecified() {
+            tracing::warn!(
+                url = %url,
+                "registering an unspecified address; pass --advertise-url with a reachable one"
+            );
+        }
+        let registration = proto::WorkerRegistration {
+            url,
+            slots: u32::try_from(config.slots).unwrap_or(u32::MAX),
+        };
+        tokio::spawn(register::heartbeat(
+            coordinator,
+            registration,
+            config.heartbeat,
+            stop_rx.clone(),
+        ))
+    });
+
+    tracing::info!(
+        %addr,
+        slots = config.slots,
+        threads_per_slot = state.threads_per_slot(),
+        auth = config.token.is_some(),
+        "worker serving"
+    );
+    let signal = async move {
+        shutdown.await;
+        tracing::info!("shutting down: no new connections, finishing in-flight evaluations");
+        let _ = stop_tx.send(true);
+    };
+    let server = axum::serve(listener, router(state))
+        .with_graceful_shutdown(signal)
+        .into_future();
+    let mut stopped = stop_rx;
+    let timeout = config.shutdown_timeout;
+    let deadline = async move {
+        if stopped.wait_for(|s| *s).await.is_ok() {
+            tokio::time::sleep(timeout).await;
+        } else {
+            std::future::pending::<()>().await;
+        }
+    };
+    let result = tokio::select! {
+        r = server => r,
+        () = deadline => {
+            tracing::warn!(
+                timeout_s = timeout.as_secs_f64(),
+                "in-flight evaluations did not finish in time; stopping anyway"
+            );
+            Ok(())
+        }
+    };
+    if let Some(h) = heartbeat {
+        h.abort();
+    }
+    tracing::info!("worker stopped");
+    result
+}

@@ -1,0 +1,56 @@
+//! Registration with a coordinator: `POST {coordinator}/v1/workers` with
+//! `{"url": ..., "slots": N}` at start and then every `heartbeat`, until shutdown begins.
+//! A failure is logged and retried at the next beat, never fatal: a worker is useful to
+//! anyone who knows its address, with or without a coordinator.
+//!
+//! The bearer token sent is the coordinator's own, `PCO_TOKEN` from the environment when set
+//! (the worker's `PCO_WORKER_TOKEN` guards the opposite direction).
+
+use std::time::Duration;
+
+use tokio::sync::watch;
+
+/// Time allowed for one registration request.
+const REQUEST_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Registers `url` with `slots` at `coordinator` every `every` until `stop` turns true.
+pub(crate) async fn heartbeat(
+    coordinator: String,
+    registration: proto::WorkerRegistration,
+    every: Duration,
+    mut stop: watch::Receiver<bool>,
+) {
+    let endpoint = format!("{}/v1/workers", coordinator.trim_end_matches('/'));
+    let token = std::env::var("PCO_TOKEN").ok().filter(|t| !t.is_empty());
+    let client = match reqwest::Client::builder().timeout(REQUEST_TIMEOUT).build() {
+        Ok(c) => c,
+        Err(e) => {
+            tracing::error!(error = %e, "cannot build the registration client; not registering");
+            return;
+        }
+    };
+    let mut ticks = tokio::time::interval(every.max(Duration::from_millis(10)));
+    ticks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut registered = false;
+    loop {
+        tokio::select! {
+            _ = ticks.tick() => {}
+            _ = stop.wait_for(|s| *s) => return,
+        }
+        let mut req = client.post(&endpoint).json(&registration);
+        if let Some(t) = &token {
+            req = req.bearer_auth(t);
+        }
+        match req.send().await.and_then(|r| r.error_for_status()) {
+            Ok(_) if !registered => {
+                registered = true;
+                tracing::info!(coordinator = %endpoint, url = %registration.url, "registered");
+            }
+            Ok(_) => tracing::debug!(coordinator = %endpoint, "heartbeat"),
+            Err(e) => {
+                registered = false;
+                tracing::warn!(coordinator = %endpoint, error = %e, "registration failed; retrying");
+            }
+        }
+    }
+}

@@ -1,0 +1,838 @@
+//! The worker service over real HTTP (issue 4): each test starts `worker::service::run` on
+//! `127.0.0.1:0` in-process and talks to it with reqwest; the last tests run the `worker
+//! serve` binary. Run in release: `cargo test --release -p worker --test service`.
+
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+use tokio::sync::oneshot;
+use worker::evaluation::{evaluate, PreparedExperiment};
+use worker::service::{self, ServiceConfig};
+use worker::wire::EvaluationInput;
+
+/// A running in-process worker.
+struct TestServer {
+    url: String,
+    client: reqwest::Client,
+    shutdown: Option<oneshot::Sender<()>>,
+    handle: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+async fn spawn(config: ServiceConfig) -> TestServer {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let url = format!("http://{}", listener.local_addr().expect("addr"));
+    let (tx, rx) = oneshot::channel::<()>();
+    let handle = tokio::spawn(service::run(listener, config, async {
+        let _ = rx.await;
+    }));
+    let client = reqwest::Client::builder()
+        .timeout(Duration::from_secs(300))
+        .build()
+        .expect("client");
+    TestServer {
+        url,
+        client,
+        shutdown: Some(tx),
+        handle,
+    }
+}
+
+impl TestServer {
+    fn post(&self, path: &str) -> reqwest::RequestBuilder {
+        self.client.post(format!("{}{path}", self.url))
+    }
+
+    fn get(&self, path: &str) -> reqwest::RequestBuilder {
+        self.client.get(format!("{}{path}", self.url))
+    }
+
+    /// `POST /v1/evaluate` with a JSON value; status and parsed body.
+    async fn evaluate(&self, body: &Value) -> (u16, Value) {
+        self.evaluate_raw(serde_json::to_vec(body).expect("json"))
+            .await
+    }
+
+    async fn evaluate_raw(&self, body: Vec<u8>) -> (u16, Value) {
+        let r = self
+            .post("/v1/evaluate")
+            .header("content-type", "application/json")
+            .body(body)
+            .send()
+            .await
+            .expect("send");
+        let status = r.status().as_u16();
+        (status, r.json().await.expect("json body"))
+    }
+
+    async fn metrics(&self) -> String {
+        self.get("/metrics")
+            .send()
+            .await
+            .expect("metrics")
+            .text()
+            .await
+            .expect("text")
+    }
+
+    async fn metric(&self, name: &str) -> f64 {
+        metric(&self.metrics().await, name)
+    }
+
+    /// Waits until `n` evaluations hold a slot.
+    async fn wait_in_flight(&self, n: f64) {
+        let t = Instant::now();
+        while self.metric("worker_evaluations_in_flight").await != n {
+            assert!(t.elapsed() < Duration::from_secs(60), "never {n} in flight");
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+
+    async fn stop(mut self) {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+        self.handle.await.expect("join").expect("run");
+    }
+}
+
+/// The value of an unlabelled sample, or of a sample whose name includes its labels.
+fn metric(text: &str, name: &str) -> f64 {
+    text.lines()
+        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' '))
+        .unwrap_or_else(|| panic!("{name} missing in\n{text}"))
+        .parse()
+        .expect("number")
+}
+
+/// The tiny column of the issue: K = 2, N = 8, 128 particles.
+fn tiny_experiment() -> Value {
+    json!({"column": {"k": 2, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}})
+}
+
+fn tiny() -> Value {
+    json!({
+        "experiment": tiny_experiment(),
+        "densities": [1.0, 0.7],
+        "bands": [
+            {"omega": [0.0, 2.0], "mu_over_pi": [0.0, 1.0]},
+            {"omega": [0.5, 4.0], "mu_over_pi": [0.2, 0.8]}
+        ]
+    })
+}
+
+/// A slower request (the default column, about a second): keeps a slot busy.
+fn slow() -> Value {
+    json!({"densities": [1.0, 0.4, 1.6, 1.0, 1.0, 1.0, 1.0, 0.7],
+           "bands": [{"omega": [0.0, 2.0], "mu_over_pi": [0.6, 0.8]}]})
+}
+
+fn code(body: &Value) -> &str {
+    body["error"]["code"].as_str().unwrap_or("<no code>")
+}
+
+fn message(body: &Value) -> &str {
+    body["error"]["message"].as_str().unwrap_or("<no message>")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn http_result_is_bit_identical_to_the_library() {
+    let request = tiny();
+    let direct = tokio::task::spawn_blocking({
+        let request = request.clone();
+        move || {
+            let wire: proto::EvaluationRequest = serde_json::from_value(request).expect("request");
+            let input = EvaluationInput::try_from(&wire).expect("valid");
+            let prep = PreparedExperiment::new(&input.experiment).expect("prepare");
+            let ev = evaluate(&prep, &input.densities, &input.bands).expect("evaluate");
+            (input, prep, ev)
+        }
+    })
+    .await
+    .expect("join");
+    let (input, prep, ev) = direct;
+
+    for threads in [1, 2] {
+        let server = spawn(ServiceConfig {
+            threads_per_slot: Some(threads),
+            ..ServiceConfig::default()
+        })
+        .await;
+        let (status, body) = server.evaluate(&request).await;
+        assert_eq!(status, 200, "{body}");
+        let r: proto::EvaluationResponse = serde_json::from_value(body).expect("response");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(
+            bits(&r.band_energy),
+            bits(&ev.band_energy),
+            "threads {threads}"
+        );
+        assert_eq!(r.band_energy.len(), 2);
+        assert!(r.band_energy.iter().all(|e| *e > 0.0));
+        assert_eq!(r.time_step.to_bits(), prep.plan.dt.to_bits());
+        assert_eq!(r.steps, prep.plan.steps as u64);
+        assert_eq!(r.particles, 128);
+        assert_eq!(r.w_ref.to_bits(), prep.plan.w_ref.to_bits());
+        assert_eq!(
+            r.equilibrium_overlap.to_bits(),
+            prep.column.overlap.to_bits()
+        );
+        assert_eq!(r.fingerprint, input.fingerprint);
+        assert!(r.spectrum.is_none());
+        server.stop().await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn spectrum_is_returned_when_asked() {
+    let server = spawn(ServiceConfig::default()).await;
+    let mut request = tiny();
+    request["spectrum"] = json!(true);
+    let (status, body) = server.evaluate(&request).await;
+    assert_eq!(status, 200, "{body}");
+    let r: proto::EvaluationResponse = serde_json::from_value(body).expect("response");
+    let grid = r.spectrum.expect("spectrum");
+    assert!(grid.is_consistent() && !grid.energy.is_empty());
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_inputs_get_their_status_and_code() {
+    let server = spawn(ServiceConfig {
+        max_body_bytes: 16 * 1024,
+        ..ServiceConfig::default()
+    })
+    .await;
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut v = tiny();
+        f(&mut v);
+        serde_json::to_vec(&v).expect("json")
+    };
+    let cases: Vec<(&str, Vec<u8>, u16, &str, &str)> = vec![
+        (
+            "malformed JSON",
+            br#"{"densities": [1.0, "#.to_vec(),
+            400,
+            "invalid_request",
+            "densities: EOF while parsing",
+        ),
+        (
+            "empty body",
+            Vec::new(),
+            400,
+            "invalid_request",
+            "body: EOF",
+        ),
+        (
+            "not an object",
+            b"[1.0, 0.7]".to_vec(),
+            400,
+            "invalid_request",
+            "body: invalid type",
+        ),
+        (
+            "trailing garbage",
+            [with(&|_| {}), b" {}".to_vec()].concat(),
+            400,
+            "invalid_request",
+            "body: trailing characters",
+        ),
+        (
+            "wrong type",
+            with(&|v| v["densities"] = json!("1.0, 0.7")),
+            400,
+            "invalid_request",
+            "densities: invalid type",
+        ),
+        (
+            "wrong element type",
+            with(&|v| v["densities"] = json!([1.0, "0.7"])),
+            400,
+            "invalid_request",
+            "densities[1]: invalid type",
+        ),
+        (
+            "wrong nested type",
+            with(&|v| v["experiment"]["column"]["k"] = json!(2.5)),
+            400,
+            "invalid_request",
+            "experiment.column.k: invalid type",
+        ),
+        (
+            "unknown top-level field",
+            with(&|v| v["spectra"] = json!(true)),
+            400,
+            "invalid_request",
+            "spectra: unknown field `spectra`",
+        ),
+        (
+            "unknown nested field",
+            with(&|v| v["experiment"]["column"]["K"] = json!(2)),
+            400,
+            "invalid_request",
+            "experiment.column.K: unknown field `K`",
+        ),
+        (
+            "unknown band field",
+            with(&|v| v["bands"][0]["mu"] = json!([0, 1])),
+            400,
+            "invalid_request",
+            "bands[0].mu: unknown field `mu`",
+        ),
+        (
+            "missing densities",
+            with(&|v| {
+                v.as_object_mut().expect("object").remove("densities");
+            }),
+            400,
+            "invalid_request",
+            "body: missing field `densities`",
+        ),
+        (
+            "wrong number of densities",
+            with(&|v| v["densities"] = json!([1.0, 1.0, 1.0])),
+            400,
+            "invalid_request",
+            "densities: must have one value per crystal cell layer (2), got 3",
+        ),
+        (
+            "negative density",
+            with(&|v| v["densities"] = json!([-1.0, 1.0])),
+            400,
+            "invalid_request",
+            "densities[0]: must be finite and inside density_range",
+        ),
+        (
+            "density outside the range",
+            with(&|v| v["densities"] = json!([1.0, 1.7])),
+            400,
+            "invalid_request",
+            "densities[1]: must be finite and inside density_range",
+        ),
+        (
+            "infinite density (JSON has no NaN)",
+            br#"{"densities": [1e999, 1.0]}"#.to_vec(),
+            400,
+            "invalid_request",
+            "densities[0]: number out of range",
+        ),
+        (
+            "NaN literal",
+            br#"{"densities": [NaN, 1.0]}"#.to_vec(),
+            400,
+            "invalid_request",
+            "densities[0]: expected value",
+        ),
+        (
+            "invalid band",
+            with(&|v| v["bands"][1]["omega"] = json!([3.0, 1.0])),
+            400,
+            "invalid_request",
+            "bands[1].omega: must be [min, max)",
+        ),
+        (
+            "invalid experiment",
+            with(&|v| v["experiment"]["column"]["detector"] = json!(4)),
+            400,
+            "invalid_experiment",
+            "column: buffer + crystal + detector must be n - 2",
+        ),
+        (
+            "invalid material",
+            with(&|v| v["experiment"]["material"] = json!({"poisson": 0.5})),
+            400,
+            "invalid_experiment",
+            "material.poisson:",
+        ),
+        (
+            "too large column",
+            with(&|v| {
+                v["experiment"]["column"] =
+                    json!({"k": 30, "n": 50, "buffer": 2, "crystal": 2, "detector": 44})
+            }),
+            413,
+            "too_large",
+            "column: 4 K^2 N = 180000 particles, over this worker's cap of 100000 (max_particles)",
+        ),
+        (
+            "body over the cap",
+            with(&|v| {
+                v["bands"] = json!(vec![
+                    json!({"omega": [0.0, 2.0], "mu_over_pi": [0.0, 1.0]});
+                    400
+                ])
+            }),
+            413,
+            "too_large",
+            "body: request body over this worker's cap of 16384 bytes",
+        ),
+    ];
+    let mut wrong = Vec::new();
+    for (name, body, status, want_code, want_message) in cases {
+        let (got, reply) = server.evaluate_raw(body).await;
+        if got != status || code(&reply) != want_code || !message(&reply).starts_with(want_message)
+        {
+            wrong.push(format!("{name}: {got} {reply}"));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    // Nothing above reached a simulation.
+    assert_eq!(server.metric("worker_simulations_total").await, 0.0);
+    let text = server.metrics().await;
+    assert_eq!(
+        metric(&text, "worker_evaluations_total{outcome=\"too_large\"}"),
+        2.0
+    );
+    assert_eq!(
+        metric(&text, "worker_evaluations_total{outcome=\"invalid\"}"),
+        19.0
+    );
+
+    // Routes and methods.
+    let r = server.get("/v1/nope").send().await.expect("send");
+    assert_eq!(r.status().as_u16(), 404);
+    let body: Value = r.json().await.expect("json");
+    assert_eq!(code(&body), "not_found");
+    let r = server.get("/v1/evaluate").send().await.expect("send");
+    assert_eq!(r.status().as_u16(), 405);
+    let body: Value = r.json().await.expect("json");
+    assert_eq!(code(&body), "invalid_request");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn steps_over_the_cap_get_413_before_simulating() {
+    let server = spawn(ServiceConfig {
+        max_steps: 10,
+        ..ServiceConfig::default()
+    })
+    .await;
+    let (status, body) = server.evaluate(&tiny()).await;
+    assert_eq!(status, 413, "{body}");
+    assert_eq!(code(&body), "too_large");
+    assert!(
+        message(&body).starts_with("steps: the experiment needs "),
+        "{body}"
+    );
+    assert!(
+        message(&body).contains("over this worker's cap of 10 (max_steps)"),
+        "{body}"
+    );
+    assert_eq!(server.metric("worker_simulations_total").await, 0.0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_token_guards_v1_and_leaves_probes_open() {
+    let server = spawn(ServiceConfig {
+        token: Some("s3cret".into()),
+        ..ServiceConfig::default()
+    })
+    .await;
+    for (path, auth) in [
+        ("/v1/evaluate", None),
+        ("/v1/evaluate", Some("wrong")),
+        ("/v1/evaluate", Some("s3cret-and-more")),
+        ("/v1/info", None),
+        ("/v1/info", Some("S3CRET")),
+    ] {
+        let mut req = if path == "/v1/info" {
+            server.get(path)
+        } else {
+            server.post(path).json(&tiny())
+        };
+        if let Some(t) = auth {
+            req = req.bearer_auth(t);
+        }
+        let r = req.send().await.expect("send");
+        assert_eq!(r.status().as_u16(), 401, "{path} {auth:?}");
+        assert_eq!(
+            r.headers()
+                .get("www-authenticate")
+                .and_then(|v| v.to_str().ok()),
+            Some("Bearer")
+        );
+        let body: Value = r.json().await.expect("json");
+        assert_eq!(code(&body), "unauthorized", "{body}");
+    }
+    // A non-bearer scheme is no token either.
+    let r = server
+        .get("/v1/info")
+        .header("authorization", "Basic czNjcmV0")
+        .send()
+        .await
+        .expect("send");
+    assert_eq!(r.status().as_u16(), 401);
+
+    let r = server
+        .post("/v1/evaluate")
+        .bearer_auth("s3cret")
+        .json(&tiny())
+        .send()
+        .await
+        .expect("send");
+    assert_eq!(r.status().as_u16(), 200);
+    let r = server
+        .get("/v1/info")
+        .bearer_auth("s3cret")
+        .send()
+        .await
+        .expect("send");
+    assert_eq!(r.status().as_u16(), 200);
+    let info: Value = r.json().await.expect("json");
+    assert_eq!(info["auth"], json!(true));
+    for open in ["/healthz", "/metrics"] {
+        let r = server.get(open).send().await.expect("send");
+        assert_eq!(r.status().as_u16(), 200, "{open}");
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn info_and_health() {
+    let server = spawn(ServiceConfig {
+        slots: 2,
+        threads_per_slot: Some(1),
+        ..ServiceConfig::default()
+    })
+    .await;
+    let r = server.get("/healthz").send().await.expect("send");
+    assert_eq!(r.status().as_u16(), 200);
+    let v: Value = server
+        .get("/v1/info")
+        .send()
+        .await
+        .expect("send")
+        .json()
+        .await
+        .expect("json");
+    let info: proto::WorkerInfo = serde_json::from_value(v.clone()).expect("WorkerInfo");
+    assert_eq!(info.slots, 2);
+    assert_eq!(info.version, env!("CARGO_PKG_VERSION"));
+    assert!(info.cores >= 1);
+    assert_eq!(v["fingerprint_version"], json!(proto::FINGERPRINT_VERSION));
+    assert_eq!(v["threads_per_slot"], json!(1));
+    assert_eq!(v["auth"], json!(false));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn beyond_its_slots_a_worker_answers_503_at_once() {
+    let server = spawn(ServiceConfig {
+        slots: 1,
+        ..ServiceConfig::default()
+    })
+    .await;
+    let first = {
+        let client = server.client.clone();
+        let url = format!("{}/v1/evaluate", server.url);
+        tokio::spawn(async move {
+            let r = client.post(url).json(&slow()).send().await.expect("send");
+            r.status().as_u16()
+        })
+    };
+    server.wait_in_flight(1.0).await;
+    let t = Instant::now();
+    let r = server
+        .post("/v1/evaluate")
+        .json(&tiny())
+        .send()
+        .await
+        .expect("send");
+    assert!(
+        t.elapsed() < Duration::from_secs(1),
+        "503 was not immediate"
+    );
+    assert_eq!(r.status().as_u16(), 503);
+    assert_eq!(
+        r.headers().get("retry-after").and_then(|v| v.to_str().ok()),
+        Some("1")
+    );
+    let body: Value = r.json().await.expect("json");
+    assert_eq!(code(&body), "unavailable");
+    // A bad request still gets its 4xx while the slot is busy.
+    let (status, _) = server.evaluate(&json!({"densities": "x"})).await;
+    assert_eq!(status, 400);
+
+    assert_eq!(first.await.expect("join"), 200);
+    // The slot is free again.
+    let (status, body) = server.evaluate(&tiny()).await;
+    assert_eq!(status, 200, "{body}");
+    let text = server.metrics().await;
+    assert_eq!(
+        metric(&text, "worker_evaluations_total{outcome=\"busy\"}"),
+        1.0
+    );
+    assert_eq!(
+        metric(&text, "worker_evaluations_total{outcome=\"ok\"}"),
+        2.0
+    );
+    assert_eq!(metric(&text, "worker_simulations_total"), 2.0);
+    assert_eq!(metric(&text, "worker_evaluations_in_flight"), 0.0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_lets_an_in_flight_evaluation_finish() {
+    let mut server = spawn(ServiceConfig::default()).await;
+    let first = {
+        let client = server.client.clone();
+        let url = format!("{}/v1/evaluate", server.url);
+        tokio::spawn(async move {
+            let r = client.post(url).json(&slow()).send().await.expect("send");
+            let status = r.status().as_u16();
+            let body: Value = r.json().await.expect("json");
+            (status, body)
+        })
+    };
+    server.wait_in_flight(1.0).await;
+    let _ = server.shutdown.take().expect("sender").send(());
+    let (status, body) = first.await.expect("join");
+    assert_eq!(status, 200, "{body}");
+    assert_eq!(body["band_energy"].as_array().map(Vec::len), Some(1));
+    tokio::time::timeout(Duration::from_secs(30), &mut server.handle)
+        .await
+        .expect("run returns after draining")
+        .expect("join")
+        .expect("run ok");
+    // The listener is closed.
+    let fresh = reqwest::Client::new();
+    assert!(fresh
+        .get(format!("{}/healthz", server.url))
+        .send()
+        .await
+        .is_err());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_timeout_bounds_the_drain() {
+    let mut server = spawn(ServiceConfig {
+        shutdown_timeout: Duration::from_millis(50),
+        ..ServiceConfig::default()
+    })
+    .await;
+    let client = server.client.clone();
+    let url = format!("{}/v1/evaluate", server.url);
+    let first = tokio::spawn(async move { client.post(url).json(&slow()).send().await });
+    server.wait_in_flight(1.0).await;
+    let t = Instant::now();
+    let _ = server.shutdown.take().expect("sender").send(());
+    tokio::time::timeout(Duration::from_secs(30), &mut server.handle)
+        .await
+        .expect("run returns")
+        .expect("join")
+        .expect("run ok");
+    assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
+    first.abort();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_second_request_on_a_column_hits_the_cache() {
+    let server = spawn(ServiceConfig::default()).await;
+    let (status, a) = server.evaluate(&tiny()).await;
+    assert_eq!(status, 200, "{a}");
+    let text = server.metrics().await;
+    assert_eq!(metric(&text, "worker_column_cache_misses_total"), 1.0);
+    assert_eq!(metric(&text, "worker_column_cache_hits_total"), 0.0);
+    assert_eq!(metric(&text, "worker_column_cache_entries"), 1.0);
+    assert!(metric(&text, "worker_column_cache_bytes") > 0.0);
+
+    // Other densities, same column and experiment: column and plan are reused.
+    let mut second = tiny();
+    second["densities"] = json!([0.4, 1.6]);
+    let (status, b) = server.evaluate(&second).await;
+    assert_eq!(status, 200, "{b}");
+    assert_ne!(a["band_energy"], b["band_energy"]);
+    let text = server.metrics().await;
+    assert_eq!(metric(&text, "worker_column_cache_misses_total"), 1.0);
+    assert_eq!(metric(&text, "worker_column_cache_hits_total"), 1.0);
+    assert_eq!(metric(&text, "worker_plan_cache_hits_total"), 1.0);
+    assert_eq!(metric(&text, "worker_plan_cache_misses_total"), 1.0);
+
+    // Another pulse on the same column: the column is reused, the plan is new.
+    let mut third = tiny();
+    third["experiment"]["pulse"] = json!({"frequency_ratio": 0.3});
+    let (status, c) = server.evaluate(&third).await;
+    assert_eq!(status, 200, "{c}");
+    assert_ne!(c["fingerprint"], a["fingerprint"]);
+    let text = server.metrics().await;
+    assert_eq!(metric(&text, "worker_column_cache_misses_total"), 1.0);
+    assert_eq!(metric(&text, "worker_column_cache_hits_total"), 2.0);
+    assert_eq!(metric(&text, "worker_plan_cache_misses_total"), 2.0);
+    assert_eq!(metric(&text, "worker_simulations_total"), 3.0);
+    assert_eq!(
+        metric(&text, "worker_evaluation_duration_seconds_count"),
+        3.0
+    );
+
+    // The same request again gives the same bits from the cached preparation.
+    let (status, again) = server.evaluate(&tiny()).await;
+    assert_eq!(status, 200);
+    assert_eq!(again["band_energy"], a["band_energy"]);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_requests_prepare_a_column_once() {
+    let server = spawn(ServiceConfig {
+        slots: 2,
+        threads_per_slot: Some(1),
+        ..ServiceConfig::default()
+    })
+    .await;
+    // A column no other request here uses: the default one, at another stress.
+    let request = |d: f64| {
+        json!({"experiment": {"confining_stress": 2.0e5},
+               "densities": [d, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]})
+    };
+    let (ra, rb) = (request(0.5), request(1.5));
+    let (a, b) = tokio::join!(server.evaluate(&ra), server.evaluate(&rb));
+    assert_eq!(a.0, 200, "{}", a.1);
+    assert_eq!(b.0, 200, "{}", b.1);
+    let text = server.metrics().await;
+    assert_eq!(metric(&text, "worker_column_cache_misses_total"), 1.0);
+    assert_eq!(metric(&text, "worker_column_cache_hits_total"), 1.0);
+    assert_eq!(metric(&text, "worker_simulations_total"), 2.0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn registers_with_a_coordinator_and_repeats_it() {
+    use std::sync::{Arc, Mutex};
+
+    // A stand-in coordinator that records every registration.
+    let seen: Arc<Mutex<Vec<proto::WorkerRegistration>>> = Arc::default();
+    let app = axum::Router::new().route(
+        "/v1/workers",
+        axum::routing::post({
+            let seen = seen.clone();
+            move |axum::Json(r): axum::Json<proto::WorkerRegistration>| async move {
+                seen.lock().expect("lock").push(r);
+                axum::http::StatusCode::OK
+            }
+        }),
+    );
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let coordinator = format!("http://{}", listener.local_addr().expect("addr"));
+    let fake = tokio::spawn(async move { axum::serve(listener, app).await });
+
+    let server = spawn(ServiceConfig {
+        slots: 3,
+        threads_per_slot: Some(1),
+        coordinator: Some(format!("{coordinator}/")),
+        heartbeat: Duration::from_millis(50),
+        ..ServiceConfig::default()
+    })
+    .await;
+    let t = Instant::now();
+    while seen.lock().expect("lock").len() < 3 {
+        assert!(t.elapsed() < Duration::from_secs(30), "no heartbeats");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    for r in seen.lock().expect("lock").iter() {
+        assert_eq!(r.url, server.url);
+        assert_eq!(r.slots, 3);
+    }
+
+    // An advertised URL replaces the bound one; an unreachable coordinator is not fatal.
+    let lonely = spawn(ServiceConfig {
+        coordinator: Some("http://127.0.0.1:9".into()),
+        advertise_url: Some("http://worker.example:7001".into()),
+        heartbeat: Duration::from_millis(50),
+        ..ServiceConfig::default()
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let r = lonely.get("/healthz").send().await.expect("send");
+    assert_eq!(r.status().as_u16(), 200);
+    lonely.stop().await;
+
+    // Heartbeats stop with the server.
+    server.stop().await;
+    // (A beat sent just before the stop may still be landing.)
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let n = seen.lock().expect("lock").len();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(seen.lock().expect("lock").len(), n);
+    fake.abort();
+}
+
+#[test]
+fn serve_refuses_a_public_address_without_a_token() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_worker"))
+        .args(["serve", "--listen", "0.0.0.0:0"])
+        .env_remove("PCO_WORKER_TOKEN")
+        .output()
+        .expect("run worker");
+    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("refusing to listen on non-loopback address 0.0.0.0:0 without a token"),
+        "{stderr}"
+    );
+    assert!(out.stdout.is_empty());
+}
+
+#[cfg(unix)]
+#[test]
+fn serve_prints_its_address_serves_and_exits_0_on_sigterm() {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_worker"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--slots", "1"])
+        .env("PCO_WORKER_TOKEN", "tok")
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn worker");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("read");
+    let url = line
+        .trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("first line {line:?}"))
+        .to_owned();
+    assert!(url.starts_with("http://127.0.0.1:"), "{url}");
+
+    let rt = tokio::runtime::Runtime::new().expect("runtime");
+    rt.block_on(async {
+        let client = reqwest::Client::new();
+        let r = client
+            .get(format!("{url}/v1/info"))
+            .send()
+            .await
+            .expect("info");
+        assert_eq!(r.status().as_u16(), 401);
+        let r = client
+            .post(format!("{url}/v1/evaluate"))
+            .bearer_auth("tok")
+            .json(&tiny())
+            .send()
+            .await
+            .expect("evaluate");
+        assert_eq!(r.status().as_u16(), 200);
+    });
+
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(kill.success());
+    let t = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        assert!(t.elapsed() < Duration::from_secs(30), "did not exit");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(0));
+}
