@@ -45,7 +45,9 @@ fn homogeneous_p_spectrum_follows_the_branch() {
     // SPEC 8 / issue 3: the homogeneous default column's full-window forward P spectrum puts
     // at least 90 % of its energy within 1.5 frequency bins (dOmega = 8 / n_t) of
     // Omega = sqrt(2 (1 - cos mu)). 90 % and 1.5 bins are the issue's own figures: the
-    // untapered DFT of a finite pulse leaks the rest into neighbouring cells.
+    // untapered DFT of a finite pulse leaks the rest into neighbouring cells. Measured:
+    // 90.5 % (n_z x n_t = 100 x 173), a thin margin that is the physics of the untapered
+    // window, not noise: the run is deterministic.
     let exp = Experiment {
         window: Window::Full,
         ..Experiment::default()
@@ -116,7 +118,8 @@ fn s_branch_overlay_tops_out_near_1_56() {
 fn halving_the_step_moves_band_values_by_under_half_a_percent() {
     // SPEC 2: at the default time_step_safety 0.1, halving it moves the band values by under
     // 0.5 % (velocity Verlet's phase error ~ (w dt)^2 falls fourfold). Default P experiment,
-    // the five stripes Gamma_1..5, a homogeneous and a layered crystal.
+    // the five stripes Gamma_1..5, a homogeneous and a layered crystal. Measured: at most
+    // 0.13 % (homogeneous Gamma_4 and Gamma_5, the weakest stripes), 0.03 % layered.
     let exp = Experiment::default();
     let fine = Experiment {
         time_step_safety: 0.05,
