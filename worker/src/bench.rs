@@ -54,7 +54,8 @@ pub fn run(threads: usize, repetitions: usize) -> Result<BenchReport> {
         let densities = vec![1.0; exp.column.crystal];
         let contacts = prepared
             .pulse_assembly(&exp.cell_layer_densities(&densities))
-            .contacts().len();
+            .contacts()
+            .len();
         let mut walls = Vec::with_capacity(repetitions);
         for _ in 0..repetitions.max(1) {
             let t = Instant::now();

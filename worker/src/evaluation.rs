@@ -67,7 +67,11 @@ pub struct Evaluation {
 }
 
 /// Simulates `densities` on the prepared experiment and integrates `bands`.
-pub fn evaluate(prep: &PreparedExperiment, densities: &[f64], bands: &[Band]) -> Result<Evaluation> {
+pub fn evaluate(
+    prep: &PreparedExperiment,
+    densities: &[f64],
+    bands: &[Band],
+) -> Result<Evaluation> {
     let exp = &prep.experiment;
     let recording = dem::simulate(&prep.column, exp, &prep.plan, densities)?;
     let spectrum = Spectrum::compute(&recording, &exp.column, exp.window, exp.taper)?;

@@ -6,7 +6,11 @@ mod cli;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "worker", version, about = "Granular phononic crystal column: DEM evaluations")]
+#[command(
+    name = "worker",
+    version,
+    about = "Granular phononic crystal column: DEM evaluations"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

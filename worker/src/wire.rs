@@ -316,7 +316,6 @@ pub fn response(
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

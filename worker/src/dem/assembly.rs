@@ -186,8 +186,12 @@ impl Assembly {
         let positions = self.positions();
         let cutoff = 2.0 * self.law.radius + self.skin;
         let pairs = find_pairs(&positions, self.box_size, self.periodic, cutoff);
-        let old: HashMap<Pair, ContactState> =
-            self.pairs.iter().copied().zip(self.contact_states()).collect();
+        let old: HashMap<Pair, ContactState> = self
+            .pairs
+            .iter()
+            .copied()
+            .zip(self.contact_states())
+            .collect();
         let states: Vec<ContactState> = pairs
             .iter()
             .map(|p| old.get(p).copied().unwrap_or_default())
@@ -274,7 +278,11 @@ impl Assembly {
                     moment: col(&b.moment),
                     normal: col(&b.normal),
                     overlap: u,
-                    normal_force: if u > 0.0 { self.law.normal_force(u) } else { 0.0 },
+                    normal_force: if u > 0.0 {
+                        self.law.normal_force(u)
+                    } else {
+                        0.0
+                    },
                 }
             })
             .collect()
@@ -312,6 +320,8 @@ impl Assembly {
     fn compute_forces_and_kick(&mut self, kick: Option<Kick>) {
         self.compute_contacts();
         let forces = &self.forces;
+        let blocks = &self.blocks;
+        let rolling = self.law.rolling_stiffness > 0.0;
         let adj = &self.adj;
         let start = &self.adj_start;
         let mid = &self.adj_mid;
@@ -335,18 +345,36 @@ impl Assembly {
                     fx -= o.force[0];
                     fy -= o.force[1];
                     fz -= o.force[2];
-                    tx += o.torque_i[0];
-                    ty += o.torque_i[1];
-                    tz += o.torque_i[2];
+                    tx += o.torque[0];
+                    ty += o.torque[1];
+                    tz += o.torque[2];
                 }
                 for &c in &adj[m..e] {
                     let o = &forces[c as usize];
                     fx += o.force[0];
                     fy += o.force[1];
                     fz += o.force[2];
-                    tx += o.torque_j[0];
-                    ty += o.torque_j[1];
-                    tz += o.torque_j[2];
+                    tx += o.torque[0];
+                    ty += o.torque[1];
+                    tz += o.torque[2];
+                }
+                if rolling {
+                    let moment = |c: u32| {
+                        let (b, l) = (&blocks[c as usize / LANES], c as usize % LANES);
+                        [b.moment[0][l], b.moment[1][l], b.moment[2][l]]
+                    };
+                    for &c in &adj[s..m] {
+                        let mo = moment(c);
+                        tx -= mo[0];
+                        ty -= mo[1];
+                        tz -= mo[2];
+                    }
+                    for &c in &adj[m..e] {
+                        let mo = moment(c);
+                        tx += mo[0];
+                        ty += mo[1];
+                        tz += mo[2];
+                    }
                 }
                 *f = V3::new(fx, fy, fz);
                 *t = V3::new(tx, ty, tz);
@@ -676,12 +704,7 @@ impl Assembly {
     /// Brings every sphere to rest (velocities and half-step velocities zero) and
     /// re-evaluates the forces.
     pub fn stop(&mut self) {
-        for v in self
-            .vel
-            .iter_mut()
-            .chain(self.angvel.iter_mut())
-
-        {
+        for v in self.vel.iter_mut().chain(self.angvel.iter_mut()) {
             *v = V3::zeros();
         }
         for k in &mut self.kin {

@@ -52,16 +52,15 @@ impl Default for ContactBlock {
 }
 
 /// What one contact exerts this step, laid out for the per-sphere sums: the force on `j`
-/// (`-` that on `i`) and the torque on each sphere (tangential force's torque, equal on both
-/// for equal radii, `-` / `+` the rolling moment).
+/// (`-` that on `i`) and the torque of the tangential force, the same on both spheres for
+/// equal radii. A rolling moment, when on, stays in [`ContactBlock::moment`] and acts `-` on
+/// `i`, `+` on `j`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ContactForce {
     /// Force on `j`, N.
     pub force: [f64; 3],
-    /// Torque on `i`, N m.
-    pub torque_i: [f64; 3],
-    /// Torque on `j`, N m.
-    pub torque_j: [f64; 3],
+    /// Torque of the tangential force on each sphere, N m.
+    pub torque: [f64; 3],
 }
 
 /// What the kernel reads of one sphere, packed so that one lookup serves all of it.
@@ -92,9 +91,8 @@ fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
         &kin[idx[2] as usize],
         &kin[idx[3] as usize],
     ];
-    let lane = |f: fn(&Kin) -> &V3, a: usize| {
-        f64x4::new([f(k[0])[a], f(k[1])[a], f(k[2])[a], f(k[3])[a]])
-    };
+    let lane =
+        |f: fn(&Kin) -> &V3, a: usize| f64x4::new([f(k[0])[a], f(k[1])[a], f(k[2])[a], f(k[3])[a]]);
     let axes = |f: fn(&Kin) -> &V3| [lane(f, 0), lane(f, 1), lane(f, 2)];
     [axes(|k| &k.disp), axes(|k| &k.vel), axes(|k| &k.angvel)]
 }
@@ -137,7 +135,11 @@ fn scale(a: [f64x4; 3], s: f64x4) -> [f64x4; 3] {
 
 #[inline(always)]
 fn select(mask: f64x4, t: [f64x4; 3], f: [f64x4; 3]) -> [f64x4; 3] {
-    [mask.blend(t[0], f[0]), mask.blend(t[1], f[1]), mask.blend(t[2], f[2])]
+    [
+        mask.blend(t[0], f[0]),
+        mask.blend(t[1], f[1]),
+        mask.blend(t[2], f[2]),
+    ]
 }
 
 impl HertzMindlin {
@@ -198,7 +200,11 @@ impl HertzMindlin {
             let mag2 = dot(s2, s2);
             let over = mag2.cmp_gt(cap * cap);
             shear = select(over, scale(s2, cap / mag2.sqrt()), s2);
-            force = [force[0] + shear[0], force[1] + shear[1], force[2] + shear[2]];
+            force = [
+                force[0] + shear[0],
+                force[1] + shear[1],
+                force[2] + shear[2],
+            ];
             let arm = radius - f64x4::splat(0.5) * up;
             torque = scale(cross(shear, n), arm);
         }
@@ -220,21 +226,9 @@ impl HertzMindlin {
         b.overlap = u.to_array();
         let f = select(touch, force, [zero; 3]).map(f64x4::to_array);
         let t = select(touch, torque, [zero; 3]).map(f64x4::to_array);
-        let m = if self.rolling_stiffness > 0.0 {
-            Some(b.moment)
-        } else {
-            None
-        };
         for (l, o) in out.iter_mut().enumerate().take(LANES) {
             o.force = [f[0][l], f[1][l], f[2][l]];
-            o.torque_i = [t[0][l], t[1][l], t[2][l]];
-            o.torque_j = o.torque_i;
-            if let Some(m) = &m {
-                for a in 0..3 {
-                    o.torque_i[a] = t[a][l] - m[a][l];
-                    o.torque_j[a] = t[a][l] + m[a][l];
-                }
-            }
+            o.torque = [t[0][l], t[1][l], t[2][l]];
         }
     }
 }
@@ -286,7 +280,11 @@ mod tests {
         let turn = if prev == [0.0; 3] {
             z
         } else {
-            [t[0] + n[0] * twist, t[1] + n[1] * twist, t[2] + n[2] * twist]
+            [
+                t[0] + n[0] * twist,
+                t[1] + n[1] * twist,
+                t[2] + n[2] * twist,
+            ]
         };
         let (mut shear, mut torque, mut moment) = (z, z, z);
         if law.shear_coef > 0.0 {
@@ -301,7 +299,11 @@ mod tests {
             } else {
                 s2
             };
-            force = [force[0] + shear[0], force[1] + shear[1], force[2] + shear[2]];
+            force = [
+                force[0] + shear[0],
+                force[1] + shear[1],
+                force[2] + shear[2],
+            ];
             torque = sc(cross(shear, n), law.radius - 0.5 * u);
         }
         if law.rolling_stiffness > 0.0 {
@@ -373,11 +375,7 @@ mod tests {
                 let before = b;
                 let mut out = [ContactForce::default(); LANES];
                 let dt = 7e-8;
-                law.interact_block(
-                    &mut b,
-                    &mut out,
-                    &StepInput { kin: &kin, dt },
-                );
+                law.interact_block(&mut b, &mut out, &StepInput { kin: &kin, dt });
                 for l in 0..LANES {
                     let (i, j) = (l, l + 4);
                     let col = |m: &[[f64; LANES]; 3]| [m[0][l], m[1][l], m[2][l]];
@@ -401,15 +399,7 @@ mod tests {
                     );
                     let bits = |a: [f64; 3]| a.map(f64::to_bits);
                     assert_eq!(bits(out[l].force), bits(f), "force lane {l} case {case}");
-                    let ti = [t[0] - m[0], t[1] - m[1], t[2] - m[2]];
-                    let tj = [t[0] + m[0], t[1] + m[1], t[2] + m[2]];
-                    if rolling {
-                        assert_eq!(bits(out[l].torque_i), bits(ti), "torque i lane {l}");
-                        assert_eq!(bits(out[l].torque_j), bits(tj), "torque j lane {l}");
-                    } else {
-                        assert_eq!(bits(out[l].torque_i), bits(t), "torque lane {l}");
-                        assert_eq!(bits(out[l].torque_j), bits(t), "torque lane {l}");
-                    }
+                    assert_eq!(bits(out[l].torque), bits(t), "torque lane {l}");
                     assert_eq!(bits(col(&b.shear)), bits(s), "shear lane {l}");
                     assert_eq!(bits(col(&b.moment)), bits(m), "moment lane {l}");
                     assert_eq!(bits(col(&b.normal)), bits(n), "normal lane {l}");
@@ -425,7 +415,14 @@ mod tests {
         let mut b = ContactBlock::default();
         let mut out = [ContactForce::default(); LANES];
         let kin = vec![Kin::default(); 1];
-        law.interact_block(&mut b, &mut out, &StepInput { kin: &kin, dt: 1e-7 });
+        law.interact_block(
+            &mut b,
+            &mut out,
+            &StepInput {
+                kin: &kin,
+                dt: 1e-7,
+            },
+        );
         assert_eq!(out, [ContactForce::default(); LANES]);
         assert!(b.overlap.iter().all(|&u| u < 0.0));
     }
@@ -441,7 +438,14 @@ mod tests {
         let mut kin = vec![Kin::default(); 2];
         kin[1].vel = V3::new(1.0, 0.0, 0.0);
         let mut out = [ContactForce::default(); LANES];
-        law.interact_block(&mut b, &mut out, &StepInput { kin: &kin, dt: 1e-3 });
+        law.interact_block(
+            &mut b,
+            &mut out,
+            &StepInput {
+                kin: &kin,
+                dt: 1e-3,
+            },
+        );
         let fs = out[0].force[0].hypot(out[0].force[1]);
         let fnm = law.normal_force(b.overlap[0]);
         assert!((fs / (law.friction * fnm) - 1.0).abs() < 1e-12);
