@@ -21,11 +21,13 @@ use super::neighbours::{find_pairs, Pair};
 
 type V3 = Vector3<f64>;
 
-/// Rayon work items smaller than this are not split further: a step is ~100 us, and a split
-/// costs ~1 us, so a few large chunks per thread are enough.
-const MIN_CHUNK: usize = 256;
-/// The same for blocks of four contacts.
-const MIN_BLOCKS: usize = 64;
+/// Chunk length for a parallel pass over `n` items: one contiguous chunk per thread. Rayon
+/// then hands each pass's halves to the same threads every step, so the spheres and contacts a
+/// thread writes stay in its core's cache; small dynamic chunks would move them between cores
+/// every pass (measured: two threads were slower than one).
+fn chunk(n: usize) -> usize {
+    n.div_ceil(rayon::current_num_threads()).max(1)
+}
 
 /// The prescribed motion of the actuator grip: `u(t) = A sin(w t)` on `[0, T_p)`, then 0
 /// (SPEC section 4).
@@ -304,6 +306,7 @@ impl Assembly {
     /// Evaluates every contact with the current displacements and half-step velocities.
     fn compute_contacts(&mut self) {
         let law = self.law;
+        let per_thread = chunk(self.blocks.len());
         let input = StepInput {
             kin: &self.kin,
             dt: self.dt,
@@ -311,7 +314,7 @@ impl Assembly {
         self.blocks
             .par_iter_mut()
             .zip(self.forces.par_chunks_mut(LANES))
-            .with_min_len(MIN_BLOCKS)
+            .with_min_len(per_thread)
             .for_each(|(b, o)| law.interact_block(b, o, &input));
     }
 
@@ -319,6 +322,7 @@ impl Assembly {
     /// `kick`, applies the second half kick (and local damping) in the same pass.
     fn compute_forces_and_kick(&mut self, kick: Option<Kick>) {
         self.compute_contacts();
+        let per_thread = chunk(self.x_ref.len());
         let forces = &self.forces;
         let blocks = &self.blocks;
         let rolling = self.law.rolling_stiffness > 0.0;
@@ -335,7 +339,7 @@ impl Assembly {
             .zip(self.torque.par_iter_mut())
             .zip(self.vel.par_iter_mut().zip(self.angvel.par_iter_mut()))
             .enumerate()
-            .with_min_len(MIN_CHUNK)
+            .with_min_len(per_thread)
             .for_each(|(p, ((f, t), (v, w)))| {
                 let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
                 let (mut tx, mut ty, mut tz) = (0.0, 0.0, 0.0);
@@ -426,6 +430,7 @@ impl Assembly {
         let drive_axis = drive.map_or(2, |d| d.axis);
 
         // Half kick and drift.
+        let per_thread = chunk(self.x_ref.len());
         let role = &self.role;
         let vel = &self.vel;
         let angvel = &self.angvel;
@@ -438,7 +443,7 @@ impl Assembly {
             .kin
             .par_iter_mut()
             .enumerate()
-            .with_min_len(MIN_CHUNK)
+            .with_min_len(per_thread)
             .map(|(p, k)| {
                 match role[p] {
                     Role::Free => {
