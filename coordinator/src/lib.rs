@@ -1,3 +1,45 @@
-//! The coordinator: Powell searches over layer densities (SPEC section 7).
+//! # coordinator
+//!
+//! The service users talk to (API.md "Coordinator"): it turns a job into a Powell search
+//! over crystal densities (SPEC sections 6-7) whose every evaluated point is durably
+//! stored, spreads the evaluations over a pool of workers, and resumes exactly after a
+//! crash.
+//!
+//! A guided tour:
+//! - [`powell`]: SciPy's Powell method, point by point, bit-faithful (a finished port).
+//! - [`spec::JobSpec`]: a job request validated once at the door, the `X -> d(X)` map and
+//!   the bands every evaluation asks for.
+//! - [`store::Store`]: SQLite (sqlx): jobs, evaluation rows, the shared simulation cache,
+//!   workers. Only this module speaks SQL; exact numbers are kept as bits ([`bits`]).
+//! - [`pool::Pool`]: the workers, their slots, the FIFO queue, retries and health.
+//! - [`jobs::Jobs`]: one search per job on a blocking thread; its objective replays stored
+//!   rows, then serves the cache, then asks the pool, storing every row before use.
+//! - [`api`]: the axum router, strict JSON extraction, bearer auth, `/openapi.json`.
+//! - [`app`]: the assembled service and [`app::serve`].
+//! - [`report`]: the report folder of `coordinator run`.
+//! - [`bench`]: the overhead benchmark of `coordinator bench`.
+//! - [`local`]: in-process worker services on loopback for `coordinator run` and tests.
+//! - [`error::Error`]: the one error type, mapped to HTTP status in one `match`.
+//!
+//! Invariants: the search never sees a value that is not committed to the store; a job has
+//! at most one search running in the process; stored points are never simulated again for
+//! the same job.
 
+#![deny(missing_docs)]
+
+pub mod api;
+pub mod app;
+pub mod bench;
+pub mod bits;
+pub mod error;
+pub mod jobs;
+pub mod local;
+pub mod metrics;
+pub mod pool;
 pub mod powell;
+pub mod report;
+pub mod spec;
+pub mod store;
+
+pub use app::{serve, App, Config};
+pub use error::{Error, Result};

@@ -1,3 +1,10 @@
-//! The `coordinator` command line (issue 5 builds it out).
+//! The `coordinator` command line: glue over the library, one module per subcommand.
 
-fn main() {}
+mod cli;
+
+use clap::Parser;
+
+fn main() -> std::process::ExitCode {
+    let args = cli::Cli::parse();
+    cli::run(args)
+}

@@ -1,0 +1,388 @@
+//! OpenAPI schemas of the wire types, for `/openapi.json`.
+//!
+//! The wire types live in `proto`, which does not depend on utoipa, so each is mirrored here
+//! field for field with its documentation. The mirrors are never serialised: a test checks
+//! that every mirror has exactly the fields its `proto` type serialises, so the document
+//! cannot drift from the wire.
+
+#![allow(dead_code)]
+
+use utoipa::ToSchema;
+
+/// Body of `POST /v1/jobs`.
+#[derive(ToSchema)]
+pub struct JobRequest {
+    /// Human-readable name; omitted or null: the job id.
+    name: Option<String>,
+    /// The experiment searched over; omitted: the default experiment.
+    experiment: Option<Experiment>,
+    /// The band whose normalised energy is minimised.
+    band: Band,
+    /// Optimizer options; omitted: all defaults.
+    optimizer: Option<OptimizerOptions>,
+}
+
+/// One simulated column and how it is read (API.md "Types"); every field may be omitted.
+#[derive(ToSchema)]
+pub struct Experiment {
+    /// Column geometry in FCC cells.
+    column: Option<Column>,
+    /// Bead material (glass by default).
+    material: Option<Material>,
+    /// Isotropic confining stress, Pa (default 1e5).
+    confining_stress: Option<f64>,
+    /// `"P"` (default) or `"S"`.
+    #[schema(example = "P")]
+    wave: Option<String>,
+    /// The one-period sine pulse.
+    pulse: Option<Pulse>,
+    /// `"detector"` (default) or `"full"`.
+    #[schema(example = "detector")]
+    window: Option<String>,
+    /// `"forward"` (default), `"backward"` or `"both"`.
+    #[schema(example = "forward")]
+    direction: Option<String>,
+    /// `"none"` (default) or `"hann"`.
+    #[schema(example = "none")]
+    taper: Option<String>,
+    /// Admissible relative crystal densities `[dmin, dmax]` (default [0.4, 1.6]); must
+    /// contain 1.0.
+    density_range: Option<[f64; 2]>,
+    /// Fraction of the critical time step (default 0.1).
+    time_step_safety: Option<f64>,
+}
+
+/// Column geometry (SPEC section 1).
+#[derive(ToSchema)]
+pub struct Column {
+    /// Cells across x and y (default 3).
+    k: Option<u32>,
+    /// Cells along z, grips included (default 50).
+    n: Option<u32>,
+    /// Buffer cell layers (default 2).
+    buffer: Option<u32>,
+    /// Crystal cell layers: the search's unknowns (default 8).
+    crystal: Option<u32>,
+    /// Detector cell layers (default 38).
+    detector: Option<u32>,
+}
+
+/// Bead material (SPEC sections 1-2).
+#[derive(ToSchema)]
+pub struct Material {
+    /// Radius, m (default 1e-3).
+    radius: Option<f64>,
+    /// Young's modulus, Pa (default 7e10).
+    young: Option<f64>,
+    /// Poisson's ratio (default 0.2).
+    poisson: Option<f64>,
+    /// Reference density, kg/m^3 (default 2600).
+    density: Option<f64>,
+    /// Friction angle, degrees (default 30).
+    friction_angle_deg: Option<f64>,
+    /// Rolling stiffness, N m/rad (default 0).
+    rolling_stiffness: Option<f64>,
+    /// Rolling friction coefficient (default 0).
+    rolling_friction: Option<f64>,
+}
+
+/// The pulse (SPEC section 4).
+#[derive(ToSchema)]
+pub struct Pulse {
+    /// `w_p / w0` (default 0.2).
+    frequency_ratio: Option<f64>,
+    /// `A / u_eq` (default 0.01).
+    amplitude_ratio: Option<f64>,
+}
+
+/// A half-open rectangle of the (mu, Omega) plane.
+#[derive(ToSchema)]
+pub struct Band {
+    /// `[Omega_min, Omega_max)`.
+    omega: [f64; 2],
+    /// `[mu_min, mu_max)` in units of pi.
+    mu_over_pi: [f64; 2],
+}
+
+/// Powell options, named and defaulted as SciPy's.
+#[derive(ToSchema)]
+pub struct OptimizerOptions {
+    /// `"powell"` (the only method).
+    #[schema(example = "powell")]
+    method: Option<String>,
+    /// Line-search tolerance (default 1e-4).
+    xtol: Option<f64>,
+    /// Relative objective tolerance (default 1e-4).
+    ftol: Option<f64>,
+    /// Iteration cap (SciPy's default).
+    maxiter: Option<u64>,
+    /// Evaluation cap (SciPy's default).
+    maxfev: Option<u64>,
+    /// Start, one value per crystal layer (default all pi/2).
+    x0: Option<Vec<f64>>,
+    /// Initial directions, Nc rows of Nc (default identity).
+    direc: Option<Vec<Vec<f64>>>,
+}
+
+/// A job.
+#[derive(ToSchema)]
+pub struct Job {
+    /// Job id.
+    id: String,
+    /// Name.
+    name: String,
+    /// `queued`, `running`, `succeeded`, `failed` or `cancelled`.
+    #[schema(example = "running")]
+    status: String,
+    /// RFC 3339 UTC.
+    created_at: String,
+    /// RFC 3339 UTC.
+    updated_at: String,
+    /// Evaluations so far.
+    nfev: u64,
+    /// Iterations (0 until the search finished).
+    nit: u64,
+    /// `L(d = 1, band)`, null until measured.
+    baseline: Option<f64>,
+    /// Best point so far.
+    best: Option<Best>,
+    /// Result once succeeded.
+    result: Option<JobResult>,
+}
+
+/// The best point so far.
+#[derive(ToSchema)]
+pub struct Best {
+    /// Normalised objective.
+    fun: f64,
+    /// Unknowns.
+    x: Vec<f64>,
+    /// Densities.
+    densities: Vec<f64>,
+}
+
+/// SciPy's result fields; `fun` is delta.
+#[derive(ToSchema)]
+pub struct JobResult {
+    /// Final unknowns.
+    x: Vec<f64>,
+    /// Final normalised objective.
+    fun: f64,
+    /// Evaluations.
+    nfev: u64,
+    /// Iterations.
+    nit: u64,
+    /// 0 success, 1 maxfev, 2 maxiter, 3 NaN.
+    status: i32,
+    /// SciPy's message.
+    message: String,
+    /// Final directions.
+    direc: Vec<Vec<f64>>,
+}
+
+/// One evaluated point.
+#[derive(ToSchema)]
+pub struct EvaluationRow {
+    /// Position in the job, from 0.
+    seq: u64,
+    /// Unknowns.
+    x: Vec<f64>,
+    /// Densities.
+    densities: Vec<f64>,
+    /// `L` for the job's band (null when the simulation failed).
+    band_energy: Option<f64>,
+    /// Normalised objective (null when not finite).
+    value: Option<f64>,
+    /// `worker` or `cache`.
+    #[schema(example = "worker")]
+    source: String,
+    /// Worker URL, null for a cache hit.
+    worker: Option<String>,
+    /// The worker's elapsed time, s.
+    elapsed_s: f64,
+    /// RFC 3339 UTC.
+    created_at: String,
+}
+
+/// A worker's registration (and heartbeat).
+#[derive(ToSchema)]
+pub struct WorkerRegistration {
+    /// Base URL, `http://host:port`.
+    url: String,
+    /// Evaluations it runs at once (at least 1).
+    slots: u32,
+}
+
+/// A worker as the pool sees it.
+#[derive(ToSchema)]
+pub struct WorkerView {
+    /// Base URL.
+    url: String,
+    /// Slots.
+    slots: u32,
+    /// Evaluations in flight on it.
+    in_flight: u32,
+    /// Whether it gets work.
+    healthy: bool,
+    /// Last heartbeat, RFC 3339 UTC.
+    last_seen: String,
+    /// Evaluations answered.
+    evaluations: u64,
+    /// Failed attempts.
+    failures: u64,
+}
+
+/// The error body.
+#[derive(ToSchema)]
+pub struct ErrorBody {
+    /// Code and message.
+    error: ErrorDetail,
+}
+
+/// Code and message of an error.
+#[derive(ToSchema)]
+pub struct ErrorDetail {
+    /// Machine-readable code, e.g. `invalid_experiment`.
+    code: String,
+    /// Human-readable message, starting with the field for invalid input.
+    message: String,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::ApiDoc;
+    use std::collections::BTreeSet;
+    use utoipa::OpenApi;
+
+    fn keys(v: &serde_json::Value) -> BTreeSet<String> {
+        v.as_object()
+            .map(|o| o.keys().cloned().collect())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn mirrors_have_the_wire_fields() {
+        let doc = serde_json::to_value(ApiDoc::openapi()).expect("doc");
+        let schemas = &doc["components"]["schemas"];
+        let band = proto::Band {
+            omega: [0.0, 2.0],
+            mu_over_pi: [0.0, 0.2],
+        };
+        let job = proto::Job {
+            id: "a".into(),
+            name: "a".into(),
+            status: proto::JobStatus::Running,
+            created_at: String::new(),
+            updated_at: String::new(),
+            nfev: 0,
+            nit: 0,
+            baseline: None,
+            best: Some(proto::Best {
+                fun: 1.0,
+                x: vec![],
+                densities: vec![],
+            }),
+            result: Some(proto::JobResult {
+                x: vec![],
+                fun: 0.0,
+                nfev: 0,
+                nit: 0,
+                status: 0,
+                message: String::new(),
+                direc: vec![],
+            }),
+        };
+        let experiment = serde_json::to_value(proto::Experiment::default()).expect("json");
+        let cases: Vec<(&str, serde_json::Value)> = vec![
+            (
+                "JobRequest",
+                serde_json::to_value(proto::JobRequest {
+                    name: None,
+                    experiment: proto::Experiment::default(),
+                    band,
+                    optimizer: proto::OptimizerOptions::default(),
+                })
+                .expect("json"),
+            ),
+            ("Experiment", experiment.clone()),
+            ("Column", experiment["column"].clone()),
+            ("Material", experiment["material"].clone()),
+            ("Pulse", experiment["pulse"].clone()),
+            ("Band", serde_json::to_value(band).expect("json")),
+            (
+                "OptimizerOptions",
+                serde_json::to_value(proto::OptimizerOptions::default()).expect("json"),
+            ),
+            ("Job", serde_json::to_value(&job).expect("json")),
+            (
+                "Best",
+                serde_json::to_value(job.best.as_ref()).expect("json"),
+            ),
+            (
+                "JobResult",
+                serde_json::to_value(job.result.as_ref()).expect("json"),
+            ),
+            (
+                "EvaluationRow",
+                serde_json::to_value(proto::EvaluationRow {
+                    seq: 0,
+                    x: vec![],
+                    densities: vec![],
+                    band_energy: 0.0,
+                    value: 0.0,
+                    source: proto::EvaluationSource::Worker,
+                    worker: None,
+                    elapsed_s: 0.0,
+                    created_at: String::new(),
+                })
+                .expect("json"),
+            ),
+            (
+                "WorkerRegistration",
+                serde_json::to_value(proto::WorkerRegistration {
+                    url: String::new(),
+                    slots: 1,
+                })
+                .expect("json"),
+            ),
+            (
+                "WorkerView",
+                serde_json::to_value(proto::WorkerView {
+                    url: String::new(),
+                    slots: 1,
+                    in_flight: 0,
+                    healthy: true,
+                    last_seen: String::new(),
+                    evaluations: 0,
+                    failures: 0,
+                })
+                .expect("json"),
+            ),
+            (
+                "ErrorBody",
+                serde_json::to_value(proto::ErrorBody::new("a", "b")).expect("json"),
+            ),
+            (
+                "ErrorDetail",
+                serde_json::to_value(proto::ErrorBody::new("a", "b").error).expect("json"),
+            ),
+        ];
+        for (name, wire) in cases {
+            let doc_keys = keys(&schemas[name]["properties"]);
+            assert_eq!(doc_keys, keys(&wire), "schema {name} vs proto");
+        }
+        for path in [
+            "/v1/jobs",
+            "/v1/jobs/{id}",
+            "/v1/jobs/{id}/evaluations",
+            "/v1/jobs/{id}/cancel",
+            "/v1/jobs/{id}/resume",
+            "/v1/workers",
+            "/healthz",
+            "/metrics",
+            "/openapi.json",
+        ] {
+            assert!(doc["paths"].get(path).is_some(), "{path}");
+        }
+    }
+}

@@ -1,0 +1,280 @@
+//! `coordinator run JOB.json|JOB.toml [--local-workers N] [--db FILE]`: the embedded
+//! default. Starts N worker services in this process on `127.0.0.1:0` (reached over HTTP
+//! like remote ones), runs the job with a progress bar, prints the job with its result as
+//! JSON on stdout and writes the report folder.
+//!
+//! The job is found again by its canonical request: run the same file with the same
+//! database after Ctrl-C and the search resumes (no stored point simulated again); run it
+//! after it finished and the stored result is printed without searching.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+use coordinator::jobs::Progress;
+use coordinator::local::LocalWorker;
+use coordinator::metrics::Served;
+use coordinator::spec::JobSpec;
+use coordinator::{App, Config};
+use indicatif::{ProgressBar, ProgressStyle};
+use proto::JobStatus;
+
+/// Arguments of `coordinator run`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The job: a `POST /v1/jobs` body as JSON, or the same as TOML.
+    job: PathBuf,
+    /// Worker services to start in this process.
+    #[arg(long, default_value_t = 1)]
+    local_workers: usize,
+    /// Slots of each local worker.
+    #[arg(long, default_value_t = 1)]
+    slots: usize,
+    /// Remote workers to use as well (repeatable).
+    #[arg(long = "worker", value_name = "URL")]
+    workers: Vec<String>,
+    /// SQLite database (default: JOB's file name with extension `.db`, beside it).
+    #[arg(long)]
+    db: Option<PathBuf>,
+    /// Report folder (default: JOB's file name with `-report`, beside it).
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn read_job(path: &Path) -> Result<proto::JobRequest, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let is_toml = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    if is_toml {
+        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    } else {
+        coordinator::api::parse_json(text.as_bytes())
+            .map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+fn beside(job: &Path, suffix: &str) -> PathBuf {
+    let stem = job
+        .file_stem()
+        .map_or_else(|| "job".into(), |s| s.to_string_lossy().into_owned());
+    job.with_file_name(format!("{stem}{suffix}"))
+}
+
+fn bar(quiet: bool, maxfev: Option<u64>) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let pb = match maxfev {
+        Some(n) => ProgressBar::new(n),
+        None => ProgressBar::new_spinner(),
+    };
+    let template = if maxfev.is_some() {
+        "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} evaluations, {per_sec}, best {msg}"
+    } else {
+        "{spinner} [{elapsed_precise}] {pos} evaluations, {per_sec}, best {msg}"
+    };
+    if let Ok(style) = ProgressStyle::with_template(template) {
+        pb.set_style(style);
+    }
+    pb.enable_steady_tick(Duration::from_millis(200));
+    pb
+}
+
+/// Runs `coordinator run`.
+pub async fn run(args: Args) -> ExitCode {
+    super::init_logging("warn");
+    let request = match read_job(&args.job) {
+        Ok(r) => r,
+        Err(e) => return super::fail(&e),
+    };
+    let spec = match JobSpec::new(request.clone()) {
+        Ok(s) => s,
+        Err(e) => return super::fail(&format!("{}: {e}", args.job.display())),
+    };
+    let canonical = match spec.canonical_json() {
+        Ok(c) => c,
+        Err(e) => return super::fail(&e.to_string()),
+    };
+    let db = args.db.clone().unwrap_or_else(|| beside(&args.job, ".db"));
+    let report_dir = args
+        .report
+        .clone()
+        .unwrap_or_else(|| beside(&args.job, "-report"));
+
+    let locals = match LocalWorker::start_many(args.local_workers, args.slots).await {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: cannot start local workers: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if locals.is_empty() && args.workers.is_empty() {
+        return super::fail("no workers: pass --local-workers N (N >= 1) or --worker URL");
+    }
+    let mut workers: Vec<String> = locals.iter().map(|w| w.url.clone()).collect();
+    workers.extend(args.workers.iter().cloned());
+    let code = drive(&args, request, &canonical, &spec, db, report_dir, workers).await;
+    for w in locals {
+        w.stop().await;
+    }
+    code
+}
+
+async fn drive(
+    args: &Args,
+    request: proto::JobRequest,
+    canonical: &str,
+    spec: &JobSpec,
+    db: PathBuf,
+    report_dir: PathBuf,
+    workers: Vec<String>,
+) -> ExitCode {
+    let app = match App::start(Config {
+        db: db.clone(),
+        workers,
+        static_slots: u32::try_from(args.slots.max(1)).unwrap_or(1),
+        token: None,
+        pool: coordinator::pool::PoolConfig {
+            worker_token: super::env_token("PCO_WORKER_TOKEN"),
+            ..Default::default()
+        },
+        ..Config::default()
+    })
+    .await
+    {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {}: {e}", db.display());
+            return ExitCode::from(1);
+        }
+    };
+    let mut events = app.jobs().subscribe();
+    let existing = match app.store().job_by_spec(canonical).await {
+        Ok(j) => j,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let id = match existing {
+        Some(j) => {
+            match j.status {
+                JobStatus::Failed | JobStatus::Cancelled => {
+                    eprintln!("resuming job {} ({}) from {}", j.id, j.status, db.display());
+                    if let Err(e) = app.jobs().resume(&j.id).await {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(1);
+                    }
+                }
+                JobStatus::Queued | JobStatus::Running => {
+                    eprintln!("resuming job {} from {}", j.id, db.display());
+                }
+                JobStatus::Succeeded => {
+                    eprintln!("job {} already finished in {}", j.id, db.display());
+                }
+            }
+            j.id
+        }
+        None => match app.create_job(request).await {
+            Ok(id) => id,
+            Err(e) => return super::fail(&e.to_string()),
+        },
+    };
+
+    let pb = bar(args.quiet, spec.request.optimizer.maxfev);
+    let mut best = f64::INFINITY;
+    let mut replayed = 0u64;
+    let signal = super::shutdown_signal();
+    tokio::pin!(signal);
+    loop {
+        tokio::select! {
+            () = &mut signal => {
+                pb.abandon_with_message(format!("{best:.6e} (interrupted)"));
+                app.shutdown().await;
+                eprintln!(
+                    "interrupted; every evaluation so far is stored in {}: run the same \
+                     command again to resume",
+                    db.display()
+                );
+                return ExitCode::from(130);
+            }
+            ev = events.recv() => match ev {
+                Ok(Progress { job_id, value, served, .. }) if job_id == id => {
+                    if served == Served::Replay {
+                        replayed += 1;
+                    }
+                    if value < best {
+                        best = value;
+                    }
+                    pb.inc(1);
+                    pb.set_message(format!("{best:.6e}"));
+                }
+                Ok(_) | Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
+                Err(_) => break,
+            },
+            () = tokio::time::sleep(Duration::from_millis(250)) => {
+                if !app.jobs().is_active(&id) {
+                    break;
+                }
+            }
+        }
+    }
+    pb.finish_and_clear();
+    if replayed > 0 {
+        eprintln!("replayed {replayed} stored evaluations");
+    }
+    let code = finish(&app, &id, &report_dir).await;
+    app.shutdown().await;
+    code
+}
+
+async fn finish(app: &App, id: &str, report_dir: &Path) -> ExitCode {
+    let job = match app.store().job(id).await {
+        Ok(Some(j)) => j,
+        Ok(None) => {
+            eprintln!("error: job {id} vanished");
+            return ExitCode::from(1);
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let view = match app.store().job_view(&job).await {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    match serde_json::to_string_pretty(&view) {
+        Ok(s) => println!("{s}"),
+        Err(e) => eprintln!("error: {e}"),
+    }
+    if job.status != JobStatus::Succeeded {
+        eprintln!(
+            "job {id} {}: {}",
+            job.status,
+            job.error.as_deref().unwrap_or("no error recorded")
+        );
+        return ExitCode::from(1);
+    }
+    match coordinator::report::write(app.store(), id, report_dir).await {
+        Ok(r) => {
+            eprintln!("report: {}", r.dir.display());
+            if r.spectrum.is_none() {
+                eprintln!("(spectrum.png could not be drawn; see the log)");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: report: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,121 @@
+//! `coordinator serve --listen ADDR --db FILE [--worker URL ...]`.
+
+use std::io::Write as _;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use coordinator::pool::PoolConfig;
+use coordinator::{App, Config};
+
+/// Arguments of `coordinator serve`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Address to listen on (port 0: any free port; the bound address is printed).
+    #[arg(long, default_value = "127.0.0.1:7070")]
+    listen: String,
+    /// SQLite database file (created if missing).
+    #[arg(long, default_value = "coordinator.db")]
+    db: PathBuf,
+    /// A worker's base URL (repeatable); health-checked, never expires.
+    #[arg(long = "worker", value_name = "URL")]
+    workers: Vec<String>,
+    /// Slots assumed for each --worker.
+    #[arg(long, default_value_t = 1)]
+    worker_slots: u32,
+    /// Listen on a non-loopback address without PCO_TOKEN.
+    #[arg(long)]
+    insecure: bool,
+    /// Seconds allowed for one evaluation on a worker.
+    #[arg(long, default_value_t = 600.0)]
+    eval_timeout: f64,
+    /// Attempts per evaluation before its job fails.
+    #[arg(long, default_value_t = 4)]
+    attempts: u32,
+    /// Seconds without heartbeat after which a registered worker leaves the pool.
+    #[arg(long, default_value_t = 15.0)]
+    worker_expiry: f64,
+    /// Seconds between health checks of static and failed workers.
+    #[arg(long, default_value_t = 2.0)]
+    health_interval: f64,
+    /// Searches running at once (more jobs wait queued).
+    #[arg(long, default_value_t = 64)]
+    max_running: usize,
+    /// Do not fsync every commit (WAL synchronous=NORMAL instead of FULL): still durable
+    /// against a killed process, about 0.4 ms less per evaluation; a power loss may lose
+    /// the last evaluations, which a resume then simulates again (to the same bits).
+    #[arg(long)]
+    no_fsync: bool,
+}
+
+fn seconds(name: &str, v: f64) -> Result<Duration, String> {
+    Duration::try_from_secs_f64(v).map_err(|_| format!("--{name}: must be >= 0 seconds, got {v}"))
+}
+
+fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
+    let listen: SocketAddr = args
+        .listen
+        .replace("localhost:", "127.0.0.1:")
+        .parse()
+        .map_err(|e| format!("--listen: {e}: {:?}", args.listen))?;
+    let token = super::env_token("PCO_TOKEN");
+    if !listen.ip().is_loopback() && token.is_none() && !args.insecure {
+        return Err(format!(
+            "--listen {listen}: refusing a non-loopback address without PCO_TOKEN \
+             (set PCO_TOKEN, or pass --insecure)"
+        ));
+    }
+    Ok((
+        listen,
+        Config {
+            db: args.db.clone(),
+            workers: args.workers.clone(),
+            static_slots: args.worker_slots.max(1),
+            token,
+            pool: PoolConfig {
+                eval_timeout: seconds("eval-timeout", args.eval_timeout)?,
+                max_attempts: args.attempts.max(1),
+                worker_expiry: seconds("worker-expiry", args.worker_expiry)?,
+                health_interval: seconds("health-interval", args.health_interval)?,
+                worker_token: super::env_token("PCO_WORKER_TOKEN"),
+            },
+            max_running: args.max_running.max(1),
+            synchronous_full: !args.no_fsync,
+            ..Config::default()
+        },
+    ))
+}
+
+/// Runs `coordinator serve`.
+pub async fn run(args: Args) -> ExitCode {
+    super::init_logging("info");
+    let (listen, config) = match config(&args) {
+        Ok(c) => c,
+        Err(e) => return super::fail(&e),
+    };
+    let listener = match tokio::net::TcpListener::bind(listen).await {
+        Ok(l) => l,
+        Err(e) => return super::fail(&format!("--listen {listen}: {e}")),
+    };
+    let app = match App::start(config).await {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let addr = match listener.local_addr() {
+        Ok(a) => a,
+        Err(e) => return super::fail(&format!("--listen: {e}")),
+    };
+    println!("listening on http://{addr}");
+    let _ = std::io::stdout().flush();
+    match coordinator::serve(listener, app, super::shutdown_signal()).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,600 @@
+//! The worker pool: who can evaluate, how many at once, and what happens when one fails.
+//!
+//! - Membership: `--worker URL` entries are *static* (never leave; a health check,
+//!   `GET /healthz` every `health_interval`, decides whether they get work); registered
+//!   workers (`POST /v1/workers`, repeated as a heartbeat) leave the pool once no
+//!   heartbeat came for `worker_expiry`.
+//! - Capacity: a worker never has more than its `slots` evaluations in flight.
+//! - Fairness: one FIFO queue of evaluations across all jobs. A Powell search has at most
+//!   one evaluation outstanding, so FIFO is round-robin between jobs: no job can take a
+//!   second slot while another waits.
+//! - Placement: the queue's head goes to the healthy worker with the most free slots that
+//!   it has not failed on yet (another worker when retrying), ties broken round-robin.
+//! - With no usable worker an evaluation waits in the queue, as long as it takes: a job
+//!   does not fail because the pool is momentarily empty.
+//! - Failures: a transport error, a timeout, a 5xx or a malformed reply puts the
+//!   evaluation back at the head of the queue (to run elsewhere) and takes the worker out
+//!   of rotation until its next heartbeat or successful health check; after
+//!   `max_attempts` attempts the evaluation fails with the last cause. A 4xx answer fails
+//!   it at once (our request was bad). A 500 with code `simulation_failed` is an answer,
+//!   not a failure: the simulation of that point is unstable, deterministically.
+//! - Cancellation: dropping the future of [`Pool::evaluate`] abandons the evaluation: a
+//!   queued one is never sent, an in-flight one finishes on its worker and is discarded.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use tokio::sync::{oneshot, watch};
+
+use crate::metrics::Metrics;
+
+/// How the pool talks to workers.
+#[derive(Debug, Clone)]
+pub struct PoolConfig {
+    /// Time allowed for one `POST /v1/evaluate`.
+    pub eval_timeout: Duration,
+    /// Attempts per evaluation before it fails (at least 1).
+    pub max_attempts: u32,
+    /// A registered worker without heartbeat for this long leaves the pool.
+    pub worker_expiry: Duration,
+    /// Period of the health checks of static and out-of-rotation workers.
+    pub health_interval: Duration,
+    /// Bearer token sent to workers (`PCO_WORKER_TOKEN`).
+    pub worker_token: Option<String>,
+}
+
+impl Default for PoolConfig {
+    fn default() -> Self {
+        PoolConfig {
+            eval_timeout: Duration::from_secs(600),
+            max_attempts: 4,
+            worker_expiry: Duration::from_secs(30),
+            health_interval: Duration::from_secs(2),
+            worker_token: None,
+        }
+    }
+}
+
+/// A worker's answer to one evaluation.
+#[derive(Debug, Clone)]
+pub enum Outcome {
+    /// The worker simulated the point.
+    Simulated {
+        /// Its reply, checked: one finite energy per requested band.
+        response: proto::EvaluationResponse,
+        /// Its URL.
+        worker: String,
+    },
+    /// The simulation went unstable (500 `simulation_failed`).
+    Unstable {
+        /// The worker's message.
+        message: String,
+        /// Its URL.
+        worker: String,
+    },
+}
+
+/// Why an evaluation could not be answered.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DispatchError {
+    /// Every attempt failed.
+    Exhausted {
+        /// Attempts made.
+        attempts: u32,
+        /// The last failure.
+        cause: String,
+    },
+    /// A worker answered 4xx.
+    Rejected {
+        /// Its URL.
+        worker: String,
+        /// Its status.
+        status: u16,
+        /// Its message.
+        message: String,
+    },
+    /// The pool is gone (the coordinator stops).
+    Closed,
+}
+
+type Reply = Result<Outcome, DispatchError>;
+
+struct Task {
+    body: Bytes,
+    bands: usize,
+    fingerprint: String,
+    attempts: u32,
+    tried: Vec<String>,
+    enqueued: Instant,
+    reply: oneshot::Sender<Reply>,
+}
+
+#[derive(Debug, Clone)]
+struct Member {
+    url: String,
+    slots: u32,
+    in_flight: u32,
+    healthy: bool,
+    is_static: bool,
+    last_heartbeat: Instant,
+    last_seen: String,
+    evaluations: u64,
+    failures: u64,
+}
+
+#[derive(Default)]
+struct State {
+    members: Vec<Member>,
+    queue: VecDeque<Task>,
+    next: usize,
+}
+
+struct Inner {
+    state: Mutex<State>,
+    client: reqwest::Client,
+    config: PoolConfig,
+    metrics: Arc<Metrics>,
+}
+
+/// The pool; cheap to clone.
+#[derive(Clone)]
+pub struct Pool {
+    inner: Arc<Inner>,
+}
+
+enum Attempt {
+    Done(Outcome),
+    Retry(String),
+    Fatal { status: u16, message: String },
+}
+
+/// Normalises a worker base URL: `http://host:port` with a path prefix allowed, no trailing
+/// slash, no query. Errors say why, for `url` in a registration.
+pub fn normalise_url(url: &str) -> Result<String, String> {
+    let parsed = reqwest::Url::parse(url).map_err(|e| format!("not a URL ({e}): {url:?}"))?;
+    if parsed.scheme() != "http" {
+        return Err(format!(
+            "must be an http:// URL (TLS is not built in), got {url:?}"
+        ));
+    }
+    if parsed.host_str().is_none() || parsed.query().is_some() || parsed.fragment().is_some() {
+        return Err(format!(
+            "must be http://host:port[/prefix] without query, got {url:?}"
+        ));
+    }
+    Ok(url.trim_end_matches('/').to_owned())
+}
+
+fn lock(m: &Mutex<State>) -> MutexGuard<'_, State> {
+    // A panic while holding the lock leaves plain data behind; keep going with it.
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Pool {
+    /// An empty pool.
+    pub fn new(config: PoolConfig, metrics: Arc<Metrics>) -> Result<Pool, reqwest::Error> {
+        let client = reqwest::Client::builder()
+            .pool_idle_timeout(Duration::from_secs(90))
+            .tcp_nodelay(true)
+            .connect_timeout(Duration::from_secs(5))
+            .build()?;
+        Ok(Pool {
+            inner: Arc::new(Inner {
+                state: Mutex::new(State::default()),
+                client,
+                config: PoolConfig {
+                    max_attempts: config.max_attempts.max(1),
+                    ..config
+                },
+                metrics,
+            }),
+        })
+    }
+
+    /// Adds or refreshes a worker. A static worker starts out of rotation until its first
+    /// health check passes; a registration is a heartbeat and puts the worker in rotation.
+    pub fn add(&self, url: &str, slots: u32, is_static: bool) {
+        let mut st = lock(&self.inner.state);
+        let now = Instant::now();
+        let wall = proto::timestamp::now();
+        if let Some(m) = st.members.iter_mut().find(|m| m.url == url) {
+            m.slots = slots.max(1);
+            m.last_heartbeat = now;
+            m.last_seen = wall;
+            m.is_static |= is_static;
+            if !is_static {
+                m.healthy = true;
+            }
+        } else {
+            st.members.push(Member {
+                url: url.to_owned(),
+                slots: slots.max(1),
+                in_flight: 0,
+                healthy: !is_static,
+                is_static,
+                last_heartbeat: now,
+                last_seen: wall,
+                evaluations: 0,
+                failures: 0,
+            });
+        }
+        self.inner.pump(&mut st);
+    }
+
+    /// The pool as `GET /v1/workers` shows it.
+    pub fn views(&self) -> Vec<proto::WorkerView> {
+        let st = lock(&self.inner.state);
+        st.members
+            .iter()
+            .map(|m| proto::WorkerView {
+                url: m.url.clone(),
+                slots: m.slots,
+                in_flight: m.in_flight,
+                healthy: m.healthy,
+                last_seen: m.last_seen.clone(),
+                evaluations: m.evaluations,
+                failures: m.failures,
+            })
+            .collect()
+    }
+
+    /// Evaluations waiting for a slot (abandoned ones are dropped first).
+    pub fn queued(&self) -> usize {
+        let mut st = lock(&self.inner.state);
+        st.queue.retain(|t| !t.reply.is_closed());
+        st.queue.len()
+    }
+
+    /// Evaluates `request` on some worker (see the module docs for placement, retries and
+    /// waiting). Cancel by dropping the future.
+    pub async fn evaluate(&self, request: &proto::EvaluationRequest) -> Reply {
+        let body = match serde_json::to_vec(request) {
+            Ok(b) => Bytes::from(b),
+            Err(e) => {
+                return Err(DispatchError::Exhausted {
+                    attempts: 0,
+                    cause: format!("cannot serialise the request: {e}"),
+                })
+            }
+        };
+        let (tx, rx) = oneshot::channel();
+        {
+            let mut st = lock(&self.inner.state);
+            st.queue.push_back(Task {
+                body,
+                bands: request.bands.len(),
+                fingerprint: request.experiment.fingerprint(),
+                attempts: 0,
+                tried: Vec::new(),
+                enqueued: Instant::now(),
+                reply: tx,
+            });
+            self.inner.pump(&mut st);
+        }
+        rx.await.unwrap_or(Err(DispatchError::Closed))
+    }
+
+    /// Runs expiry and health checks until `stop` turns true.
+    pub async fn maintain(self, mut stop: watch::Receiver<bool>) {
+        let period = self
+            .inner
+            .config
+            .health_interval
+            .max(Duration::from_millis(50));
+        let mut tick = tokio::time::interval(period);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tokio::select! {
+                _ = tick.tick() => {}
+                _ = stop.wait_for(|s| *s) => return,
+            }
+            self.expire();
+            self.health_check().await;
+        }
+    }
+
+    /// Drops registered workers whose heartbeat is older than `worker_expiry`.
+    fn expire(&self) {
+        let expiry = self.inner.config.worker_expiry;
+        let mut st = lock(&self.inner.state);
+        st.members.retain(|m| {
+            let keep = m.is_static || m.last_heartbeat.elapsed() <= expiry;
+            if !keep {
+                tracing::warn!(worker = %m.url, "no heartbeat for {expiry:?}: left the pool");
+            }
+            keep
+        });
+    }
+
+    /// `GET /healthz` on every static worker and every worker out of rotation; a worker
+    /// that answers 200 is put in rotation, one that does not is taken out.
+    pub async fn health_check(&self) {
+        let targets: Vec<String> = {
+            let st = lock(&self.inner.state);
+            st.members
+                .iter()
+                .filter(|m| m.is_static || !m.healthy)
+                .map(|m| m.url.clone())
+                .collect()
+        };
+        for url in targets {
+            let mut req = self
+                .inner
+                .client
+                .get(format!("{url}/healthz"))
+                .timeout(Duration::from_secs(2));
+            if let Some(t) = &self.inner.config.worker_token {
+                req = req.bearer_auth(t);
+            }
+            let ok = matches!(req.send().await, Ok(r) if r.status().is_success());
+            let mut st = lock(&self.inner.state);
+            if let Some(m) = st.members.iter_mut().find(|m| m.url == url) {
+                if m.healthy != ok {
+                    tracing::info!(worker = %url, healthy = ok, "health check");
+                }
+                m.healthy = ok;
+            }
+            self.inner.pump(&mut st);
+        }
+    }
+}
+
+impl Inner {
+    /// Sends queued evaluations to free slots, in queue order.
+    fn pump(self: &Arc<Self>, st: &mut State) {
+        loop {
+            while st.queue.front().is_some_and(|t| t.reply.is_closed()) {
+                st.queue.pop_front();
+            }
+            let Some(task) = st.queue.front() else {
+                return;
+            };
+            let Some(i) = choose(st, &task.tried) else {
+                return;
+            };
+            let Some(task) = st.queue.pop_front() else {
+                return;
+            };
+            let m = &mut st.members[i];
+            m.in_flight += 1;
+            st.next = i + 1;
+            let url = m.url.clone();
+            let inner = Arc::clone(self);
+            tokio::spawn(async move {
+                let attempt = inner.attempt(&url, &task).await;
+                inner.complete(&url, task, attempt);
+            });
+        }
+    }
+
+    /// One `POST /v1/evaluate`, classified.
+    async fn attempt(&self, url: &str, task: &Task) -> Attempt {
+        let mut req = self
+            .client
+            .post(format!("{url}/v1/evaluate"))
+            .header(reqwest::header::CONTENT_TYPE, "application/json")
+            .timeout(self.config.eval_timeout)
+            .body(task.body.clone());
+        if let Some(t) = &self.config.worker_token {
+            req = req.bearer_auth(t);
+        }
+        let resp = match req.send().await {
+            Ok(r) => r,
+            Err(e) if e.is_timeout() => {
+                return Attempt::Retry(format!(
+                    "{url}: no answer within {:?}",
+                    self.config.eval_timeout
+                ))
+            }
+            Err(e) => return Attempt::Retry(format!("{url}: {}", error_chain(&e))),
+        };
+        let status = resp.status();
+        let bytes = match resp.bytes().await {
+            Ok(b) => b,
+            Err(e) => return Attempt::Retry(format!("{url}: reply cut off ({})", error_chain(&e))),
+        };
+        if status.is_success() {
+            return match check_reply(&bytes, task) {
+                Ok(response) => Attempt::Done(Outcome::Simulated {
+                    response,
+                    worker: url.to_owned(),
+                }),
+                Err(why) => Attempt::Retry(format!("{url}: malformed reply: {why}")),
+            };
+        }
+        let body: Option<proto::ErrorBody> = serde_json::from_slice(&bytes).ok();
+        let message = match &body {
+            Some(b) => b.to_string(),
+            None => String::from_utf8_lossy(&bytes[..bytes.len().min(300)]).into_owned(),
+        };
+        let code = body.as_ref().map(|b| b.error.code.as_str());
+        if status.as_u16() == 500 && code == Some(proto::codes::SIMULATION_FAILED) {
+            return Attempt::Done(Outcome::Unstable {
+                message,
+                worker: url.to_owned(),
+            });
+        }
+        if status.is_client_error() && !matches!(status.as_u16(), 408 | 429) {
+            return Attempt::Fatal {
+                status: status.as_u16(),
+                message,
+            };
+        }
+        Attempt::Retry(format!("{url}: {status}: {message}"))
+    }
+
+    /// Books an attempt's end and answers, requeues or fails the task.
+    fn complete(self: &Arc<Self>, url: &str, mut task: Task, attempt: Attempt) {
+        let mut st = lock(&self.state);
+        let member = st.members.iter_mut().find(|m| m.url == url);
+        let reply = match attempt {
+            Attempt::Done(outcome) => {
+                if let Some(m) = member {
+                    m.in_flight = m.in_flight.saturating_sub(1);
+                    m.evaluations += 1;
+                }
+                Some(Ok(outcome))
+            }
+            Attempt::Fatal { status, message } => {
+                if let Some(m) = member {
+                    m.in_flight = m.in_flight.saturating_sub(1);
+                }
+                Some(Err(DispatchError::Rejected {
+                    worker: url.to_owned(),
+                    status,
+                    message,
+                }))
+            }
+            Attempt::Retry(cause) => {
+                self.metrics.attempt_failed();
+                if let Some(m) = member {
+                    m.in_flight = m.in_flight.saturating_sub(1);
+                    m.failures += 1;
+                    m.healthy = false;
+                }
+                task.attempts += 1;
+                tracing::warn!(attempt = task.attempts, %cause, "evaluation attempt failed");
+                if task.attempts >= self.config.max_attempts {
+                    Some(Err(DispatchError::Exhausted {
+                        attempts: task.attempts,
+                        cause,
+                    }))
+                } else {
+                    if !task.tried.iter().any(|t| t == url) {
+                        task.tried.push(url.to_owned());
+                    }
+                    st.queue.push_front(task);
+                    self.pump(&mut st);
+                    return;
+                }
+            }
+        };
+        if let Some(r) = reply {
+            self.metrics.dispatched(task.enqueued.elapsed());
+            // The receiver may be gone (cancelled): the answer is discarded.
+            let _ = task.reply.send(r);
+        }
+        self.pump(&mut st);
+    }
+}
+
+/// The index of the worker the next evaluation goes to: healthy with a free slot,
+/// preferring those not in `tried`, then the most free slots, then round-robin order.
+fn choose(st: &State, tried: &[String]) -> Option<usize> {
+    let n = st.members.len();
+    let mut best: Option<(usize, (bool, u32))> = None;
+    for k in 0..n {
+        let i = (st.next + k) % n;
+        let m = &st.members[i];
+        if !m.healthy || m.in_flight >= m.slots {
+            continue;
+        }
+        let key = (!tried.contains(&m.url), m.slots - m.in_flight);
+        if best.is_none_or(|(_, b)| key > b) {
+            best = Some((i, key));
+        }
+    }
+    best.map(|(i, _)| i)
+}
+
+/// Parses and checks a 200 reply: one finite energy per band, the expected fingerprint.
+fn check_reply(bytes: &[u8], task: &Task) -> Result<proto::EvaluationResponse, String> {
+    let r: proto::EvaluationResponse =
+        serde_json::from_slice(bytes).map_err(|e| format!("not an evaluation response: {e}"))?;
+    if r.band_energy.len() != task.bands {
+        return Err(format!(
+            "{} band energies for {} bands",
+            r.band_energy.len(),
+            task.bands
+        ));
+    }
+    if let Some(i) = r.band_energy.iter().position(|e| !e.is_finite()) {
+        return Err(format!("band_energy[{i}] is not finite"));
+    }
+    if r.fingerprint != task.fingerprint {
+        return Err(format!(
+            "fingerprint {} differs from ours {} (another protocol version?)",
+            r.fingerprint, task.fingerprint
+        ));
+    }
+    Ok(r)
+}
+
+/// An error with its sources, `a: b: c`.
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cur = c.source();
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn member(url: &str, slots: u32, in_flight: u32, healthy: bool) -> Member {
+        Member {
+            url: url.into(),
+            slots,
+            in_flight,
+            healthy,
+            is_static: true,
+            last_heartbeat: Instant::now(),
+            last_seen: String::new(),
+            evaluations: 0,
+            failures: 0,
+        }
+    }
+
+    #[test]
+    fn placement_prefers_untried_then_free_slots() {
+        let st = State {
+            members: vec![
+                member("a", 2, 0, true),
+                member("b", 4, 1, true),
+                member("c", 8, 0, false),
+                member("d", 1, 1, true),
+            ],
+            queue: VecDeque::new(),
+            next: 0,
+        };
+        assert_eq!(choose(&st, &[]), Some(1));
+        assert_eq!(choose(&st, &["b".into()]), Some(0));
+        assert_eq!(choose(&st, &["a".into(), "b".into()]), Some(1));
+        let full = State {
+            members: vec![member("a", 1, 1, true), member("c", 8, 0, false)],
+            queue: VecDeque::new(),
+            next: 0,
+        };
+        assert_eq!(choose(&full, &[]), None);
+    }
+
+    #[test]
+    fn round_robin_between_equals() {
+        let mut st = State {
+            members: vec![member("a", 1, 0, true), member("b", 1, 0, true)],
+            queue: VecDeque::new(),
+            next: 0,
+        };
+        assert_eq!(choose(&st, &[]), Some(0));
+        st.next = 1;
+        assert_eq!(choose(&st, &[]), Some(1));
+    }
+
+    #[test]
+    fn urls_are_checked() {
+        assert_eq!(
+            normalise_url("http://127.0.0.1:7001/").expect("ok"),
+            "http://127.0.0.1:7001"
+        );
+        assert!(normalise_url("https://x:1").is_err());
+        assert!(normalise_url("127.0.0.1:7001").is_err());
+        assert!(normalise_url("http://x:1/?a=b").is_err());
+    }
+}

@@ -1,0 +1,357 @@
+//! Test harness: a real coordinator (in-process on `127.0.0.1:0` with a fresh database, or
+//! the `coordinator` binary as a child process) and real worker services on loopback.
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use coordinator::local::LocalWorker;
+use coordinator::{App, Config};
+use serde_json::{json, Value};
+use tokio::sync::oneshot;
+
+/// The tiny column: a few milliseconds of physics per evaluation.
+pub fn tiny() -> Value {
+    json!({"column": {"k": 2, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}})
+}
+
+/// `Gamma_i` of SPEC section 6.
+pub fn stripe(i: usize) -> Value {
+    let e = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
+    json!({"omega": [0.0, 2.0], "mu_over_pi": [e[i - 1], e[i]]})
+}
+
+/// A JSON client for one base URL.
+#[derive(Clone)]
+pub struct Api {
+    /// Base URL.
+    pub url: String,
+    client: reqwest::Client,
+    token: Option<String>,
+}
+
+impl Api {
+    pub fn new(url: &str) -> Api {
+        Api {
+            url: url.to_owned(),
+            client: reqwest::Client::new(),
+            token: None,
+        }
+    }
+
+    pub fn with_token(mut self, t: &str) -> Api {
+        self.token = Some(t.to_owned());
+        self
+    }
+
+    fn auth(&self, r: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
+        match &self.token {
+            Some(t) => r.bearer_auth(t),
+            None => r,
+        }
+    }
+
+    async fn finish(r: reqwest::RequestBuilder) -> (u16, Value) {
+        let resp = r.send().await.expect("request");
+        let status = resp.status().as_u16();
+        let text = resp.text().await.expect("body");
+        let v = serde_json::from_str(&text).unwrap_or(Value::String(text));
+        (status, v)
+    }
+
+    pub async fn get(&self, path: &str) -> (u16, Value) {
+        Self::finish(self.auth(self.client.get(format!("{}{path}", self.url)))).await
+    }
+
+    pub async fn get_text(&self, path: &str) -> String {
+        self.auth(self.client.get(format!("{}{path}", self.url)))
+            .send()
+            .await
+            .expect("request")
+            .text()
+            .await
+            .expect("text")
+    }
+
+    pub async fn post(&self, path: &str, body: &Value) -> (u16, Value) {
+        Self::finish(
+            self.auth(self.client.post(format!("{}{path}", self.url)))
+                .json(body),
+        )
+        .await
+    }
+
+    pub async fn post_raw(&self, path: &str, body: &str) -> (u16, Value) {
+        Self::finish(
+            self.auth(self.client.post(format!("{}{path}", self.url)))
+                .header("content-type", "application/json")
+                .body(body.to_owned()),
+        )
+        .await
+    }
+
+    /// Creates a job; panics unless 201.
+    pub async fn create_job(&self, body: &Value) -> String {
+        let (s, v) = self.post("/v1/jobs", body).await;
+        assert_eq!(s, 201, "{v}");
+        v["id"].as_str().expect("id").to_owned()
+    }
+
+    /// Polls the job until its status is terminal.
+    pub async fn wait_done(&self, id: &str, timeout: Duration) -> Value {
+        let t0 = Instant::now();
+        loop {
+            let (s, v) = self.get(&format!("/v1/jobs/{id}")).await;
+            assert_eq!(s, 200, "{v}");
+            if matches!(
+                v["status"].as_str(),
+                Some("succeeded" | "failed" | "cancelled")
+            ) {
+                return v;
+            }
+            assert!(
+                t0.elapsed() < timeout,
+                "job {id} not done in {timeout:?}: {v}"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+
+    /// Polls until the job has at least `n` evaluations.
+    pub async fn wait_evaluations(&self, id: &str, n: u64, timeout: Duration) {
+        let t0 = Instant::now();
+        loop {
+            let (_, v) = self.get(&format!("/v1/jobs/{id}")).await;
+            if v["nfev"].as_u64().unwrap_or(0) >= n {
+                return;
+            }
+            assert!(
+                t0.elapsed() < timeout,
+                "job {id}: fewer than {n} evaluations: {v}"
+            );
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+
+    /// All evaluations of a job.
+    pub async fn evaluations(&self, id: &str) -> Vec<Value> {
+        let (s, v) = self
+            .get(&format!("/v1/jobs/{id}/evaluations?limit=10000"))
+            .await;
+        assert_eq!(s, 200, "{v}");
+        v.as_array().expect("array").clone()
+    }
+}
+
+/// A coordinator in this process.
+pub struct TestApp {
+    pub api: Api,
+    pub app: App,
+    pub dir: tempfile::TempDir,
+    stop: Option<oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+impl TestApp {
+    /// Starts a coordinator on a fresh database with `workers` as static workers.
+    pub async fn spawn(workers: &[String], tweak: impl FnOnce(&mut Config)) -> TestApp {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let mut config = Config {
+            db: dir.path().join("coordinator.db"),
+            workers: workers.to_vec(),
+            ..Config::default()
+        };
+        config.pool.health_interval = Duration::from_millis(200);
+        tweak(&mut config);
+        let app = App::start(config).await.expect("start");
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
+        let url = format!("http://{}", listener.local_addr().expect("addr"));
+        let (tx, rx) = oneshot::channel::<()>();
+        let task = tokio::spawn(coordinator::serve(listener, app.clone(), async move {
+            let _ = rx.await;
+        }));
+        TestApp {
+            api: Api::new(&url),
+            app,
+            dir,
+            stop: Some(tx),
+            task,
+        }
+    }
+
+    pub async fn stop(mut self) {
+        if let Some(tx) = self.stop.take() {
+            let _ = tx.send(());
+        }
+        let _ = (&mut self.task).await;
+    }
+}
+
+/// One in-process worker of one slot.
+pub async fn worker() -> LocalWorker {
+    LocalWorker::start(worker::service::ServiceConfig {
+        slots: 1,
+        threads_per_slot: Some(1),
+        shutdown_timeout: Duration::from_secs(5),
+        ..Default::default()
+    })
+    .await
+    .expect("worker")
+}
+
+/// `worker_simulations_total` of a worker.
+pub async fn simulations(url: &str) -> u64 {
+    let text = Api::new(url).get_text("/metrics").await;
+    text.lines()
+        .find_map(|l| l.strip_prefix("worker_simulations_total "))
+        .and_then(|v| v.trim().parse().ok())
+        .expect("worker_simulations_total")
+}
+
+/// A worker service on its own runtime and thread, which [`KillableWorker::kill`] drops
+/// at once: its connections close mid-request, as when the process dies.
+pub struct KillableWorker {
+    pub url: String,
+    kill: Option<std::sync::mpsc::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl KillableWorker {
+    pub fn start() -> KillableWorker {
+        let (url_tx, url_rx) = std::sync::mpsc::channel();
+        let (kill_tx, kill_rx) = std::sync::mpsc::channel::<()>();
+        let thread = std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(1)
+                .enable_all()
+                .build()
+                .expect("runtime");
+            rt.spawn(async move {
+                let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+                    .await
+                    .expect("bind");
+                let url = format!("http://{}", listener.local_addr().expect("addr"));
+                url_tx.send(url).expect("send url");
+                let _ = worker::service::run(
+                    listener,
+                    worker::service::ServiceConfig {
+                        slots: 1,
+                        threads_per_slot: Some(1),
+                        ..Default::default()
+                    },
+                    std::future::pending(),
+                )
+                .await;
+            });
+            let _ = kill_rx.recv();
+            rt.shutdown_background();
+        });
+        let url = url_rx.recv().expect("url");
+        KillableWorker {
+            url,
+            kill: Some(kill_tx),
+            thread: Some(thread),
+        }
+    }
+
+    pub fn kill(&mut self) {
+        if let Some(k) = self.kill.take() {
+            let _ = k.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for KillableWorker {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The `coordinator` binary as a child process.
+pub struct Process {
+    pub child: Child,
+    pub api: Api,
+}
+
+impl Process {
+    /// `coordinator serve --listen 127.0.0.1:0 --db DB --worker W...`; waits for
+    /// `listening on http://ADDR`.
+    pub fn serve(db: &Path, workers: &[String], extra: &[&str]) -> Process {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_coordinator"));
+        cmd.args(["serve", "--listen", "127.0.0.1:0", "--db"])
+            .arg(db)
+            .args(["--health-interval", "0.2"]);
+        for w in workers {
+            cmd.args(["--worker", w]);
+        }
+        cmd.args(extra)
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        let mut child = cmd.spawn().expect("spawn coordinator");
+        let stdout = child.stdout.take().expect("stdout");
+        let mut line = String::new();
+        BufReader::new(stdout)
+            .read_line(&mut line)
+            .expect("read stdout");
+        let url = line
+            .trim()
+            .strip_prefix("listening on ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .to_owned();
+        Process {
+            child,
+            api: Api::new(&url),
+        }
+    }
+
+    /// SIGKILL.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Path of a file in a temp dir.
+pub fn file(dir: &tempfile::TempDir, name: &str) -> PathBuf {
+    dir.path().join(name)
+}
+
+/// The result's floats as bits, to compare two results exactly.
+pub fn result_bits(v: &Value) -> (Vec<u64>, u64, Vec<u64>, u64, u64, i64) {
+    let floats = |a: &Value| -> Vec<u64> {
+        a.as_array()
+            .expect("array")
+            .iter()
+            .map(|x| x.as_f64().expect("f64").to_bits())
+            .collect()
+    };
+    let direc: Vec<u64> = v["direc"]
+        .as_array()
+        .expect("direc")
+        .iter()
+        .flat_map(floats)
+        .collect();
+    (
+        floats(&v["x"]),
+        v["fun"].as_f64().expect("fun").to_bits(),
+        direc,
+        v["nfev"].as_u64().expect("nfev"),
+        v["nit"].as_u64().expect("nit"),
+        v["status"].as_i64().expect("status"),
+    )
+}
