@@ -1,0 +1,259 @@
+//! Bad input over HTTP to both binaries: each gets its 4xx and error code, and nothing is
+//! stored (coordinator: job and evaluation counts over REST; worker: no simulation run).
+
+#![allow(clippy::unwrap_used)]
+
+use std::time::Duration;
+
+use e2e::{coordinator, post_expect_continue, worker, Api};
+use serde_json::json;
+
+const TOKEN: &str = "api-secret";
+
+fn tiny_text() -> &'static str {
+    r#""experiment": {"column": {"k": 2, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}}"#
+}
+
+fn band_text() -> &'static str {
+    r#""band": {"omega": [0, 2], "mu_over_pi": [0.2, 0.4]}"#
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_jobs_get_4xx_and_leave_the_database_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = worker(1, &[]);
+    let c = coordinator(
+        &dir.path().join("c.db"),
+        &["--worker", &w.url],
+        &[("PCO_TOKEN", TOKEN)],
+    );
+    let api = c.api.clone().with_token(TOKEN);
+    // One good job first, so that "unchanged" is about non-empty tables.
+    let id = api.create_job(&e2e::job("good", e2e::tiny(), 10)).await;
+    let done = api.wait_done(&id, Duration::from_secs(60)).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let before = api.row_counts().await;
+    assert!(before.0 == 1 && before.1 >= 1, "{before:?}");
+    let sims = w.api.simulations().await;
+
+    let (e, b) = (tiny_text(), band_text());
+    let huge_x0 = format!(
+        "{{{e}, {b}, \"optimizer\": {{\"x0\": [{}]}}}}",
+        vec!["1.0"; 1_000_000].join(",")
+    );
+    let cases: Vec<(String, u16, &str, &str)> = vec![
+        ("{".into(), 400, "invalid_request", "body"),
+        ("not json at all".into(), 400, "invalid_request", "body"),
+        ("[1, 2]".into(), 400, "invalid_request", "body"),
+        (format!("{{{e}, \"band\": 7}}"), 400, "invalid_request", "band"),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"xtol\": \"small\"}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.xtol",
+        ),
+        (
+            format!("{{{e}, {b}, \"name\": 42}}"),
+            400,
+            "invalid_request",
+            "name",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"x0\": [\"a\", 1]}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.x0",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"x0\": [NaN, 1]}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.x0",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"x0\": [1e999, 1]}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.x0",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"x0\": [1, 2, 3]}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.x0",
+        ),
+        (huge_x0, 413, "too_large", ""),
+        (
+            format!("{{{e}, {b}, \"typo\": 1}}"),
+            400,
+            "invalid_request",
+            "unknown field `typo`",
+        ),
+        (
+            format!("{{{e}, \"band\": {{\"omega\": [0, 2], \"mu_over_pi\": [0.2, 0.4], \"x\": 1}}}}"),
+            400,
+            "invalid_request",
+            "unknown field `x`",
+        ),
+        (
+            format!("{{{b}, \"experiment\": {{\"column\": {{\"k\": 2, \"n\": 8, \"buffer\": 1, \"crystal\": 2, \"detector\": 3, \"extra\": 1}}}}}}"),
+            400,
+            "invalid_experiment",
+            "extra",
+        ),
+        (
+            format!("{{{b}, \"experiment\": {{\"column\": {{\"k\": 2, \"n\": 8, \"buffer\": 1, \"crystal\": 2, \"detector\": 9}}}}}}"),
+            400,
+            "invalid_experiment",
+            "column",
+        ),
+        (
+            format!("{{{b}, \"experiment\": {{\"column\": {{\"k\": -3, \"n\": 8, \"buffer\": 1, \"crystal\": 2, \"detector\": 3}}}}}}"),
+            400,
+            "invalid_experiment",
+            "column.k",
+        ),
+        (
+            format!("{{{b}, {e}, \"experiment\": {{\"density_range\": [-1.0, 1.6]}}}}"),
+            400,
+            "invalid_request",
+            "experiment",
+        ),
+        (
+            format!("{{{b}, \"experiment\": {{\"density_range\": [-1.0, 1.6]}}}}"),
+            400,
+            "invalid_experiment",
+            "density_range",
+        ),
+    ];
+    for (body, status, code, needle) in &cases {
+        let short: String = body.chars().take(160).collect();
+        let (s, v) = if body.len() > 1 << 20 {
+            post_expect_continue(&c.url, "/v1/jobs", Some(TOKEN), body)
+        } else {
+            api.post_raw("/v1/jobs", body.clone()).await
+        };
+        assert_eq!(s, *status, "{short}: {v}");
+        assert_eq!(v["error"]["code"], *code, "{short}: {v}");
+        let msg = v["error"]["message"].as_str().expect("message");
+        assert!(msg.contains(needle), "{short}: {msg}");
+    }
+    // Missing and wrong tokens, on reads and writes.
+    let good = e2e::job("unauthorised", e2e::tiny(), 5);
+    for anon in [Api::new(&c.url), Api::new(&c.url).with_token("wrong")] {
+        let (s, v) = anon.post("/v1/jobs", &good).await;
+        assert_eq!(
+            (s, v["error"]["code"].as_str()),
+            (401, Some("unauthorized")),
+            "{v}"
+        );
+        let (s, _) = anon.get("/v1/jobs").await;
+        assert_eq!(s, 401);
+        let (s, _) = anon
+            .post(&format!("/v1/jobs/{id}/resume"), &json!({}))
+            .await;
+        assert_eq!(s, 401);
+        let (s, _) = anon
+            .post(
+                "/v1/workers",
+                &json!({"url": "http://127.0.0.1:1", "slots": 1}),
+            )
+            .await;
+        assert_eq!(s, 401);
+    }
+    assert_eq!(api.row_counts().await, before);
+    assert!(
+        api.workers().await.len() == 1,
+        "a worker registered without a token"
+    );
+    assert_eq!(
+        w.api.simulations().await,
+        sims,
+        "a bad job reached the worker"
+    );
+
+    // An absurd column (k = 1000: 4 K^2 N = 32 million particles). The coordinator does not
+    // know its workers' caps, so today it accepts the job (201) and the job fails on the
+    // worker's 413, storing no evaluation. A 4xx at submission would be
+    // better (reported); either way nothing may be simulated or stored.
+    let absurd = json!({"name": "absurd", "band": e2e::band(),
+        "experiment": {"column": {"k": 1000, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}},
+        "optimizer": {"maxfev": 5}});
+    let (s, v) = api.post("/v1/jobs", &absurd).await;
+    if s == 201 {
+        let absurd_id = v["id"].as_str().expect("id").to_owned();
+        let done = api.wait_done(&absurd_id, Duration::from_secs(60)).await;
+        assert_eq!(done["status"], "failed", "{done}");
+        // The cause (the worker's 413 `too_large ... max_particles`) is only in the
+        // coordinator's log: GET /v1/jobs/{id} of a failed job has no message (reported).
+        assert_eq!(done["nfev"], json!(0), "{done}");
+        assert!(api.evaluations(&absurd_id).await.is_empty());
+        assert_eq!(api.row_counts().await, (before.0 + 1, before.1));
+    } else {
+        assert!((400..500).contains(&s), "{v}");
+        assert_eq!(api.row_counts().await, before);
+    }
+    assert_eq!(
+        w.api.simulations().await,
+        sims,
+        "the absurd column was simulated"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_evaluations_get_4xx_and_simulate_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = dir.path().join("token");
+    std::fs::write(&token, "worker-secret\n").unwrap();
+    let w = worker(1, &["--token-file", token.to_str().unwrap()]);
+    let api = w.api.clone().with_token("worker-secret");
+    let req = |densities: serde_json::Value| json!({"experiment": e2e::tiny(), "densities": densities, "bands": [e2e::band()]});
+    // A good request first: the service works.
+    let (s, v) = api.post("/v1/evaluate", &req(json!([1.0, 1.0]))).await;
+    assert_eq!(s, 200, "{v}");
+    let sims = api.simulations().await;
+    assert_eq!(sims, 1);
+    let e = tiny_text();
+    let bands = r#""bands": [{"omega": [0, 2], "mu_over_pi": [0.2, 0.4]}]"#;
+    let huge = format!(
+        "{{{e}, {bands}, \"densities\": [{}]}}",
+        vec!["1.0"; 1_000_000].join(",")
+    );
+    let bad = "invalid_request";
+    let cases: Vec<(String, u16, &str)> = vec![
+        ("{".into(), 400, bad),
+        (format!("{{{e}, {bands}, \"densities\": \"dense\"}}"), 400, bad),
+        (format!("{{{e}, {bands}, \"densities\": [-1.0, 1.0]}}"), 400, bad),
+        (format!("{{{e}, {bands}, \"densities\": [NaN, 1.0]}}"), 400, bad),
+        (format!("{{{e}, {bands}, \"densities\": [\"NaN\", 1.0]}}"), 400, bad),
+        (format!("{{{e}, {bands}, \"densities\": [1e999, 1.0]}}"), 400, bad),
+        (format!("{{{e}, {bands}, \"densities\": [1e300, 1.0]}}"), 400, bad),
+        (format!("{{{e}, {bands}, \"densities\": [1.0]}}"), 400, bad),
+        (huge, 413, "too_large"),
+        (format!("{{{e}, {bands}, \"densities\": [1.0, 1.0], \"typo\": 1}}"), 400, bad),
+        (
+            format!("{{{bands}, \"densities\": [1.0, 1.0], \"experiment\": {{\"column\": {{\"k\": 1000, \"n\": 8, \"buffer\": 1, \"crystal\": 2, \"detector\": 3}}}}}}"),
+            413,
+            "too_large",
+        ),
+    ];
+    for (body, status, code) in &cases {
+        let short: String = body.chars().take(160).collect();
+        let (s, v) = if body.len() > 1 << 20 {
+            post_expect_continue(&w.url, "/v1/evaluate", Some("worker-secret"), body)
+        } else {
+            api.post_raw("/v1/evaluate", body.clone()).await
+        };
+        assert_eq!(s, *status, "{short}: {v}");
+        assert_eq!(v["error"]["code"], *code, "{short}: {v}");
+    }
+    for anon in [Api::new(&w.url), Api::new(&w.url).with_token("wrong")] {
+        let (s, v) = anon.post("/v1/evaluate", &req(json!([1.0, 1.0]))).await;
+        assert_eq!(
+            (s, v["error"]["code"].as_str()),
+            (401, Some("unauthorized")),
+            "{v}"
+        );
+    }
+    assert_eq!(api.simulations().await, sims, "a bad request was simulated");
+}
