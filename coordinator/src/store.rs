@@ -501,6 +501,7 @@ impl Store {
             baseline: job.baseline,
             best,
             result: job.result.clone(),
+            error: job.error.clone(),
         })
     }
 

@@ -559,6 +559,8 @@ async fn worker_failures_fail_the_job_with_the_cause() {
         "{err}"
     );
     assert!(err.contains("boom"), "{err}");
+    // The REST view carries the same cause, so a user sees why without the log.
+    assert_eq!(done["error"].as_str(), Some(err.as_str()), "{done}");
     t.stop().await;
 
     // 4xx: the job fails at once.

@@ -232,6 +232,10 @@ pub struct Job {
     /// The result once the search has finished, else `null`.
     #[serde(default)]
     pub result: Option<JobResult>,
+    /// Why the job failed (which evaluation and what went wrong), else `null`. Added to
+    /// API.md's fields so a failed job explains itself without the coordinator's log.
+    #[serde(default)]
+    pub error: Option<String>,
 }
 
 /// Where an evaluated value came from.

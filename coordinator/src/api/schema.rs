@@ -148,6 +148,8 @@ pub struct Job {
     best: Option<Best>,
     /// Result once succeeded.
     result: Option<JobResult>,
+    /// Why the job failed, else null.
+    error: Option<String>,
 }
 
 /// The best point so far.
