@@ -293,6 +293,7 @@ mod tests {
                 message: String::new(),
                 direc: vec![],
             }),
+            error: Some(String::new()),
         };
         let experiment = serde_json::to_value(proto::Experiment::default()).expect("json");
         let cases: Vec<(&str, serde_json::Value)> = vec![
