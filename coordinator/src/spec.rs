@@ -118,6 +118,15 @@ impl JobSpec {
                 Error::InvalidRequest(body.error.message)
             });
         }
+        let c = &request.experiment.column;
+        let particles = 4 * u64::from(c.k) * u64::from(c.k) * u64::from(c.n);
+        let cap = worker::service::DEFAULT_MAX_PARTICLES as u64;
+        if particles > cap {
+            return Err(Error::TooLarge(format!(
+                "column: 4 K^2 N = {particles} spheres is over the cap of {cap} a worker \
+                 accepts by default"
+            )));
+        }
         let [lo, hi] = request.experiment.density_range;
         if !(lo <= 1.0 && 1.0 <= hi) {
             return Err(Error::InvalidExperiment(format!(

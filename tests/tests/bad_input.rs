@@ -172,27 +172,16 @@ async fn bad_jobs_get_4xx_and_leave_the_database_unchanged() {
         "a bad job reached the worker"
     );
 
-    // An absurd column (k = 1000: 4 K^2 N = 32 million particles). The coordinator does not
-    // know its workers' caps, so today it accepts the job (201) and the job fails on the
-    // worker's 413, storing no evaluation. A 4xx at submission would be
-    // better (reported); either way nothing may be simulated or stored.
+    // An absurd column (k = 1000: 4 K^2 N = 32 million particles) is refused at submission
+    // with 413 naming the column, and nothing is stored or simulated.
     let absurd = json!({"name": "absurd", "band": e2e::band(),
         "experiment": {"column": {"k": 1000, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}},
         "optimizer": {"maxfev": 5}});
     let (s, v) = api.post("/v1/jobs", &absurd).await;
-    if s == 201 {
-        let absurd_id = v["id"].as_str().expect("id").to_owned();
-        let done = api.wait_done(&absurd_id, Duration::from_secs(60)).await;
-        assert_eq!(done["status"], "failed", "{done}");
-        // The cause (the worker's 413 `too_large ... max_particles`) is only in the
-        // coordinator's log: GET /v1/jobs/{id} of a failed job has no message (reported).
-        assert_eq!(done["nfev"], json!(0), "{done}");
-        assert!(api.evaluations(&absurd_id).await.is_empty());
-        assert_eq!(api.row_counts().await, (before.0 + 1, before.1));
-    } else {
-        assert!((400..500).contains(&s), "{v}");
-        assert_eq!(api.row_counts().await, before);
-    }
+    assert_eq!(s, 413, "{v}");
+    assert_eq!(v["error"]["code"], "too_large", "{v}");
+    assert!(v["error"]["message"].as_str().unwrap_or("").starts_with("column"), "{v}");
+    assert_eq!(api.row_counts().await, before);
     assert_eq!(
         w.api.simulations().await,
         sims,

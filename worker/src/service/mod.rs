@@ -92,6 +92,10 @@ use handlers::ColumnEntry;
 use metrics::{Gauges, Metrics};
 use slots::Slots;
 
+/// Default cap on the spheres of one evaluation, `4 K^2 N` (about 190 MB prepared). The
+/// coordinator refuses jobs above it at submission, so they fail early with a 413.
+pub const DEFAULT_MAX_PARTICLES: usize = 100_000;
+
 /// How a worker serves: slots, threads, access, caps, cache, shutdown and registration.
 /// Its `Debug` form hides the token.
 #[derive(Clone, PartialEq)]
@@ -128,7 +132,7 @@ impl Default for ServiceConfig {
             threads_per_slot: None,
             token: None,
             max_body_bytes: 1 << 20,
-            max_particles: 100_000,
+            max_particles: DEFAULT_MAX_PARTICLES,
             max_steps: 5_000_000,
             cache_bytes: 512 << 20,
             shutdown_timeout: Duration::from_secs(60),
