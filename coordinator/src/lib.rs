@@ -17,6 +17,8 @@
 //! - [`api`]: the axum router, strict JSON extraction, bearer auth, `/openapi.json`.
 //! - [`app`]: the assembled service and [`app::serve`].
 //! - [`report`]: the report folder of `coordinator run`.
+//! - [`campaign`]: campaign files (many jobs and fixed evaluations) and running them.
+//! - [`figures`]: the campaign report (`coordinator report`): Markdown and PNG figures.
 //! - [`bench`]: the overhead benchmark of `coordinator bench`.
 //! - [`local`]: in-process worker services on loopback for `coordinator run` and tests.
 //! - [`error::Error`]: the one error type, mapped to HTTP status in one `match`.
@@ -31,7 +33,9 @@ pub mod api;
 pub mod app;
 pub mod bench;
 pub mod bits;
+pub mod campaign;
 pub mod error;
+pub mod figures;
 pub mod jobs;
 pub mod local;
 pub mod metrics;

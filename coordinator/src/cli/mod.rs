@@ -2,6 +2,7 @@
 //! bad input (one line on stderr), 1 a failure, 130 interrupted.
 
 pub mod bench;
+pub mod report;
 pub mod run;
 pub mod serve;
 
@@ -20,8 +21,10 @@ pub struct Cli {
 enum Command {
     /// Serve the REST API (API.md "Coordinator").
     Serve(serve::Args),
-    /// Run one job with in-process workers, show its progress, write its report.
+    /// Run one job (or a campaign of many) with in-process workers, write its report.
     Run(run::Args),
+    /// Write the Markdown + PNG report of a campaign or job from its database.
+    Report(report::Args),
     /// Measure the coordinator's overhead per evaluation on a tiny column.
     Bench(bench::Args),
 }
@@ -42,6 +45,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Serve(a) => runtime.block_on(serve::run(a)),
         Command::Run(a) => runtime.block_on(run::run(a)),
         Command::Bench(a) => runtime.block_on(bench::run(a)),
+        Command::Report(a) => runtime.block_on(report::run(a)),
     }
 }
 

@@ -6,6 +6,10 @@
 //! The job is found again by its canonical request: run the same file with the same
 //! database after Ctrl-C and the search resumes (no stored point simulated again); run it
 //! after it finished and the stored result is printed without searching.
+//!
+//! A campaign file (TOML with `[[job]]` / `[[fixed]]` entries, `examples/README.md`) runs
+//! all its jobs concurrently and its fixed evaluations over the same pool and database, then
+//! writes the campaign report ([`coordinator::figures`]) into the report folder.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -22,7 +26,7 @@ use proto::JobStatus;
 /// Arguments of `coordinator run`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// The job: a `POST /v1/jobs` body as JSON, or the same as TOML.
+    /// The job: a `POST /v1/jobs` body as JSON, or the same as TOML; or a campaign TOML.
     job: PathBuf,
     /// Worker services to start in this process.
     #[arg(long, default_value_t = 1)]
@@ -88,6 +92,14 @@ fn bar(quiet: bool, maxfev: Option<u64>) -> ProgressBar {
 /// Runs `coordinator run`.
 pub async fn run(args: Args) -> ExitCode {
     super::init_logging("warn");
+    let is_campaign = args
+        .job
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"))
+        && std::fs::read_to_string(&args.job).is_ok_and(|t| coordinator::campaign::is_campaign(&t));
+    if is_campaign {
+        return run_campaign(args).await;
+    }
     let request = match read_job(&args.job) {
         Ok(r) => r,
         Err(e) => return super::fail(&e),
@@ -277,4 +289,101 @@ async fn finish(app: &App, id: &str, report_dir: &Path) -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+async fn start_app(args: &Args, db: &Path, workers: Vec<String>) -> Result<App, ExitCode> {
+    App::start(Config {
+        db: db.to_owned(),
+        workers,
+        static_slots: u32::try_from(args.slots.max(1)).unwrap_or(1),
+        token: None,
+        pool: coordinator::pool::PoolConfig {
+            worker_token: super::env_token("PCO_WORKER_TOKEN"),
+            ..Default::default()
+        },
+        ..Config::default()
+    })
+    .await
+    .map_err(|e| {
+        eprintln!("error: {}: {e}", db.display());
+        ExitCode::from(1)
+    })
+}
+
+/// `coordinator run CAMPAIGN.toml`.
+async fn run_campaign(args: Args) -> ExitCode {
+    let campaign = match coordinator::campaign::Campaign::read(&args.job) {
+        Ok(c) => c,
+        Err(e) => return super::fail(&e.to_string()),
+    };
+    let db = args.db.clone().unwrap_or_else(|| beside(&args.job, ".db"));
+    let report_dir = args
+        .report
+        .clone()
+        .unwrap_or_else(|| beside(&args.job, "-report"));
+    let locals = match LocalWorker::start_many(args.local_workers, args.slots).await {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: cannot start local workers: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if locals.is_empty() && args.workers.is_empty() {
+        return super::fail("no workers: pass --local-workers N (N >= 1) or --worker URL");
+    }
+    let mut workers: Vec<String> = locals.iter().map(|w| w.url.clone()).collect();
+    workers.extend(args.workers.iter().cloned());
+    let code = match start_app(&args, &db, workers).await {
+        Err(code) => code,
+        Ok(app) => {
+            let quiet = args.quiet;
+            let say = move |m: &str| {
+                if !quiet {
+                    eprintln!("{m}");
+                }
+            };
+            let signal = super::shutdown_signal();
+            let code = tokio::select! {
+                () = signal => {
+                    eprintln!(
+                        "interrupted; every evaluation so far is stored in {}: run the same \
+                         command again to resume",
+                        db.display()
+                    );
+                    ExitCode::from(130)
+                }
+                r = coordinator::campaign::run(&app, &db, &campaign, &say) => match r {
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        ExitCode::from(1)
+                    }
+                    Ok(outcome) => {
+                        for (id, why) in outcome.failed_jobs.iter().chain(&outcome.failed_fixed) {
+                            eprintln!("{id}: {why}");
+                        }
+                        match coordinator::figures::write(app.store(), &db, &campaign, &report_dir)
+                            .await
+                        {
+                            Ok(w) => {
+                                eprintln!("report: {}", w.markdown.display());
+                                println!("{}", w.markdown.display());
+                            }
+                            Err(e) => eprintln!("error: report: {e}"),
+                        }
+                        if outcome.failed_jobs.is_empty() && outcome.failed_fixed.is_empty() {
+                            ExitCode::SUCCESS
+                        } else {
+                            ExitCode::from(1)
+                        }
+                    }
+                },
+            };
+            app.shutdown().await;
+            code
+        }
+    };
+    for w in locals {
+        w.stop().await;
+    }
+    code
 }

@@ -1,0 +1,905 @@
+//! The campaign report (`coordinator report`): `README.md` with PNG figures, from the
+//! database and the stored fixed evaluations; nothing is simulated again except, for S waves
+//! with friction, the prepared column a spectrum's dispersion branch needs.
+//!
+//! - Table 1 side by side: run, id, paper delta, our delta, nfev, wall time, worker time,
+//!   final densities.
+//! - Figs. 4/5: per job `job-ID.png`: (A) the density profile along the column with the
+//!   crystal shaded, (B) the objective over evaluations; per group of jobs sharing one
+//!   experiment `theta-GROUP.png` and a Markdown matrix
+//!   `Theta_ik = L(X_f^i, Gamma_k) / L(X0, Gamma_k)` read from the stored band energies of the
+//!   five stripes (no new simulation).
+//! - Fig. 2: per swept parameter `fig2-PARAM.png`: log10 group velocity against log10 of the
+//!   parameter (for Poisson's ratio, of `1 / (1 - nu^2)`) with the fitted exponent and the
+//!   theory line `v ~ sigma^(1/6) rho^(-1/2) (E / (2 (1 - nu^2)))^(1/3)`.
+//! - Figs. 3 and 6: `spectrum-ID.png` of every fixed evaluation outside Fig. 2, with the
+//!   homogeneous branch; for Fig. 6 the suppression depth per frequency against the group's
+//!   first entry (`depth-GROUP.png`) and the bands at least one decade deep.
+
+use std::f64::consts::PI;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use crate::campaign::{load_fixed, Campaign, Figure, FixedEvaluation};
+use crate::error::{Error, Result};
+use crate::spec::{stripes, JobSpec};
+use crate::store::{Store, MAX_PAGE};
+
+const FONT: &str = "sans-serif";
+static DEJAVU: &[u8] = include_bytes!("../../worker/assets/DejaVuSans.ttf");
+
+/// What was written.
+#[derive(Debug, Clone)]
+pub struct Written {
+    /// `README.md`.
+    pub markdown: PathBuf,
+    /// Every PNG.
+    pub figures: Vec<PathBuf>,
+    /// Figures that could not be drawn: `(file, why)`.
+    pub failed: Vec<(String, String)>,
+}
+
+type Draw = std::result::Result<(), Box<dyn std::error::Error>>;
+
+fn register_font() -> Result<()> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    if *DONE.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, DEJAVU).is_ok())
+    {
+        Ok(())
+    } else {
+        Err(Error::Internal(
+            "the embedded DejaVu Sans font did not load".into(),
+        ))
+    }
+}
+
+/// Seconds since the epoch of an RFC 3339 UTC timestamp as the store writes them.
+fn epoch_seconds(t: &str) -> Option<f64> {
+    let (date, time) = t.trim_end_matches('Z').split_once('T')?;
+    let mut d = date.split('-').map(|s| s.parse::<i64>());
+    let (y, m, day) = (d.next()?.ok()?, d.next()?.ok()?, d.next()?.ok()?);
+    let mut h = time.split(':');
+    let (hh, mm) = (
+        h.next()?.parse::<f64>().ok()?,
+        h.next()?.parse::<f64>().ok()?,
+    );
+    let ss = h.next()?.parse::<f64>().ok()?;
+    // H. Hinnant's days_from_civil.
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some(days as f64 * 86_400.0 + hh * 3600.0 + mm * 60.0 + ss)
+}
+
+/// One job as the report needs it.
+struct JobData {
+    cid: String,
+    group: String,
+    run: Option<u32>,
+    paper_delta: Option<f64>,
+    spec: JobSpec,
+    view: Option<proto::Job>,
+    values: Vec<f64>,
+    worker_s: f64,
+    wall_s: Option<f64>,
+    /// `L(X_f, Gamma_k) / L(X0, Gamma_k)`, k = 1..5, when stored.
+    theta: Option<[f64; 5]>,
+    /// `d(X_f)`: the result's point once finished, else the best point so far.
+    final_densities: Option<Vec<f64>>,
+}
+
+async fn job_data(store: &Store, c: &crate::campaign::CampaignJob) -> Result<JobData> {
+    let mut d = JobData {
+        cid: c.id.clone(),
+        group: c.group.clone(),
+        run: c.run,
+        paper_delta: c.paper_delta,
+        spec: c.spec.clone(),
+        view: None,
+        values: Vec::new(),
+        worker_s: 0.0,
+        wall_s: None,
+        theta: None,
+        final_densities: None,
+    };
+    let Some(rec) = store.job_by_spec(&c.spec.canonical_json()?).await? else {
+        return Ok(d);
+    };
+    let view = store.job_view(&rec).await?;
+    let mut after = None;
+    loop {
+        let page = store.evaluations(&rec.id, after, MAX_PAGE).await?;
+        let Some(last) = page.last() else { break };
+        after = Some(last.seq);
+        for r in &page {
+            d.values.push(r.value);
+            d.worker_s += r.elapsed_s;
+        }
+    }
+    if let (Some(a), Some(b)) = (
+        epoch_seconds(&rec.created_at),
+        epoch_seconds(&rec.updated_at),
+    ) {
+        d.wall_s = Some(b - a);
+    }
+    d.final_densities = match (&view.result, &view.best) {
+        (Some(r), _) => Some(c.spec.map.densities(&r.x)),
+        (None, Some(b)) => Some(b.densities.clone()),
+        (None, None) => None,
+    };
+    if let Some(fin) = &d.final_densities {
+        let ones = vec![1.0; c.spec.dimension];
+        let base = store.simulation(&c.spec.fingerprint, &ones).await?;
+        let opt = store.simulation(&c.spec.fingerprint, fin).await?;
+        if let (Some(base), Some(opt)) = (base, opt) {
+            let s = stripes();
+            let mut t = [f64::NAN; 5];
+            for k in 0..5 {
+                if let (Some(a), Some(b)) = (opt.energy(&s[k]), base.energy(&s[k])) {
+                    t[k] = a / b;
+                }
+            }
+            d.theta = Some(t);
+        }
+    }
+    d.view = Some(view);
+    Ok(d)
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "–".into(), |x| format!("{x:.digits$}"))
+}
+
+fn band_name(b: &proto::Band) -> String {
+    for (i, s) in stripes().iter().enumerate() {
+        if crate::spec::same_band(b, s) {
+            return format!("Γ{}", i + 1);
+        }
+    }
+    format!(
+        "Ω∈[{}, {}), μ/π∈[{}, {})",
+        b.omega[0], b.omega[1], b.mu_over_pi[0], b.mu_over_pi[1]
+    )
+}
+
+/// Writes the report of `campaign` (jobs from `store`, fixed evaluations from beside `db`)
+/// into `out`.
+pub async fn write(store: &Store, db: &Path, campaign: &Campaign, out: &Path) -> Result<Written> {
+    std::fs::create_dir_all(out)?;
+    register_font()?;
+    let mut md = String::new();
+    let mut w = Written {
+        markdown: out.join("README.md"),
+        figures: Vec::new(),
+        failed: Vec::new(),
+    };
+    let _ = writeln!(md, "# Campaign `{}`\n", campaign.name);
+    if !campaign.description.is_empty() {
+        let _ = writeln!(md, "{}\n", campaign.description.trim());
+    }
+    let _ = writeln!(md, "Database: `{}`.\n", db.display());
+
+    let mut jobs = Vec::new();
+    for j in &campaign.jobs {
+        jobs.push(job_data(store, j).await?);
+    }
+    if !jobs.is_empty() {
+        table1(&mut md, &jobs);
+        fig45(&mut md, &jobs, out, &mut w);
+    }
+    if !campaign.fixed.is_empty() {
+        fixed_sections(&mut md, db, campaign, out, &mut w).await;
+    }
+    if !w.failed.is_empty() {
+        let _ = writeln!(md, "\n## Figures not drawn\n");
+        for (f, e) in &w.failed {
+            let _ = writeln!(md, "- `{f}`: {e}");
+        }
+    }
+    std::fs::write(&w.markdown, md)?;
+    Ok(w)
+}
+
+fn table1(md: &mut String, jobs: &[JobData]) {
+    let _ = writeln!(md, "## Searches (Table 1 side by side)\n");
+    let _ = writeln!(
+        md,
+        "δ is the final normalised band energy `L(X_f, Γ) / L(X0, Γ)` (the result's point, as \
+         SciPy returns it; a search stopped by `maxfev` may have seen a lower value, the best \
+         δ seen). Final densities, profiles and Θ are those of `X_f`. The paper's K, \
+         materials and windows are unknown: its δ is a pattern to compare with, not a number \
+         to hit.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| run | id | wave | N | Nb | Nc | Nd | band | paper δ | our δ | best δ seen | status \
+         | nfev | wall s | worker s | final densities |"
+    );
+    let _ = writeln!(
+        md,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for j in jobs {
+        let e = &j.spec.request.experiment;
+        let wave = match e.wave {
+            proto::Wave::P => "P",
+            proto::Wave::S => "S",
+        };
+        let (status, delta, best, nfev) = match &j.view {
+            None => ("not run".to_string(), None, None, "–".into()),
+            Some(v) => (
+                v.status.to_string(),
+                v.result.as_ref().map(|r| r.fun),
+                v.best.as_ref().map(|b| b.fun),
+                v.nfev.to_string(),
+            ),
+        };
+        let dens = j.final_densities.as_ref().map_or_else(
+            || "–".into(),
+            |ds| {
+                ds.iter()
+                    .map(|d| format!("{d:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            },
+        );
+        let _ = writeln!(
+            md,
+            "| {} | {} | {wave} | {} | {} | {} | {} | {} | {} | {} | {} | {status} | {nfev} | {} | {} | {dens} |",
+            j.run.map_or_else(|| "–".into(), |r| r.to_string()),
+            j.cid,
+            e.column.n,
+            e.column.buffer,
+            e.column.crystal,
+            e.column.detector,
+            band_name(&j.spec.request.band),
+            fmt_opt(j.paper_delta, 3),
+            fmt_opt(delta, 3),
+            fmt_opt(best, 3),
+            fmt_opt(j.wall_s, 1),
+            fmt_opt(Some(j.worker_s), 1),
+        );
+    }
+    let _ = writeln!(md);
+}
+
+fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
+    let _ = writeln!(md, "## Density profiles and objectives (Figs. 4/5 A, B)\n");
+    for j in jobs {
+        if j.view.is_none() {
+            continue;
+        }
+        let file = format!("job-{}.png", sanitize(&j.cid));
+        let path = out.join(&file);
+        match draw_job(&path, j, j.final_densities.as_deref()) {
+            Ok(()) => {
+                let _ = writeln!(md, "### {}\n\n![{}]({file})\n", j.cid, j.cid);
+                w.figures.push(path);
+            }
+            Err(e) => w.failed.push((file, e.to_string())),
+        }
+    }
+    // Theta per group.
+    let mut groups: Vec<&str> = Vec::new();
+    for j in jobs {
+        if !groups.contains(&j.group.as_str()) {
+            groups.push(&j.group);
+        }
+    }
+    let _ = writeln!(md, "## Θ matrices (Figs. 4/5 C)\n");
+    let _ = writeln!(
+        md,
+        "Row i: the crystal optimised for the row's band; column k: `L(X_f^i, Γk) / L(X0, Γk)`, \
+         from the stored band energies of the five stripes.\n"
+    );
+    for g in groups {
+        let members: Vec<&JobData> = jobs.iter().filter(|j| j.group == g).collect();
+        let rows: Vec<(String, [f64; 5])> = members
+            .iter()
+            .filter_map(|j| {
+                j.theta.map(|t| {
+                    (
+                        format!("{} ({})", j.cid, band_name(&j.spec.request.band)),
+                        t,
+                    )
+                })
+            })
+            .collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let _ = writeln!(md, "### {g}\n");
+        let _ = writeln!(md, "| optimised for | Γ1 | Γ2 | Γ3 | Γ4 | Γ5 |");
+        let _ = writeln!(md, "|---|---|---|---|---|---|");
+        for (name, t) in &rows {
+            let cells: Vec<String> = t
+                .iter()
+                .map(|v| {
+                    if v.is_finite() {
+                        format!("{v:.3}")
+                    } else {
+                        "–".into()
+                    }
+                })
+                .collect();
+            let _ = writeln!(md, "| {name} | {} |", cells.join(" | "));
+        }
+        let file = format!("theta-{}.png", sanitize(g));
+        let path = out.join(&file);
+        match draw_theta(&path, g, &rows) {
+            Ok(()) => {
+                let _ = writeln!(md, "\n![Θ {g}]({file})\n");
+                w.figures.push(path);
+            }
+            Err(e) => w.failed.push((file, e.to_string())),
+        }
+    }
+}
+
+fn sanitize(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+fn draw_job(path: &Path, j: &JobData, densities: Option<&[f64]>) -> Draw {
+    let root = BitMapBackend::new(path, (1600, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (a, b) = root.split_horizontally(800);
+    let c = j.spec.request.experiment.column;
+    let n = f64::from(c.n);
+    let range = j.spec.request.experiment.density_range;
+    let mut chart = ChartBuilder::on(&a)
+        .caption(format!("(A) {}: densities", j.cid), (FONT, 28))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..n, 0.0..(range[1] * 1.1))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("cell layer along z")
+        .y_desc("relative density d")
+        .label_style((FONT, 18))
+        .axis_desc_style((FONT, 20))
+        .draw()?;
+    let c0 = 1.0 + f64::from(c.buffer);
+    let c1 = c0 + f64::from(c.crystal);
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(c0, 0.0), (c1, range[1] * 1.1)],
+        RGBColor(255, 236, 200).filled(),
+    )))?;
+    let mut profile = Vec::new();
+    for layer in 0..c.n {
+        let i = f64::from(layer);
+        let d = if i >= c0 && i < c1 {
+            densities.map_or(1.0, |ds| ds[(i - c0) as usize])
+        } else {
+            1.0
+        };
+        profile.push(Rectangle::new(
+            [(i + 0.1, 0.0), (i + 0.9, d)],
+            BLUE.mix(0.7).filled(),
+        ));
+    }
+    chart.draw_series(profile)?;
+
+    let nv = j.values.len().max(2) as f64;
+    let finite: Vec<f64> = j.values.iter().copied().filter(|v| v.is_finite()).collect();
+    let top = finite.iter().copied().fold(1.0f64, f64::max) * 1.05;
+    let mut chart = ChartBuilder::on(&b)
+        .caption(format!("(B) {}: objective", j.cid), (FONT, 28))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..nv, 0.0..top)?;
+    chart
+        .configure_mesh()
+        .x_desc("evaluation")
+        .y_desc("L / L(X0)")
+        .label_style((FONT, 18))
+        .axis_desc_style((FONT, 20))
+        .draw()?;
+    chart.draw_series(LineSeries::new(
+        j.values
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .map(|(i, v)| (i as f64, *v)),
+        RED.stroke_width(2),
+    ))?;
+    root.present()?;
+    Ok(())
+}
+
+fn draw_theta(path: &Path, group: &str, rows: &[(String, [f64; 5])]) -> Draw {
+    let h = 140 + 90 * rows.len() as u32;
+    let root = BitMapBackend::new(path, (1100, h)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("Θ = L(X_f^i, Γk) / L(X0, Γk), {group}"), (FONT, 26))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(330)
+        .build_cartesian_2d(-0.5..4.5, -0.5..(rows.len() as f64 - 0.5))?;
+    let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+    let nr = rows.len();
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_labels(5)
+        .y_labels(nr)
+        .x_label_formatter(&|v: &f64| format!("Γ{}", v.round() as i64 + 1))
+        .y_label_formatter(&|v: &f64| {
+            let i = nr.saturating_sub(1 + v.round().max(0.0) as usize);
+            names.get(i).cloned().unwrap_or_default()
+        })
+        .label_style((FONT, 16))
+        .draw()?;
+    for (r, (_, t)) in rows.iter().enumerate() {
+        let y = (nr - 1 - r) as f64;
+        for (k, &v) in t.iter().enumerate() {
+            let x = k as f64;
+            // log10 Theta over [-2, 2] onto the diverging map: blue below 1, red above.
+            let s = if v > 0.0 {
+                (0.5 + v.log10() / 4.0).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let [cr, cg, cb] = if v.is_finite() {
+                worker::plot::colormap::seismic(s)
+            } else {
+                [200, 200, 200]
+            };
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
+                RGBColor(cr, cg, cb).filled(),
+            )))?;
+            chart.draw_series(std::iter::once(Text::new(
+                if v.is_finite() {
+                    format!("{v:.3}")
+                } else {
+                    "–".into()
+                },
+                (x - 0.15, y + 0.05),
+                (FONT, 20).into_font(),
+            )))?;
+        }
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn grid_of(s: &proto::SpectrumGrid) -> worker::spectrum::Grid {
+    let d_mu = if s.mu.len() > 1 {
+        PI * (s.mu[1] - s.mu[0])
+    } else {
+        PI
+    };
+    let d_omega = if s.omega.len() > 1 {
+        s.omega[1] - s.omega[0]
+    } else {
+        1.0
+    };
+    worker::spectrum::Grid {
+        mu_over_pi: s.mu.clone(),
+        omega: s.omega.clone(),
+        d_mu,
+        d_omega,
+        energy: s.energy.clone(),
+    }
+}
+
+fn plot_info(e: &proto::Experiment) -> std::result::Result<worker::plot::PlotInfo, String> {
+    let exp = worker::Experiment::try_from(e).map_err(|e| e.to_string())?;
+    let branch = if e.wave == proto::Wave::S && e.material.friction_angle_deg > 0.0 {
+        let prep = worker::evaluation::PreparedExperiment::new(&exp).map_err(|e| e.to_string())?;
+        worker::plot::Branch::homogeneous(exp.wave, &prep.column)
+    } else {
+        worker::plot::Branch::Chain
+    };
+    Ok(worker::plot::PlotInfo {
+        wave: exp.wave,
+        window: exp.window,
+        taper: exp.taper,
+        column: exp.column,
+        branch,
+    })
+}
+
+/// Energy per frequency column of a spectrum, summed over every wavenumber.
+fn column_energy(s: &proto::SpectrumGrid) -> Vec<f64> {
+    let no = s.omega.len();
+    (0..no)
+        .map(|q| (0..s.mu.len()).map(|p| s.energy[p * no + q]).sum())
+        .collect()
+}
+
+async fn fixed_sections(
+    md: &mut String,
+    db: &Path,
+    campaign: &Campaign,
+    out: &Path,
+    w: &mut Written,
+) {
+    let loaded: Vec<(&FixedEvaluation, Option<proto::EvaluationResponse>)> = campaign
+        .fixed
+        .iter()
+        .map(|f| (f, load_fixed(db, &campaign.name, &f.id)))
+        .collect();
+    let _ = writeln!(md, "## Fixed evaluations\n");
+    let _ = writeln!(
+        md,
+        "| id | group | parameter | value | group velocity | L(Γ1..Γ5) |\n|---|---|---|---|---|---|"
+    );
+    for (f, r) in &loaded {
+        let (v, l) = match r {
+            None => ("not run".to_string(), "–".to_string()),
+            Some(r) => (
+                r.group_velocity
+                    .map_or_else(|| "–".into(), |v| format!("{v:.4}")),
+                r.band_energy
+                    .iter()
+                    .map(|e| format!("{e:.3e}"))
+                    .collect::<Vec<_>>()
+                    .join(" "),
+            ),
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {v} | {l} |",
+            f.id,
+            f.group,
+            f.parameter.as_deref().unwrap_or("–"),
+            fmt_opt(f.value, 4)
+        );
+    }
+    let _ = writeln!(md);
+
+    if campaign.figure == Figure::Fig2 {
+        fig2(md, &loaded, out, w);
+        return;
+    }
+    let _ = writeln!(md, "## Spectra\n");
+    for (f, r) in &loaded {
+        let Some(spec) = r.as_ref().and_then(|r| r.spectrum.as_ref()) else {
+            continue;
+        };
+        let file = format!("spectrum-{}.png", sanitize(&f.id));
+        let path = out.join(&file);
+        let experiment = f.experiment.clone();
+        let grid = grid_of(spec);
+        let target = path.clone();
+        let drawn = tokio::task::spawn_blocking(move || -> std::result::Result<(), String> {
+            let info = plot_info(&experiment)?;
+            worker::plot::spectrum_png(&target, &grid, &info).map_err(|e| e.to_string())
+        })
+        .await
+        .map_err(|e| e.to_string())
+        .and_then(|r| r);
+        match drawn {
+            Ok(()) => {
+                let (lo, hi) = worker::plot::decades(&grid_of(spec));
+                let _ = writeln!(
+                    md,
+                    "### {}\n\n{}colour scale: {} decades.\n\n![{}]({file})\n",
+                    f.id,
+                    f.note
+                        .as_deref()
+                        .map(|n| format!("{n}. "))
+                        .unwrap_or_default(),
+                    hi - lo,
+                    f.id
+                );
+                w.figures.push(path);
+            }
+            Err(e) => w.failed.push((file, e)),
+        }
+    }
+    if campaign.figure == Figure::Fig6 {
+        fig6(md, &loaded, out, w);
+    }
+}
+
+fn fig6(
+    md: &mut String,
+    loaded: &[(&FixedEvaluation, Option<proto::EvaluationResponse>)],
+    out: &Path,
+    w: &mut Written,
+) {
+    let _ = writeln!(md, "## Suppression depth (Fig. 6)\n");
+    let _ = writeln!(
+        md,
+        "Depth at frequency Ω: `log10(E_ref(Ω) / E(Ω))`, `E(Ω)` the spectrum summed over \
+         every wavenumber at that frequency, the reference the group's first entry. Bands \
+         (Ω < 2.5) listed where the depth is at least one decade.\n"
+    );
+    let mut groups: Vec<&str> = Vec::new();
+    for (f, _) in loaded {
+        if !groups.contains(&f.group.as_str()) {
+            groups.push(&f.group);
+        }
+    }
+    for g in groups {
+        let members: Vec<_> = loaded
+            .iter()
+            .filter(|(f, _)| f.group == g)
+            .filter_map(|(f, r)| {
+                r.as_ref()
+                    .and_then(|r| r.spectrum.as_ref())
+                    .map(|s| (*f, s))
+            })
+            .collect();
+        if members.len() < 2 {
+            continue;
+        }
+        let (rf, rs) = members[0];
+        let er = column_energy(rs);
+        let mut curves = Vec::new();
+        let _ = writeln!(md, "### {g} (reference `{}`)\n", rf.id);
+        for (f, s) in &members[1..] {
+            if s.omega.len() != rs.omega.len() {
+                continue;
+            }
+            let e = column_energy(s);
+            let depth: Vec<(f64, f64)> = s
+                .omega
+                .iter()
+                .zip(er.iter().zip(&e))
+                .filter(|(&om, _)| om < 2.5)
+                .map(|(&om, (&a, &b))| {
+                    (
+                        om,
+                        if a > 0.0 && b > 0.0 {
+                            (a / b).log10()
+                        } else {
+                            0.0
+                        },
+                    )
+                })
+                .collect();
+            let max = depth.iter().map(|d| d.1).fold(f64::NEG_INFINITY, f64::max);
+            let _ = writeln!(md, "- `{}`: deepest {max:.1} decades", f.id);
+            let mut p = 0;
+            while p < depth.len() {
+                if depth[p].1 >= 1.0 {
+                    let start = p;
+                    while p < depth.len() && depth[p].1 >= 1.0 {
+                        p += 1;
+                    }
+                    let (a, b) = (depth[start].0, depth[p - 1].0);
+                    let m = depth[start..p].iter().map(|d| d.1).fold(0.0, f64::max);
+                    let _ = writeln!(md, "  - Ω ∈ [{a:.3}, {b:.3}]: {m:.1} decades");
+                } else {
+                    p += 1;
+                }
+            }
+            curves.push((f.id.clone(), depth));
+        }
+        let file = format!("depth-{}.png", sanitize(g));
+        let path = out.join(&file);
+        match draw_lines(
+            &path,
+            &format!("Suppression depth vs {}", rf.id),
+            "Ω = ω / ω_ref",
+            "decades",
+            &curves,
+            &[],
+        ) {
+            Ok(()) => {
+                let _ = writeln!(md, "\n![depth {g}]({file})\n");
+                w.figures.push(path);
+            }
+            Err(e) => w.failed.push((file, e.to_string())),
+        }
+    }
+}
+
+/// Least-squares slope and intercept.
+fn fit(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = points.len() as f64;
+    if points.len() < 2 {
+        return None;
+    }
+    let mx = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| (sxy / sxx, my - sxy / sxx * mx))
+}
+
+fn fig2(
+    md: &mut String,
+    loaded: &[(&FixedEvaluation, Option<proto::EvaluationResponse>)],
+    out: &Path,
+    w: &mut Written,
+) {
+    let _ = writeln!(md, "## Wave speed scaling (Fig. 2)\n");
+    let _ = writeln!(
+        md,
+        "Theory (zero friction): `v ~ sigma^(1/6) rho^(-1/2) (E / (2 (1 - nu^2)))^(1/3)`; \
+         for Poisson's ratio the abscissa is `1 / (1 - nu^2)`.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| parameter | points | fitted exponent | theory |\n|---|---|---|---|"
+    );
+    let mut params: Vec<&str> = Vec::new();
+    for (f, _) in loaded {
+        if let Some(p) = f.parameter.as_deref() {
+            if !params.contains(&p) {
+                params.push(p);
+            }
+        }
+    }
+    let mut pictures = Vec::new();
+    for p in params {
+        let theory = match p {
+            "density" => -0.5,
+            "young" => 1.0 / 3.0,
+            "poisson" => 1.0 / 3.0,
+            "stress" => 1.0 / 6.0,
+            _ => f64::NAN,
+        };
+        let pts: Vec<(f64, f64)> = loaded
+            .iter()
+            .filter(|(f, _)| f.parameter.as_deref() == Some(p))
+            .filter_map(|(f, r)| {
+                let v = r.as_ref()?.group_velocity?;
+                let x = f.value?;
+                let x = if p == "poisson" {
+                    1.0 / (1.0 - x * x)
+                } else {
+                    x
+                };
+                (x > 0.0 && v > 0.0).then(|| (x.log10(), v.log10()))
+            })
+            .collect();
+        let fitted = fit(&pts);
+        let _ = writeln!(
+            md,
+            "| {p} | {} | {} | {theory:.4} |",
+            pts.len(),
+            fitted.map_or_else(|| "–".into(), |(s, _)| format!("{s:.4}"))
+        );
+        if pts.is_empty() {
+            continue;
+        }
+        let mx = pts.iter().map(|q| q.0).sum::<f64>() / pts.len() as f64;
+        let my = pts.iter().map(|q| q.1).sum::<f64>() / pts.len() as f64;
+        let (x0, x1) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, q| {
+            (a.0.min(q.0), a.1.max(q.0))
+        });
+        let theory_line = vec![(x0, my + theory * (x0 - mx)), (x1, my + theory * (x1 - mx))];
+        let mut lines = vec![(format!("theory, slope {theory:.3}"), theory_line)];
+        if let Some((s, b)) = fitted {
+            lines.push((
+                format!("fit, slope {s:.3}"),
+                vec![(x0, b + s * x0), (x1, b + s * x1)],
+            ));
+        }
+        let xlabel = if p == "poisson" {
+            "log10 1/(1-ν²)".to_string()
+        } else {
+            format!("log10 {p}")
+        };
+        let file = format!("fig2-{}.png", sanitize(p));
+        let path = out.join(&file);
+        match draw_lines(
+            &path,
+            &format!("Group velocity vs {p}"),
+            &xlabel,
+            "log10 v (m/s)",
+            &lines,
+            &pts,
+        ) {
+            Ok(()) => {
+                pictures.push(file);
+                w.figures.push(path);
+            }
+            Err(e) => w.failed.push((file, e.to_string())),
+        }
+    }
+    let _ = writeln!(md);
+    for f in pictures {
+        let _ = writeln!(md, "![{f}]({f})\n");
+    }
+}
+
+fn draw_lines(
+    path: &Path,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    lines: &[(String, Vec<(f64, f64)>)],
+    points: &[(f64, f64)],
+) -> Draw {
+    let all = lines.iter().flat_map(|l| l.1.iter()).chain(points.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in all {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    }
+    if !x0.is_finite() {
+        return Err("nothing to draw".into());
+    }
+    let pad = |a: f64, b: f64| {
+        let d = (b - a).abs().max(1e-3) * 0.08;
+        (a - d)..(b + d)
+    };
+    let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 28))
+        .margin(20)
+        .x_label_area_size(55)
+        .y_label_area_size(75)
+        .build_cartesian_2d(pad(x0, x1), pad(y0, y1))?;
+    chart
+        .configure_mesh()
+        .x_desc(xlabel)
+        .y_desc(ylabel)
+        .label_style((FONT, 18))
+        .axis_desc_style((FONT, 20))
+        .draw()?;
+    let colours = [BLACK, RED, BLUE, GREEN, MAGENTA, CYAN];
+    for (i, (name, pts)) in lines.iter().enumerate() {
+        let c = colours[i % colours.len()];
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], c.stroke_width(2)));
+    }
+    if !points.is_empty() {
+        chart
+            .draw_series(points.iter().map(|&p| Circle::new(p, 6, BLUE.filled())))?
+            .label("measured")
+            .legend(|(x, y)| Circle::new((x + 15, y), 6, BLUE.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FONT, 18))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn epoch_and_fit() {
+        let a = epoch_seconds("2026-12-12T20:41:51.250Z").expect("parse");
+        let b = epoch_seconds("2026-12-13T00:00:00.000Z").expect("parse");
+        assert!((b - a - (3.0 * 3600.0 + 18.0 * 60.0 + 8.75)).abs() < 1e-6);
+        assert_eq!(epoch_seconds("1970-01-01T00:00:00Z"), Some(0.0));
+        let (s, _) = fit(&[(0.0, 1.0), (1.0, 1.5), (2.0, 2.0)]).expect("fit");
+        assert!((s - 0.5).abs() < 1e-12);
+    }
+}
