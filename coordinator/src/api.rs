@@ -15,7 +15,6 @@ use std::time::Duration;
 
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, FromRequest, FromRequestParts, Path, Request, State};
-use axum::http::header::AUTHORIZATION;
 use axum::http::request::Parts;
 use axum::http::{header, StatusCode};
 use axum::middleware::{self, Next};
@@ -121,24 +120,14 @@ pub fn router(app: App) -> Router {
         .with_state(app)
 }
 
-/// Equality whose time depends on the lengths only.
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
 async fn require_token(State(app): State<App>, req: Request, next: Next) -> Response {
     let Some(token) = app.config().token.as_deref() else {
         return next.run(req).await;
     };
-    let presented = req
-        .headers()
-        .get(AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .map(str::trim);
-    match presented {
-        Some(p) if constant_time_eq(p.as_bytes(), token.as_bytes()) => next.run(req).await,
-        _ => Error::Unauthorized.into_response(),
+    if worker::service::bearer_matches(req.headers(), token) {
+        next.run(req).await
+    } else {
+        Error::Unauthorized.into_response()
     }
 }
 

@@ -141,30 +141,6 @@ fn init_logs() {
         .try_init();
 }
 
-/// Resolves on Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        if tokio::signal::ctrl_c().await.is_err() {
-            std::future::pending::<()>().await;
-        }
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => tracing::info!("Ctrl-C"),
-        () = term => tracing::info!("SIGTERM"),
-    }
-}
-
 /// Runs `worker serve`.
 pub fn run(args: Args) -> ExitCode {
     init_logs();
@@ -204,7 +180,7 @@ pub fn run(args: Args) -> ExitCode {
         let _ = writeln!(out, "listening on http://{bound}");
         let _ = out.flush();
         drop(out);
-        service::run(listener, config, shutdown_signal())
+        service::run(listener, config, worker::service::shutdown_signal())
             .await
             .map_err(|e| format!("serve: {e}"))
     });

@@ -8,6 +8,7 @@
 
 use axum::extract::{Request, State};
 use axum::http::header::AUTHORIZATION;
+use axum::http::HeaderMap;
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
@@ -23,19 +24,23 @@ pub(crate) async fn require_token(
     let Some(token) = state.token() else {
         return next.run(req).await;
     };
-    let presented = req
-        .headers()
+    if bearer_matches(req.headers(), token) {
+        next.run(req).await
+    } else {
+        tracing::info!(path = %req.uri().path(), "rejected: missing or wrong bearer token");
+        ApiError::Unauthorized.into_response()
+    }
+}
+
+/// Whether the request carries `Authorization: Bearer <token>`, compared in constant time.
+/// The coordinator's API uses the same check.
+pub fn bearer_matches(headers: &HeaderMap, token: &str) -> bool {
+    headers
         .get(AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
-        .map(str::trim);
-    match presented {
-        Some(p) if constant_time_eq(p.as_bytes(), token.as_bytes()) => next.run(req).await,
-        _ => {
-            tracing::info!(path = %req.uri().path(), "rejected: missing or wrong bearer token");
-            ApiError::Unauthorized.into_response()
-        }
-    }
+        .map(str::trim)
+        .is_some_and(|p| constant_time_eq(p.as_bytes(), token.as_bytes()))
 }
 
 /// Equality whose time depends on the lengths only, not on where the bytes differ.

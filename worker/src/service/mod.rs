@@ -74,7 +74,11 @@ mod handlers;
 mod json;
 mod metrics;
 mod register;
+mod signal;
 mod slots;
+
+pub use auth::bearer_matches;
+pub use signal::shutdown_signal;
 
 use std::future::{Future, IntoFuture};
 use std::sync::Arc;
