@@ -180,7 +180,13 @@ async fn bad_jobs_get_4xx_and_leave_the_database_unchanged() {
     let (s, v) = api.post("/v1/jobs", &absurd).await;
     assert_eq!(s, 413, "{v}");
     assert_eq!(v["error"]["code"], "too_large", "{v}");
-    assert!(v["error"]["message"].as_str().unwrap_or("").starts_with("column"), "{v}");
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap_or("")
+            .starts_with("column"),
+        "{v}"
+    );
     assert_eq!(api.row_counts().await, before);
     assert_eq!(
         w.api.simulations().await,
