@@ -112,24 +112,11 @@ pub async fn run(args: Args) -> ExitCode {
         Ok(c) => c,
         Err(e) => return super::fail(&e.to_string()),
     };
-    let db = args.db.clone().unwrap_or_else(|| beside(&args.job, ".db"));
-    let report_dir = args
-        .report
-        .clone()
-        .unwrap_or_else(|| beside(&args.job, "-report"));
-
-    let locals = match LocalWorker::start_many(args.local_workers, args.slots).await {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: cannot start local workers: {e}");
-            return ExitCode::from(1);
-        }
+    let (db, report_dir) = paths(&args);
+    let (locals, workers) = match start_workers(&args).await {
+        Ok(w) => w,
+        Err(code) => return code,
     };
-    if locals.is_empty() && args.workers.is_empty() {
-        return super::fail("no workers: pass --local-workers N (N >= 1) or --worker URL");
-    }
-    let mut workers: Vec<String> = locals.iter().map(|w| w.url.clone()).collect();
-    workers.extend(args.workers.iter().cloned());
     let code = drive(&args, request, &canonical, &spec, db, report_dir, workers).await;
     for w in locals {
         w.stop().await;
@@ -310,29 +297,46 @@ async fn start_app(args: &Args, db: &Path, workers: Vec<String>) -> Result<App, 
     })
 }
 
+/// The database and report folder: the flags, else beside the job file.
+fn paths(args: &Args) -> (PathBuf, PathBuf) {
+    let db = args.db.clone().unwrap_or_else(|| beside(&args.job, ".db"));
+    let report_dir = args
+        .report
+        .clone()
+        .unwrap_or_else(|| beside(&args.job, "-report"));
+    (db, report_dir)
+}
+
+/// Starts the local workers and lists every worker URL (local, then `--worker`).
+async fn start_workers(args: &Args) -> Result<(Vec<LocalWorker>, Vec<String>), ExitCode> {
+    let locals = match LocalWorker::start_many(args.local_workers, args.slots).await {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: cannot start local workers: {e}");
+            return Err(ExitCode::from(1));
+        }
+    };
+    if locals.is_empty() && args.workers.is_empty() {
+        return Err(super::fail(
+            "no workers: pass --local-workers N (N >= 1) or --worker URL",
+        ));
+    }
+    let mut workers: Vec<String> = locals.iter().map(|w| w.url.clone()).collect();
+    workers.extend(args.workers.iter().cloned());
+    Ok((locals, workers))
+}
+
 /// `coordinator run CAMPAIGN.toml`.
 async fn run_campaign(args: Args) -> ExitCode {
     let campaign = match coordinator::campaign::Campaign::read(&args.job) {
         Ok(c) => c,
         Err(e) => return super::fail(&e.to_string()),
     };
-    let db = args.db.clone().unwrap_or_else(|| beside(&args.job, ".db"));
-    let report_dir = args
-        .report
-        .clone()
-        .unwrap_or_else(|| beside(&args.job, "-report"));
-    let locals = match LocalWorker::start_many(args.local_workers, args.slots).await {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: cannot start local workers: {e}");
-            return ExitCode::from(1);
-        }
+    let (db, report_dir) = paths(&args);
+    let (locals, workers) = match start_workers(&args).await {
+        Ok(w) => w,
+        Err(code) => return code,
     };
-    if locals.is_empty() && args.workers.is_empty() {
-        return super::fail("no workers: pass --local-workers N (N >= 1) or --worker URL");
-    }
-    let mut workers: Vec<String> = locals.iter().map(|w| w.url.clone()).collect();
-    workers.extend(args.workers.iter().cloned());
     let code = match start_app(&args, &db, workers).await {
         Err(code) => code,
         Ok(app) => {
