@@ -133,24 +133,9 @@ async fn drive(
     report_dir: PathBuf,
     workers: Vec<String>,
 ) -> ExitCode {
-    let app = match App::start(Config {
-        db: db.clone(),
-        workers,
-        static_slots: u32::try_from(args.slots.max(1)).unwrap_or(1),
-        token: None,
-        pool: coordinator::pool::PoolConfig {
-            worker_token: super::env_token("PCO_WORKER_TOKEN"),
-            ..Default::default()
-        },
-        ..Config::default()
-    })
-    .await
-    {
+    let app = match start_app(args, &db, workers).await {
         Ok(a) => a,
-        Err(e) => {
-            eprintln!("error: {}: {e}", db.display());
-            return ExitCode::from(1);
-        }
+        Err(code) => return code,
     };
     let mut events = app.jobs().subscribe();
     let existing = match app.store().job_by_spec(canonical).await {
