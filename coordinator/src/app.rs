@@ -1,5 +1,6 @@
-//! The assembled service: [`App`] (store, pool, job runner, counters, configuration) and
-//! [`serve`], which runs the REST API on a listener until a shutdown future resolves.
+//! The assembled service: [`App`] (store, pool, job runner, fixed-evaluation runner,
+//! counters, configuration) and [`serve`], which runs the REST API on a listener until a
+//! shutdown future resolves.
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -7,9 +8,10 @@ use std::sync::Arc;
 use std::time::{Duration, SystemTime};
 
 use tokio::net::TcpListener;
-use tokio::sync::watch;
+use tokio::sync::{watch, Mutex, OwnedSemaphorePermit, Semaphore};
 
 use crate::error::{Error, Result};
+use crate::fixed::FixedRunner;
 use crate::jobs::Jobs;
 use crate::metrics::{self, Metrics};
 use crate::pool::{normalise_url, Pool, PoolConfig};
@@ -60,9 +62,17 @@ struct Inner {
     store: Store,
     pool: Pool,
     jobs: Jobs,
+    fixed: FixedRunner,
+    /// Held while a campaign is submitted, so two submissions never both create a job.
+    submissions: Mutex<()>,
+    /// Reports generated at once (each draws and may simulate on blocking threads).
+    reports: Arc<Semaphore>,
     metrics: Arc<Metrics>,
     stop_maintenance: watch::Sender<bool>,
 }
+
+/// Reports (`GET .../report`) generated at once; more wait for a turn.
+pub const CONCURRENT_REPORTS: usize = 2;
 
 /// The running coordinator; cheap to clone (the axum state).
 #[derive(Clone)]
@@ -73,7 +83,7 @@ pub struct App {
 impl App {
     /// Opens the store (migrating it), builds the pool from the static workers and the
     /// recently registered ones, starts its maintenance, and resumes every job that was
-    /// queued or running.
+    /// queued or running and every pending fixed evaluation of a campaign.
     pub async fn start(config: Config) -> Result<App> {
         let store = Store::open(&config.db, config.synchronous_full).await?;
         let metrics = Arc::new(Metrics::default());
@@ -106,17 +116,22 @@ impl App {
             Arc::clone(&metrics),
             config.max_running,
         );
+        let fixed = FixedRunner::new(store.clone(), pool.clone());
         let app = App {
             inner: Arc::new(Inner {
                 config,
                 store,
                 pool,
                 jobs,
+                fixed,
+                submissions: Mutex::new(()),
+                reports: Arc::new(Semaphore::new(CONCURRENT_REPORTS)),
                 metrics,
                 stop_maintenance,
             }),
         };
         app.inner.jobs.resume_all().await?;
+        app.inner.fixed.resume_all().await?;
         Ok(app)
     }
 
@@ -138,6 +153,24 @@ impl App {
     /// The job runner.
     pub fn jobs(&self) -> &Jobs {
         &self.inner.jobs
+    }
+
+    /// The runner of campaigns' fixed evaluations.
+    pub fn fixed(&self) -> &FixedRunner {
+        &self.inner.fixed
+    }
+
+    /// The lock held while a campaign is submitted ([`crate::campaign::submit`]).
+    pub async fn submission_lock(&self) -> tokio::sync::MutexGuard<'_, ()> {
+        self.inner.submissions.lock().await
+    }
+
+    /// A turn to generate a report (at most [`CONCURRENT_REPORTS`] at once).
+    pub async fn report_permit(&self) -> Result<OwnedSemaphorePermit> {
+        Arc::clone(&self.inner.reports)
+            .acquire_owned()
+            .await
+            .map_err(|_| Error::ShuttingDown)
     }
 
     /// Validates, stores and starts a job; returns its id. Nothing is stored for an
@@ -173,10 +206,12 @@ impl App {
         ))
     }
 
-    /// Stops every search (their jobs stay `running` and resume at the next start), the
-    /// pool's maintenance, and closes the store.
+    /// Stops every search (their jobs stay `running` and resume at the next start) and
+    /// fixed evaluation (they stay pending, likewise), the pool's maintenance, and closes
+    /// the store.
     pub async fn shutdown(&self) {
         self.inner.jobs.shutdown(Duration::from_secs(10)).await;
+        self.inner.fixed.shutdown(Duration::from_secs(5)).await;
         let _ = self.inner.stop_maintenance.send(true);
         self.inner.store.close().await;
     }
@@ -196,6 +231,7 @@ pub async fn serve(
             shutdown.await;
             tracing::info!("shutting down");
             stopping.inner.jobs.shutdown(Duration::from_secs(10)).await;
+            stopping.inner.fixed.shutdown(Duration::from_secs(5)).await;
         })
         .await?;
     app.shutdown().await;

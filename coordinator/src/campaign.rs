@@ -4,21 +4,30 @@
 //!
 //! - [`Campaign::parse`]: the file, with the campaign-wide `experiment` and `optimizer`
 //!   tables deep-merged under every entry's own, each entry validated (a job by
-//!   [`JobSpec::new`], a fixed evaluation by the worker's own rules).
-//! - [`run`]: creates (or finds again by canonical request, so a rerun resumes) every job,
-//!   evaluates every fixed point not yet stored, and waits for all of it.
+//!   [`JobSpec::new`], a fixed evaluation by the worker's own rules); errors name the entry
+//!   and keep their kind (400, or 413 for a column over the workers' cap).
+//! - [`submit`]: what `POST /v1/campaigns` and `coordinator run` do: creates (or finds
+//!   again by canonical request, so a rerun resumes) every job, stores the campaign and its
+//!   entries, and starts every fixed evaluation not stored yet in the background
+//!   ([`crate::fixed`]).
+//! - [`run`]: [`submit`], then waits for all of it (`coordinator run`).
+//! - [`view`]: the campaign as `GET /v1/campaigns/{id}` shows it.
 //!
-//! A fixed evaluation is one density vector, no search: its worker response (band energies,
-//! group velocity, the spectrum grid) is kept as JSON in [`fixed_dir`] beside the database,
-//! one file per id, written atomically once the worker answered.
+//! A campaign is identified by its `name`: submitting a name again updates that campaign
+//! (its stored source and entries) rather than creating another. A fixed evaluation is one
+//! density vector, no search: its worker request and response (band energies, group
+//! velocity, the spectrum grid) are a row of `fixed_evaluations`, written in one statement
+//! once the worker answered, and never asked for again while the entry's request is the
+//! same.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::spec::{stripes, JobSpec};
+use crate::spec::{stripes, JobSpec, MAX_NAME_LEN};
+use crate::store::{CampaignRecord, NewCampaign, Store};
 use crate::App;
 
 /// Which paper figure or table an entry belongs to (decides how the report shows it).
@@ -86,6 +95,8 @@ pub struct Campaign {
     pub jobs: Vec<CampaignJob>,
     /// The fixed evaluations.
     pub fixed: Vec<FixedEvaluation>,
+    /// The TOML it was parsed from (stored with the campaign).
+    pub source: String,
 }
 
 #[derive(Deserialize)]
@@ -187,21 +198,65 @@ pub fn is_campaign(text: &str) -> bool {
     }
 }
 
+impl Figure {
+    /// The file's spelling, e.g. `table1`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Figure::Table1 => "table1",
+            Figure::Fig2 => "fig2",
+            Figure::Fig3 => "fig3",
+            Figure::Fig6 => "fig6",
+            Figure::Other => "other",
+        }
+    }
+}
+
+impl FixedEvaluation {
+    /// The worker request: the experiment, the densities, the five stripes, with the
+    /// spectrum grid (the report draws it).
+    pub fn request(&self) -> proto::EvaluationRequest {
+        proto::EvaluationRequest {
+            experiment: self.experiment.clone(),
+            densities: self.densities.clone(),
+            bands: stripes().to_vec(),
+            spectrum: true,
+        }
+    }
+
+    /// [`FixedEvaluation::request`] as the JSON stored (and compared byte for byte: the
+    /// same entry always gives the same text).
+    pub fn request_json(&self) -> Result<String> {
+        serde_json::to_string(&self.request())
+            .map_err(|e| Error::Internal(format!("fixed {}: request: {e}", self.id)))
+    }
+}
+
+/// Checks a campaign, job or fixed evaluation id or name: not empty, at most
+/// [`MAX_NAME_LEN`] bytes, no control characters.
+fn check_name(what: &str, name: &str) -> Result<()> {
+    if name.is_empty() || name.len() > MAX_NAME_LEN || name.chars().any(char::is_control) {
+        return Err(Error::InvalidRequest(format!(
+            "{what}: must be 1 to {MAX_NAME_LEN} bytes without control characters"
+        )));
+    }
+    Ok(())
+}
+
 impl Campaign {
     /// Reads and parses a campaign file.
     pub fn read(path: &Path) -> Result<Campaign> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| Error::InvalidRequest(format!("{}: cannot read: {e}", path.display())))?;
-        Campaign::parse(&text).map_err(|e| match e {
-            Error::InvalidRequest(m) => Error::InvalidRequest(format!("{}: {m}", path.display())),
-            other => other,
-        })
+        Campaign::parse(&text).map_err(|e| e.prefixed(&path.display().to_string()))
     }
 
-    /// Parses and validates a campaign.
+    /// Parses and validates a campaign. Errors name the entry (`job P-G4: ...`,
+    /// `fixed[2]: ...`) and the field; an experiment's are `InvalidExperiment`, a column over
+    /// the workers' default cap `TooLarge`, anything else `InvalidRequest`.
     pub fn parse(text: &str) -> Result<Campaign> {
         let bad = |m: String| Error::InvalidRequest(m);
         let file: FileDe = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+        check_name("name", &file.name)?;
         let mut ids = std::collections::HashSet::new();
         let mut jobs = Vec::new();
         for (i, raw) in file.job.iter().enumerate() {
@@ -209,6 +264,7 @@ impl Campaign {
                 .clone()
                 .try_into()
                 .map_err(|e| bad(format!("job[{i}]: {e}")))?;
+            check_name(&format!("job[{i}]: id"), &j.id)?;
             if !ids.insert(j.id.clone()) {
                 return Err(bad(format!("job[{i}]: duplicate id {:?}", j.id)));
             }
@@ -221,7 +277,9 @@ impl Campaign {
             let experiment: proto::Experiment =
                 merge(file.experiment.as_ref(), j.experiment.as_ref())
                     .try_into()
-                    .map_err(|e| bad(format!("job {}: experiment: {e}", j.id)))?;
+                    .map_err(|e| {
+                        Error::InvalidExperiment(format!("job {}: experiment: {e}", j.id))
+                    })?;
             let optimizer: proto::OptimizerOptions =
                 merge(file.optimizer.as_ref(), j.optimizer.as_ref())
                     .try_into()
@@ -232,7 +290,7 @@ impl Campaign {
                 band,
                 optimizer,
             })
-            .map_err(|e| bad(format!("job {}: {e}", j.id)))?;
+            .map_err(|e| e.prefixed(&format!("job {}", j.id)))?;
             jobs.push(CampaignJob {
                 group: j.group.unwrap_or_else(|| j.id.clone()),
                 id: j.id,
@@ -248,15 +306,18 @@ impl Campaign {
                 .clone()
                 .try_into()
                 .map_err(|e| bad(format!("fixed[{i}]: {e}")))?;
+            check_name(&format!("fixed[{i}]: id"), &f.id)?;
             if !ids.insert(f.id.clone()) {
                 return Err(bad(format!("fixed[{i}]: duplicate id {:?}", f.id)));
             }
             let experiment: proto::Experiment =
                 merge(file.experiment.as_ref(), f.experiment.as_ref())
                     .try_into()
-                    .map_err(|e| bad(format!("fixed {}: experiment: {e}", f.id)))?;
-            let domain = worker::Experiment::try_from(&experiment)
-                .map_err(|e| bad(format!("fixed {}: {e}", f.id)))?;
+                    .map_err(|e| {
+                        Error::InvalidExperiment(format!("fixed {}: experiment: {e}", f.id))
+                    })?;
+            let domain = crate::spec::validate_experiment(&experiment)
+                .map_err(|e| e.prefixed(&format!("fixed {}", f.id)))?;
             let nc = experiment.column.crystal as usize;
             let densities = f.densities.unwrap_or_else(|| vec![1.0; nc]);
             domain
@@ -278,31 +339,173 @@ impl Campaign {
             figure: file.figure,
             jobs,
             fixed,
+            source: text.to_owned(),
         })
+    }
+
+    /// One job as a campaign of one search named `id` (what `coordinator report` and
+    /// `GET /v1/jobs/{id}/report` show for a job), figure Table 1.
+    pub fn single(id: String, spec: JobSpec) -> Campaign {
+        Campaign {
+            name: id.clone(),
+            description: String::new(),
+            figure: Figure::Table1,
+            jobs: vec![CampaignJob {
+                group: id.clone(),
+                id,
+                run: None,
+                paper_delta: None,
+                note: None,
+                spec,
+            }],
+            fixed: Vec::new(),
+            source: String::new(),
+        }
     }
 }
 
-/// Where the fixed evaluations of database `db` are kept: `DB.fixed/` beside it.
-pub fn fixed_dir(db: &Path) -> PathBuf {
-    let mut s = db.as_os_str().to_owned();
-    s.push(".fixed");
-    PathBuf::from(s)
+/// What [`submit`] did.
+#[derive(Debug, Clone)]
+pub struct Submitted {
+    /// The campaign as stored now.
+    pub campaign: CampaignRecord,
+    /// Whether its name was new (`POST /v1/campaigns` answers 201, else 200).
+    pub created: bool,
 }
 
-/// The file holding fixed evaluation `id`'s response.
-pub fn fixed_path(db: &Path, campaign: &str, id: &str) -> PathBuf {
-    fixed_dir(db).join(format!("{campaign}--{id}.json"))
+/// Submits a parsed campaign to `app`: for every job entry, finds the job by its canonical
+/// request (resuming it if failed or cancelled) or creates it; stores the campaign (new, or
+/// the one of the same name updated) with its entries; starts every fixed evaluation not
+/// stored yet on the pool in the background. Returns at once; nothing is simulated twice
+/// however often the same campaign is submitted.
+pub async fn submit(app: &App, campaign: &Campaign) -> Result<Submitted> {
+    let _one_at_a_time = app.submission_lock().await;
+    if app.jobs().is_closing() {
+        return Err(Error::ShuttingDown);
+    }
+    let mut jobs = Vec::with_capacity(campaign.jobs.len());
+    for j in &campaign.jobs {
+        let id = match app.store().job_by_spec(&j.spec.canonical_json()?).await? {
+            Some(rec) => {
+                if matches!(
+                    rec.status,
+                    proto::JobStatus::Failed | proto::JobStatus::Cancelled
+                ) {
+                    app.jobs().resume(&rec.id).await?;
+                }
+                rec.id
+            }
+            None => app.create_job(j.spec.request.clone()).await?,
+        };
+        jobs.push((j.id.as_str(), id));
+    }
+    let requests = campaign
+        .fixed
+        .iter()
+        .map(FixedEvaluation::request_json)
+        .collect::<Result<Vec<_>>>()?;
+    let saved = app
+        .store()
+        .save_campaign(&NewCampaign {
+            name: &campaign.name,
+            source: &campaign.source,
+            figure: campaign.figure.as_str(),
+            description: &campaign.description,
+            jobs: jobs.iter().map(|(e, id)| (*e, id.as_str())).collect(),
+            fixed: campaign
+                .fixed
+                .iter()
+                .zip(&requests)
+                .map(|(f, r)| (f.id.as_str(), r.as_str()))
+                .collect(),
+        })
+        .await?;
+    for (entry, request) in &saved.to_run {
+        app.fixed().start(&saved.campaign.id, entry, request);
+    }
+    Ok(Submitted {
+        campaign: saved.campaign,
+        created: saved.created,
+    })
 }
 
-/// A stored fixed evaluation.
-pub fn load_fixed(db: &Path, campaign: &str, id: &str) -> Option<proto::EvaluationResponse> {
-    let text = std::fs::read_to_string(fixed_path(db, campaign, id)).ok()?;
-    serde_json::from_str(&text).ok()
+/// The campaign as `GET /v1/campaigns/{id}` shows it.
+pub async fn view(store: &Store, c: &CampaignRecord) -> Result<proto::CampaignView> {
+    let mut jobs = Vec::new();
+    for (entry, job_id) in store.campaign_jobs(&c.id).await? {
+        let rec = store
+            .job(&job_id)
+            .await?
+            .ok_or_else(|| Error::Corrupt(format!("campaign_jobs: no job {job_id}")))?;
+        let view = store.job_view(&rec).await?;
+        jobs.push(proto::CampaignJobView {
+            entry,
+            job_id,
+            status: view.status,
+            nfev: view.nfev,
+            fun: view.result.map(|r| r.fun),
+        });
+    }
+    let fixed: Vec<proto::FixedView> = store
+        .fixed_evaluations(&c.id)
+        .await?
+        .into_iter()
+        .map(|f| proto::FixedView {
+            entry: f.entry,
+            status: f.status,
+            error: f.error,
+        })
+        .collect();
+    let status = proto::CampaignStatus::of(
+        &jobs.iter().map(|j| j.status).collect::<Vec<_>>(),
+        &fixed.iter().map(|f| f.status).collect::<Vec<_>>(),
+    );
+    Ok(proto::CampaignView {
+        id: c.id.clone(),
+        name: c.name.clone(),
+        figure: c.figure.clone(),
+        description: c.description.clone(),
+        status,
+        created_at: c.created_at.clone(),
+        updated_at: c.updated_at.clone(),
+        jobs,
+        fixed,
+    })
+}
+
+/// The stored answer of every fixed evaluation of `campaign` (in its order): the worker's
+/// response when the campaign of that name holds one for the entry's very request, else
+/// `None` (not run yet, failed, or stored for a request the entry no longer makes).
+pub async fn fixed_responses(
+    store: &Store,
+    campaign: &Campaign,
+) -> Result<Vec<Option<proto::EvaluationResponse>>> {
+    let rows = match store.campaign_by_name(&campaign.name).await? {
+        Some(c) => store.fixed_evaluations(&c.id).await?,
+        None => Vec::new(),
+    };
+    let mut out = Vec::with_capacity(campaign.fixed.len());
+    for f in &campaign.fixed {
+        let request = f.request_json()?;
+        let stored = rows
+            .iter()
+            .find(|r| r.entry == f.id && r.request == request)
+            .and_then(|r| r.response.as_deref());
+        out.push(match stored {
+            None => None,
+            Some(json) => Some(serde_json::from_str(json).map_err(|e| {
+                Error::Corrupt(format!("fixed_evaluations.response of {}: {e}", f.id))
+            })?),
+        });
+    }
+    Ok(out)
 }
 
 /// How a campaign run went.
 #[derive(Debug, Clone, Default)]
 pub struct Outcome {
+    /// The campaign's id in the store.
+    pub campaign_id: String,
     /// `(campaign id, job id)` of every job.
     pub jobs: Vec<(String, String)>,
     /// Jobs that did not succeed: `(campaign id, why)`.
@@ -311,87 +514,29 @@ pub struct Outcome {
     pub failed_fixed: Vec<(String, String)>,
 }
 
-/// The id of every campaign job already in the store (`None` when not created yet).
-pub async fn job_ids(app: &App, campaign: &Campaign) -> Result<Vec<Option<String>>> {
-    let mut out = Vec::new();
-    for j in &campaign.jobs {
-        out.push(
-            app.store()
-                .job_by_spec(&j.spec.canonical_json()?)
-                .await?
-                .map(|r| r.id),
-        );
-    }
-    Ok(out)
-}
-
-async fn evaluate_fixed(app: &App, db: &Path, campaign: &str, f: &FixedEvaluation) -> Result<()> {
-    let path = fixed_path(db, campaign, &f.id);
-    if path.exists() {
-        return Ok(());
-    }
-    let request = proto::EvaluationRequest {
-        experiment: f.experiment.clone(),
-        densities: f.densities.clone(),
-        bands: stripes().to_vec(),
-        spectrum: true,
-    };
-    let response = match app.pool().evaluate(&request).await {
-        Ok(crate::pool::Outcome::Simulated { response, .. }) => response,
-        Ok(crate::pool::Outcome::Unstable { message, .. }) => {
-            return Err(Error::Internal(format!("unstable: {message}")))
-        }
-        Err(e) => return Err(Error::Internal(format!("{e:?}"))),
-    };
-    std::fs::create_dir_all(fixed_dir(db))?;
-    let json = serde_json::to_string(&response)
-        .map_err(|e| Error::Internal(format!("fixed {}: {e}", f.id)))?;
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, json)?;
-    std::fs::rename(&tmp, &path)?;
-    Ok(())
-}
-
-/// Runs the whole campaign on `app` (whose database is `db`): creates or resumes every job,
-/// evaluates the fixed points concurrently with the searches, and waits until all are done.
-/// `progress` is called with a line of text now and then.
+/// Runs the whole campaign on `app`: [`submit`]s it (creating or resuming every job and
+/// starting every fixed evaluation not stored yet) and waits until every job and fixed
+/// evaluation is done. `progress` is called with a line of text now and then.
 pub async fn run(
     app: &App,
-    db: &Path,
     campaign: &Campaign,
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<Outcome> {
-    let mut outcome = Outcome::default();
-    let existing = job_ids(app, campaign).await?;
-    for (j, found) in campaign.jobs.iter().zip(existing) {
-        let id = match found {
-            Some(id) => {
-                let rec = app
-                    .store()
-                    .job(&id)
-                    .await?
-                    .ok_or_else(|| Error::NotFound(id.clone()))?;
-                match rec.status {
-                    proto::JobStatus::Failed | proto::JobStatus::Cancelled => {
-                        app.jobs().resume(&id).await?;
-                    }
-                    _ => {}
-                }
-                id
-            }
-            None => app.create_job(j.spec.request.clone()).await?,
-        };
-        outcome.jobs.push((j.id.clone(), id));
-    }
+    let submitted = submit(app, campaign).await?;
+    let id = submitted.campaign.id;
+    let mut outcome = Outcome {
+        jobs: app.store().campaign_jobs(&id).await?,
+        campaign_id: id.clone(),
+        ..Outcome::default()
+    };
     progress(&format!(
         "{} jobs started, {} fixed evaluations",
         outcome.jobs.len(),
         campaign.fixed.len()
     ));
-    let fixed = futures_join(app, db, campaign).await;
-    outcome.failed_fixed = fixed;
     let mut last = std::time::Instant::now();
     let mut done = vec![false; outcome.jobs.len()];
+    let mut fixed_reported = false;
     loop {
         let mut active = 0;
         for (k, (cid, id)) in outcome.jobs.iter().enumerate() {
@@ -409,12 +554,17 @@ pub async fn run(
                 }
             }
         }
-        if active == 0 {
+        let fixed = app.fixed().in_flight(&id);
+        if fixed == 0 && !fixed_reported && !campaign.fixed.is_empty() {
+            fixed_reported = true;
+            progress("fixed evaluations finished");
+        }
+        if active == 0 && fixed == 0 {
             break;
         }
         if last.elapsed() > Duration::from_secs(60) {
             progress(&format!(
-                "{active} of {} jobs still running",
+                "{active} of {} jobs and {fixed} fixed evaluations still running",
                 outcome.jobs.len()
             ));
             last = std::time::Instant::now();
@@ -422,8 +572,7 @@ pub async fn run(
         tokio::time::sleep(Duration::from_millis(250)).await;
     }
     for (cid, id) in &outcome.jobs {
-        let rec = app.store().job(id).await?;
-        if let Some(rec) = rec {
+        if let Some(rec) = app.store().job(id).await? {
             if rec.status != proto::JobStatus::Succeeded {
                 outcome.failed_jobs.push((
                     cid.clone(),
@@ -436,29 +585,20 @@ pub async fn run(
             }
         }
     }
-    Ok(outcome)
-}
-
-async fn futures_join(app: &App, db: &Path, campaign: &Campaign) -> Vec<(String, String)> {
-    let mut set = tokio::task::JoinSet::new();
-    for f in campaign.fixed.clone() {
-        let app = app.clone();
-        let db = db.to_owned();
-        let name = campaign.name.clone();
-        set.spawn(async move {
-            let r = evaluate_fixed(&app, &db, &name, &f).await;
-            (f.id, r)
-        });
-    }
-    let mut failed = Vec::new();
-    while let Some(r) = set.join_next().await {
-        match r {
-            Ok((_, Ok(()))) => {}
-            Ok((id, Err(e))) => failed.push((id, e.to_string())),
-            Err(e) => failed.push(("?".into(), e.to_string())),
+    for f in app.store().fixed_evaluations(&id).await? {
+        match f.status {
+            proto::FixedStatus::Done => {}
+            proto::FixedStatus::Failed => outcome.failed_fixed.push((
+                f.entry,
+                f.error.unwrap_or_else(|| "no error recorded".into()),
+            )),
+            proto::FixedStatus::Pending => outcome.failed_fixed.push((
+                f.entry,
+                "not evaluated (the coordinator is stopping)".into(),
+            )),
         }
     }
-    failed
+    Ok(outcome)
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@ pub enum Error {
     /// Missing or wrong bearer token (401).
     #[error("missing or wrong bearer token")]
     Unauthorized,
-    /// No such job or route (404).
+    /// No such job, campaign or route (404).
     #[error("{0}")]
     NotFound(String),
     /// The request conflicts with the job's state (409), e.g. resuming a running job.
@@ -34,6 +34,9 @@ pub enum Error {
     /// A body over the configured cap (413).
     #[error("{0}")]
     TooLarge(String),
+    /// A body of a content type the endpoint does not take (415).
+    #[error("{0}")]
+    UnsupportedMediaType(String),
     /// The service is shutting down (503).
     #[error("{0}")]
     Unavailable(String),
@@ -113,6 +116,10 @@ impl Error {
             Error::NotFound(_) => (StatusCode::NOT_FOUND, codes::NOT_FOUND),
             Error::Conflict(_) => (StatusCode::CONFLICT, codes::CONFLICT),
             Error::TooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, codes::TOO_LARGE),
+            Error::UnsupportedMediaType(_) => (
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                codes::UNSUPPORTED_MEDIA_TYPE,
+            ),
             Error::Unavailable(_) | Error::ShuttingDown => {
                 (StatusCode::SERVICE_UNAVAILABLE, codes::UNAVAILABLE)
             }
@@ -127,6 +134,17 @@ impl Error {
             | Error::ReplayDiverged { .. }
             | Error::Baseline(_)
             | Error::Search(_) => (StatusCode::INTERNAL_SERVER_ERROR, codes::INTERNAL),
+        }
+    }
+
+    /// The same error with `prefix: ` before its message if it is a caller's fault (400 or
+    /// 413), so a campaign's errors name the entry; any other error unchanged.
+    pub fn prefixed(self, prefix: &str) -> Error {
+        match self {
+            Error::InvalidExperiment(m) => Error::InvalidExperiment(format!("{prefix}: {m}")),
+            Error::InvalidRequest(m) => Error::InvalidRequest(format!("{prefix}: {m}")),
+            Error::TooLarge(m) => Error::TooLarge(format!("{prefix}: {m}")),
+            other => other,
         }
     }
 

@@ -1,6 +1,8 @@
-//! The campaign report (`coordinator report`): `README.md` with PNG figures, from the
-//! database and the stored fixed evaluations; nothing is simulated again except, for S waves
-//! with friction, the prepared column a spectrum's dispersion branch needs.
+//! The campaign report (`coordinator report`, `GET /v1/campaigns/{id}/report`): `README.md`
+//! with PNG figures, from the database alone (jobs, evaluations, the simulation cache, the
+//! stored fixed evaluations); nothing is simulated again except, for S waves with friction,
+//! the prepared column a spectrum's dispersion branch needs. The store is read first; the
+//! drawing (and that preparation) runs on a blocking thread.
 //!
 //! - Table 1 side by side: run, id, paper delta, our delta, nfev, wall time, worker time,
 //!   final densities.
@@ -24,10 +26,10 @@ use std::sync::OnceLock;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::campaign::{load_fixed, Campaign, Figure, FixedEvaluation};
+use crate::campaign::{Campaign, Figure, FixedEvaluation};
 use crate::error::{Error, Result};
 use crate::spec::{stripes, JobSpec};
-use crate::store::{Store, MAX_PAGE};
+use crate::store::{JobRecord, Store, MAX_PAGE};
 
 const FONT: &str = "sans-serif";
 static DEJAVU: &[u8] = include_bytes!("../../worker/assets/DejaVuSans.ttf");
@@ -96,7 +98,11 @@ struct JobData {
     final_densities: Option<Vec<f64>>,
 }
 
-async fn job_data(store: &Store, c: &crate::campaign::CampaignJob) -> Result<JobData> {
+async fn job_data(
+    store: &Store,
+    c: &crate::campaign::CampaignJob,
+    rec: Option<JobRecord>,
+) -> Result<JobData> {
     let mut d = JobData {
         cid: c.id.clone(),
         group: c.group.clone(),
@@ -110,7 +116,7 @@ async fn job_data(store: &Store, c: &crate::campaign::CampaignJob) -> Result<Job
         theta: None,
         final_densities: None,
     };
-    let Some(rec) = store.job_by_spec(&c.spec.canonical_json()?).await? else {
+    let Some(rec) = rec else {
         return Ok(d);
     };
     let view = store.job_view(&rec).await?;
@@ -170,9 +176,52 @@ fn band_name(b: &proto::Band) -> String {
     )
 }
 
-/// Writes the report of `campaign` (jobs from `store`, fixed evaluations from beside `db`)
-/// into `out`.
-pub async fn write(store: &Store, db: &Path, campaign: &Campaign, out: &Path) -> Result<Written> {
+/// Writes the report of `campaign` into `out` (created if needed): each job is the newest
+/// one with the entry's canonical request, as [`crate::campaign::submit`] finds it; fixed
+/// evaluations are the ones stored for the campaign of that name. `origin` is a line of
+/// Markdown under the title saying where the data comes from.
+pub async fn write(
+    store: &Store,
+    campaign: &Campaign,
+    out: &Path,
+    origin: &str,
+) -> Result<Written> {
+    let mut found = Vec::with_capacity(campaign.jobs.len());
+    for j in &campaign.jobs {
+        found.push(store.job_by_spec(&j.spec.canonical_json()?).await?);
+    }
+    write_jobs(store, campaign, found, out, origin).await
+}
+
+/// [`write`] with the job of every entry given (`None`: not run).
+pub async fn write_jobs(
+    store: &Store,
+    campaign: &Campaign,
+    found: Vec<Option<JobRecord>>,
+    out: &Path,
+    origin: &str,
+) -> Result<Written> {
+    let mut jobs = Vec::with_capacity(campaign.jobs.len());
+    for (j, rec) in campaign.jobs.iter().zip(found) {
+        jobs.push(job_data(store, j, rec).await?);
+    }
+    let fixed = crate::campaign::fixed_responses(store, campaign).await?;
+    let campaign = campaign.clone();
+    let out = out.to_owned();
+    let origin = origin.to_owned();
+    tokio::task::spawn_blocking(move || render(&campaign, &jobs, fixed, &out, &origin))
+        .await
+        .map_err(|e| Error::Internal(format!("report thread: {e}")))?
+}
+
+/// Draws the report (blocking: plotting, files, and a prepared column for S spectra).
+fn render(
+    campaign: &Campaign,
+    jobs: &[JobData],
+    fixed: Vec<Option<proto::EvaluationResponse>>,
+    out: &Path,
+    origin: &str,
+) -> Result<Written> {
     std::fs::create_dir_all(out)?;
     register_font()?;
     let mut md = String::new();
@@ -185,18 +234,16 @@ pub async fn write(store: &Store, db: &Path, campaign: &Campaign, out: &Path) ->
     if !campaign.description.is_empty() {
         let _ = writeln!(md, "{}\n", campaign.description.trim());
     }
-    let _ = writeln!(md, "Database: `{}`.\n", db.display());
-
-    let mut jobs = Vec::new();
-    for j in &campaign.jobs {
-        jobs.push(job_data(store, j).await?);
+    if !origin.is_empty() {
+        let _ = writeln!(md, "{origin}\n");
     }
+
     if !jobs.is_empty() {
-        table1(&mut md, &jobs);
-        fig45(&mut md, &jobs, out, &mut w);
+        table1(&mut md, jobs);
+        fig45(&mut md, jobs, out, &mut w);
     }
     if !campaign.fixed.is_empty() {
-        fixed_sections(&mut md, db, campaign, out, &mut w).await;
+        fixed_sections(&mut md, campaign, fixed, out, &mut w);
     }
     if !w.failed.is_empty() {
         let _ = writeln!(md, "\n## Figures not drawn\n");
@@ -344,7 +391,9 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
     }
 }
 
-fn sanitize(s: &str) -> String {
+/// `s` with every character but ASCII letters, digits, `-`, `_` and `.` replaced by `_`
+/// (file names of figures and archives).
+pub(crate) fn sanitize(s: &str) -> String {
     s.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
@@ -529,18 +578,15 @@ fn column_energy(s: &proto::SpectrumGrid) -> Vec<f64> {
         .collect()
 }
 
-async fn fixed_sections(
+fn fixed_sections(
     md: &mut String,
-    db: &Path,
     campaign: &Campaign,
+    fixed: Vec<Option<proto::EvaluationResponse>>,
     out: &Path,
     w: &mut Written,
 ) {
-    let loaded: Vec<(&FixedEvaluation, Option<proto::EvaluationResponse>)> = campaign
-        .fixed
-        .iter()
-        .map(|f| (f, load_fixed(db, &campaign.name, &f.id)))
-        .collect();
+    let loaded: Vec<(&FixedEvaluation, Option<proto::EvaluationResponse>)> =
+        campaign.fixed.iter().zip(fixed).collect();
     let _ = writeln!(md, "## Fixed evaluations\n");
     let _ = writeln!(
         md,
@@ -581,19 +627,13 @@ async fn fixed_sections(
         };
         let file = format!("spectrum-{}.png", sanitize(&f.id));
         let path = out.join(&file);
-        let experiment = f.experiment.clone();
         let grid = grid_of(spec);
-        let target = path.clone();
-        let drawn = tokio::task::spawn_blocking(move || -> std::result::Result<(), String> {
-            let info = plot_info(&experiment)?;
-            worker::plot::spectrum_png(&target, &grid, &info).map_err(|e| e.to_string())
-        })
-        .await
-        .map_err(|e| e.to_string())
-        .and_then(|r| r);
+        let drawn = plot_info(&f.experiment).and_then(|info| {
+            worker::plot::spectrum_png(&path, &grid, &info).map_err(|e| e.to_string())
+        });
         match drawn {
             Ok(()) => {
-                let (lo, hi) = worker::plot::decades(&grid_of(spec));
+                let (lo, hi) = worker::plot::decades(&grid);
                 let _ = writeln!(
                     md,
                     "### {}\n\n{}colour scale: {} decades.\n\n![{}]({file})\n",

@@ -16,8 +16,10 @@
 //!   rows, then serves the cache, then asks the pool, storing every row before use.
 //! - [`api`]: the axum router, strict JSON extraction, bearer auth, `/openapi.json`.
 //! - [`app`]: the assembled service and [`app::serve`].
-//! - [`report`]: the report folder of `coordinator run`.
-//! - [`campaign`]: campaign files (many jobs and fixed evaluations) and running them.
+//! - [`report`]: the report folder of `coordinator run`, and report archives for REST.
+//! - [`campaign`]: campaign files (many jobs and fixed evaluations), submitting them (REST
+//!   and `coordinator run`) and their views.
+//! - [`fixed`]: campaigns' fixed evaluations, run in the background and resumed at start.
 //! - [`figures`]: the campaign report (`coordinator report`): Markdown and PNG figures.
 //! - [`bench`]: the overhead benchmark of `coordinator bench`.
 //! - [`local`]: in-process worker services on loopback for `coordinator run` and tests.
@@ -36,6 +38,7 @@ pub mod bits;
 pub mod campaign;
 pub mod error;
 pub mod figures;
+pub mod fixed;
 pub mod jobs;
 pub mod local;
 pub mod metrics;

@@ -6,13 +6,20 @@
 //!   non-finite value is written as `NaN`/`inf`);
 //! - `spectrum.png`: the forward spectrum of the best point found (`best.densities`),
 //!   simulated once more in this process with the worker library (`worker::plot`).
+//!
+//! And the report archives of the REST API ([`campaign_archive`], [`job_archive`]): the
+//! folder `coordinator report` would write, generated into a temporary folder and returned
+//! as one tar archive ([`tar_dir`]), one report at a time per [`App::report_permit`].
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
 
+use crate::campaign::Campaign;
 use crate::error::{Error, Result};
 use crate::spec::JobSpec;
 use crate::store::{Store, MAX_PAGE};
+use crate::App;
 
 /// What was written.
 #[derive(Debug, Clone)]
@@ -113,4 +120,156 @@ fn draw(experiment: &proto::Experiment, densities: &[f64], path: &Path) -> Resul
     let ev = worker::evaluation::evaluate(&prep, densities, &[]).map_err(fail)?;
     let grid = ev.spectrum.energy(worker::experiment::Direction::Forward);
     worker::plot::spectrum_png(path, &grid, &worker::plot::PlotInfo::of(&prep)).map_err(fail)
+}
+
+/// A report as one tar archive.
+#[derive(Debug, Clone)]
+pub struct Archive {
+    /// A file name for it, e.g. `campaign-fig2-report.tar`.
+    pub file_name: String,
+    /// The archive.
+    pub bytes: Vec<u8>,
+}
+
+/// Every regular file of the (flat) folder `dir` as a tar archive, in name order, at the
+/// archive's root: mode 0644, modified now, no owner (nothing of the server's file system
+/// leaks into it).
+pub fn tar_dir(dir: &Path) -> Result<Vec<u8>> {
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(dir)? {
+        let entry = entry?;
+        if entry.file_type()?.is_file() {
+            names.push(entry.file_name());
+        }
+    }
+    names.sort();
+    let mtime = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let mut builder = tar::Builder::new(Vec::new());
+    for name in names {
+        let data = std::fs::read(dir.join(&name))?;
+        let mut header = tar::Header::new_gnu();
+        header.set_entry_type(tar::EntryType::Regular);
+        header.set_size(data.len() as u64);
+        header.set_mode(0o644);
+        header.set_mtime(mtime);
+        builder.append_data(&mut header, Path::new(&name), data.as_slice())?;
+    }
+    Ok(builder.into_inner()?)
+}
+
+/// What one archive holds: the report of `campaign` with these jobs, and for a job's
+/// archive also that job's `coordinator run` folder.
+struct Plan {
+    campaign: Campaign,
+    found: Vec<Option<crate::store::JobRecord>>,
+    origin: String,
+    job: Option<String>,
+}
+
+/// Generates a report into a temporary folder and archives it, on a task of its own holding
+/// a report permit: a client that gives up does not cut a report short, and at most
+/// [`crate::app::CONCURRENT_REPORTS`] are made at once. The drawing, the spectrum's
+/// simulation and the archiving run on blocking threads.
+async fn archive(app: &App, plan: Plan) -> Result<Vec<u8>> {
+    let permit = app.report_permit().await?;
+    let store = app.store().clone();
+    tokio::spawn(async move {
+        let _permit = permit;
+        let dir = tempfile::tempdir()?;
+        let w = crate::figures::write_jobs(
+            &store,
+            &plan.campaign,
+            plan.found,
+            dir.path(),
+            &plan.origin,
+        )
+        .await?;
+        for (file, why) in &w.failed {
+            tracing::warn!(%file, error = %why, "report figure not drawn");
+        }
+        if let Some(id) = &plan.job {
+            write(&store, id, dir.path()).await?;
+        }
+        let path = dir.path().to_owned();
+        let bytes = tokio::task::spawn_blocking(move || tar_dir(&path))
+            .await
+            .map_err(|e| Error::Internal(format!("archive thread: {e}")))??;
+        drop(dir);
+        Ok(bytes)
+    })
+    .await
+    .map_err(|e| Error::Internal(format!("report task: {e}")))?
+}
+
+/// `GET /v1/campaigns/{id}/report`: the campaign report (`coordinator report`) of stored
+/// campaign `id`, with the jobs its last submission found, whatever their state.
+pub async fn campaign_archive(app: &App, id: &str) -> Result<Archive> {
+    let rec = app
+        .store()
+        .campaign(id)
+        .await?
+        .ok_or_else(|| Error::NotFound(format!("no campaign {id}")))?;
+    let campaign = Campaign::parse(&rec.source)
+        .map_err(|e| Error::Corrupt(format!("campaigns.source of {id}: {e}")))?;
+    let mapped = app.store().campaign_jobs(id).await?;
+    let mut found = Vec::with_capacity(campaign.jobs.len());
+    for j in &campaign.jobs {
+        found.push(match mapped.iter().find(|(entry, _)| *entry == j.id) {
+            Some((_, job_id)) => app.store().job(job_id).await?,
+            None => None,
+        });
+    }
+    let origin = format!(
+        "Campaign `{}` of the coordinator, submitted {} (last {}); report made {}.",
+        rec.id,
+        rec.created_at,
+        rec.updated_at,
+        proto::timestamp::now()
+    );
+    let file_name = format!(
+        "campaign-{}-report.tar",
+        crate::figures::sanitize(&rec.name)
+    );
+    let bytes = archive(
+        app,
+        Plan {
+            campaign,
+            found,
+            origin,
+            job: None,
+        },
+    )
+    .await?;
+    Ok(Archive { file_name, bytes })
+}
+
+/// `GET /v1/jobs/{id}/report`: job `id` reported as a one-job campaign plus its
+/// `coordinator run` folder (`result.json`, `evaluations.csv`, `spectrum.png` once it has
+/// a best point), whatever its state.
+pub async fn job_archive(app: &App, id: &str) -> Result<Archive> {
+    let job = app
+        .store()
+        .job(id)
+        .await?
+        .ok_or_else(|| Error::NotFound(format!("no job {id}")))?;
+    let campaign = Campaign::single(job.name.clone(), JobSpec::from_stored(&job.spec)?);
+    let origin = format!(
+        "Job `{}` of the coordinator; report made {}.",
+        job.id,
+        proto::timestamp::now()
+    );
+    let file_name = format!("job-{}-report.tar", crate::figures::sanitize(&job.id));
+    let bytes = archive(
+        app,
+        Plan {
+            campaign,
+            found: vec![Some(job)],
+            origin,
+            job: Some(id.to_owned()),
+        },
+    )
+    .await?;
+    Ok(Archive { file_name, bytes })
 }

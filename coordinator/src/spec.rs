@@ -85,6 +85,30 @@ impl DensityMap {
     }
 }
 
+/// Validates an experiment by the worker's own rules (400 `invalid_experiment` naming the
+/// field) and against the column size a worker accepts by default (413), and returns its
+/// domain form.
+pub fn validate_experiment(experiment: &proto::Experiment) -> Result<worker::Experiment> {
+    let domain = worker::Experiment::try_from(experiment).map_err(|e| {
+        let body = worker::wire::error_body(&e);
+        if body.error.code == proto::codes::INVALID_EXPERIMENT {
+            Error::InvalidExperiment(body.error.message)
+        } else {
+            Error::InvalidRequest(body.error.message)
+        }
+    })?;
+    let c = &experiment.column;
+    let particles = 4 * u64::from(c.k) * u64::from(c.k) * u64::from(c.n);
+    let cap = worker::service::DEFAULT_MAX_PARTICLES as u64;
+    if particles > cap {
+        return Err(Error::TooLarge(format!(
+            "column: 4 K^2 N = {particles} spheres is over the cap of {cap} a worker \
+             accepts by default"
+        )));
+    }
+    Ok(domain)
+}
+
 /// A validated job.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JobSpec {
@@ -110,23 +134,7 @@ impl JobSpec {
     /// the name and every optimizer option. Errors name the field as the request spells it.
     pub fn new(request: proto::JobRequest) -> Result<Self> {
         let mut request = request;
-        if let Err(e) = worker::Experiment::try_from(&request.experiment) {
-            let body = worker::wire::error_body(&e);
-            return Err(if body.error.code == proto::codes::INVALID_EXPERIMENT {
-                Error::InvalidExperiment(body.error.message)
-            } else {
-                Error::InvalidRequest(body.error.message)
-            });
-        }
-        let c = &request.experiment.column;
-        let particles = 4 * u64::from(c.k) * u64::from(c.k) * u64::from(c.n);
-        let cap = worker::service::DEFAULT_MAX_PARTICLES as u64;
-        if particles > cap {
-            return Err(Error::TooLarge(format!(
-                "column: 4 K^2 N = {particles} spheres is over the cap of {cap} a worker \
-                 accepts by default"
-            )));
-        }
+        validate_experiment(&request.experiment)?;
         let [lo, hi] = request.experiment.density_range;
         if !(lo <= 1.0 && 1.0 <= hi) {
             return Err(Error::InvalidExperiment(format!(

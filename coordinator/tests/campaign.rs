@@ -1,8 +1,13 @@
 //! Campaigns end to end on tiny columns: every example file parses, a campaign of three
 //! searches and a few fixed evaluations runs over real local workers, and its report (and
-//! the `coordinator report` command) lists every entry and draws the PNGs.
+//! the `coordinator report` command) lists every entry and draws the PNGs; the same over
+//! REST (`/v1/campaigns`, both report archives), and fixed evaluations resumed by a
+//! restarted coordinator.
+
+mod support;
 
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use coordinator::campaign::{self, Campaign};
 use coordinator::local::LocalWorker;
@@ -54,7 +59,7 @@ crystal = 2
 detector = 3
 "#;
 
-fn tiny_campaigns() -> Vec<Campaign> {
+fn tiny_texts() -> Vec<String> {
     let searches = format!(
         r#"
 name = "tiny-searches"
@@ -115,7 +120,11 @@ densities = [0.4, 1.0]
             "\n[[fixed]]\nid = \"rho-{rho}\"\nparameter = \"density\"\nvalue = {rho:?}\nexperiment = {{ material = {{ density = {rho:?} }} }}\n"
         ));
     }
-    [searches, meander, sweep]
+    vec![searches, meander, sweep]
+}
+
+fn tiny_campaigns() -> Vec<Campaign> {
+    tiny_texts()
         .iter()
         .map(|t| Campaign::parse(t).unwrap_or_else(|e| panic!("{e}\n{t}")))
         .collect()
@@ -136,7 +145,7 @@ async fn tiny_campaign_runs_and_reports() {
     .expect("app");
     let campaigns = tiny_campaigns();
     for c in &campaigns {
-        let outcome = campaign::run(&app, &db, c, &|_| {}).await.expect("run");
+        let outcome = campaign::run(&app, c, &|_| {}).await.expect("run");
         assert!(outcome.failed_jobs.is_empty(), "{:?}", outcome.failed_jobs);
         assert!(
             outcome.failed_fixed.is_empty(),
@@ -147,15 +156,39 @@ async fn tiny_campaign_runs_and_reports() {
     }
     // A rerun finds every job and fixed evaluation again: nothing new is created.
     let before = app.store().jobs().await.expect("jobs").len();
-    let again = campaign::run(&app, &db, &campaigns[0], &|_| {})
-        .await
-        .expect("rerun");
-    assert_eq!(again.jobs.len(), 3);
+    let urls: Vec<String> = locals.iter().map(|w| w.url.clone()).collect();
+    let simulated = || {
+        let urls = urls.clone();
+        async move {
+            let mut n = 0;
+            for u in &urls {
+                n += support::simulations(u).await;
+            }
+            n
+        }
+    };
+    let sims = simulated().await;
+    let mut done = Vec::new();
+    for c in &campaigns {
+        let again = campaign::run(&app, c, &|_| {}).await.expect("rerun");
+        assert_eq!(again.jobs.len(), c.jobs.len());
+        assert!(again.failed_fixed.is_empty(), "{:?}", again.failed_fixed);
+        let rows = app
+            .store()
+            .fixed_evaluations(&again.campaign_id)
+            .await
+            .expect("fixed rows");
+        assert_eq!(rows.len(), c.fixed.len());
+        done.extend(rows.iter().map(|r| (r.entry.clone(), r.response.clone())));
+    }
     assert_eq!(app.store().jobs().await.expect("jobs").len(), before);
+    assert_eq!(app.store().campaigns().await.expect("campaigns").len(), 3);
+    assert_eq!(simulated().await, sims, "a rerun simulated something");
+    assert!(done.iter().all(|(_, r)| r.is_some()), "{done:?}");
 
     for c in &campaigns {
         let out = dir.path().join(format!("{}-report", c.name));
-        let w = coordinator::figures::write(app.store(), &db, c, &out)
+        let w = coordinator::figures::write(app.store(), c, &out, "")
             .await
             .expect("report");
         assert!(w.failed.is_empty(), "{:?}", w.failed);
@@ -202,22 +235,34 @@ async fn tiny_campaign_runs_and_reports() {
         w.stop().await;
     }
 
-    // The command line reads the same database (no workers needed).
-    let file = dir.path().join("tiny-searches.toml");
-    std::fs::write(&file, tiny_campaign_text()).expect("write");
-    let out = dir.path().join("cli-report");
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_coordinator"))
-        .args(["report"])
-        .arg(&file)
-        .arg("--db")
-        .arg(&db)
-        .arg("--out")
-        .arg(&out)
-        .status()
-        .expect("coordinator report");
-    assert!(status.success());
-    let md = std::fs::read_to_string(out.join("README.md")).expect("cli markdown");
+    // The command line reads the same database (no workers needed), fixed evaluations
+    // included: they are in its fixed_evaluations table.
+    let report = |name: &str, text: &str| {
+        let file = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&file, text).expect("write");
+        let out = dir.path().join(format!("cli-{name}"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .args(["report"])
+            .arg(&file)
+            .arg("--db")
+            .arg(&db)
+            .arg("--out")
+            .arg(&out)
+            .status()
+            .expect("coordinator report");
+        assert!(status.success());
+        let md = std::fs::read_to_string(out.join("README.md")).expect("cli markdown");
+        (out, md)
+    };
+    let (_, md) = report("tiny-searches", &tiny_campaign_text());
     assert!(md.contains("| P-G1 |") && md.contains("| S-G4 |"));
+    let (out, md) = report("tiny-meander", &tiny_texts()[1]);
+    assert!(out.join("spectrum-contrast.png").exists(), "{md}");
+    assert!(!md.contains("not run"), "{md}");
+    assert!(
+        !db.with_extension("db.fixed").exists(),
+        "no DB.fixed files any more"
+    );
 }
 
 fn tiny_campaign_text() -> String {
@@ -229,4 +274,358 @@ fn tiny_campaign_text() -> String {
          [[job]]\nid = \"S-G4\"\ngroup = \"S\"\nrun = 14\npaper_delta = 0.014\nband = \"Gamma_4\"\n\
          experiment = {{ wave = \"S\" }}\n"
     )
+}
+
+/// Two searches and two fixed evaluations on the tiny column.
+fn rest_campaign(maxfev: u64, contrast: &str) -> String {
+    format!(
+        r#"
+name = "rest-tiny"
+description = "Over REST."
+{TINY}
+[optimizer]
+maxfev = {maxfev}
+
+[[job]]
+id = "P-G2"
+band = "Gamma_2"
+
+[[job]]
+id = "P-G4"
+band = "Gamma_4"
+
+[[fixed]]
+id = "light"
+group = "m"
+densities = [0.4, 0.4]
+
+[[fixed]]
+id = "contrast"
+group = "m"
+densities = {contrast}
+"#
+    )
+}
+
+async fn post_toml(api: &support::Api, body: &str, content_type: &str) -> (u16, serde_json::Value) {
+    api.post_body("/v1/campaigns", Some(content_type), body)
+        .await
+}
+
+async fn wait_campaign(api: &support::Api, id: &str, timeout: Duration) -> serde_json::Value {
+    let t0 = Instant::now();
+    loop {
+        let (s, v) = api.get(&format!("/v1/campaigns/{id}")).await;
+        assert_eq!(s, 200, "{v}");
+        if v["status"] != "running" {
+            return v;
+        }
+        assert!(t0.elapsed() < timeout, "campaign {id} not done: {v}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// The files of a tar archive, by name.
+fn untar(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut archive = tar::Archive::new(bytes);
+    for entry in archive.entries().expect("tar entries") {
+        let mut entry = entry.expect("tar entry");
+        let name = entry.path().expect("path").to_string_lossy().into_owned();
+        let mut data = Vec::new();
+        std::io::Read::read_to_end(&mut entry, &mut data).expect("read entry");
+        out.insert(name, data);
+    }
+    out
+}
+
+const PNG: &[u8] = b"\x89PNG\r\n\x1a\n";
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn campaign_over_rest_runs_once_and_reports() {
+    let w = support::worker().await;
+    let t = support::TestApp::spawn(std::slice::from_ref(&w.url), |c| {
+        c.token = Some("T".into());
+        c.synchronous_full = false;
+    })
+    .await;
+    let open = t.api.clone();
+    let api = t.api.clone().with_token("T");
+    let text = rest_campaign(12, "[0.4, 1.0]");
+
+    // Refused before anything is stored.
+    let (s, v) = post_toml(&open, &text, "application/toml").await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (401, Some("unauthorized")),
+        "{v}"
+    );
+    let cases = [
+        ("name = ", 400, "invalid_request", "line 1"),
+        ("description = \"no name\"\n", 400, "invalid_request", "name"),
+        (
+            "name = \"x\"\n[[job]]\nid = \"a\"\nband = \"Gamma_9\"\n",
+            400,
+            "invalid_request",
+            "job a: band \"Gamma_9\"",
+        ),
+        (
+            "name = \"x\"\n[[job]]\nid = \"a\"\nband = \"G1\"\nexperiment = { column = { k = 1 } }\n",
+            400,
+            "invalid_experiment",
+            "job a: column.k",
+        ),
+        (
+            "name = \"x\"\n[[fixed]]\nid = \"f\"\ndensities = [9.0, 1.0]\nexperiment = { column = { k = 2, n = 8, buffer = 1, crystal = 2, detector = 3 } }\n",
+            400,
+            "invalid_request",
+            "fixed f: densities",
+        ),
+        (
+            "name = \"x\"\n[[fixed]]\nid = \"big\"\nexperiment = { column = { k = 30, n = 5000, buffer = 2, crystal = 8, detector = 4988 } }\n",
+            413,
+            "too_large",
+            "fixed big: column",
+        ),
+        (
+            "name = \"x\"\n[[job]]\nid = \"a\"\nband = \"G1\"\nbnad = 1\n",
+            400,
+            "invalid_request",
+            "job[0]: unknown field `bnad`",
+        ),
+    ];
+    for (body, status, code, needle) in cases {
+        let (s, v) = post_toml(&api, body, "application/toml").await;
+        assert_eq!(s, status, "{body}: {v}");
+        assert_eq!(v["error"]["code"], code, "{body}: {v}");
+        let m = v["error"]["message"].as_str().expect("message");
+        assert!(m.contains(needle), "{body}: {m}");
+    }
+    let (s, v) = post_toml(&api, "{\"name\": \"x\"}", "application/json").await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (415, Some("unsupported_media_type")),
+        "{v}"
+    );
+    assert_eq!(t.app.store().row_counts().await.expect("counts").0, 0);
+    assert!(t
+        .app
+        .store()
+        .campaigns()
+        .await
+        .expect("campaigns")
+        .is_empty());
+
+    // Submitted: 201, then done in the background.
+    let (s, v) = post_toml(&api, &text, "text/plain; charset=utf-8").await;
+    assert_eq!(s, 201, "{v}");
+    let id = v["id"].as_str().expect("id").to_owned();
+    assert_eq!(v["name"], "rest-tiny");
+    assert_eq!(v["figure"], "other");
+    let entries = |v: &serde_json::Value, k: &str| -> Vec<String> {
+        v[k].as_array()
+            .expect("entries")
+            .iter()
+            .map(|e| e["entry"].as_str().expect("entry").to_owned())
+            .collect()
+    };
+    assert_eq!(entries(&v, "jobs"), ["P-G2", "P-G4"]);
+    assert_eq!(entries(&v, "fixed"), ["light", "contrast"]);
+    let done = wait_campaign(&api, &id, Duration::from_secs(120)).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let mut job_ids = Vec::new();
+    for j in done["jobs"].as_array().expect("jobs") {
+        assert_eq!(j["status"], "succeeded", "{j}");
+        let job_id = j["job_id"].as_str().expect("job_id").to_owned();
+        let (s, job) = api.get(&format!("/v1/jobs/{job_id}")).await;
+        assert_eq!(s, 200);
+        assert_eq!(job["name"], j["entry"]);
+        assert_eq!(job["result"]["fun"], j["fun"]);
+        assert_eq!(job["nfev"], j["nfev"]);
+        assert!(j["nfev"].as_u64().expect("nfev") >= 1);
+        job_ids.push(job_id);
+    }
+    for f in done["fixed"].as_array().expect("fixed") {
+        assert_eq!(
+            (f["status"].as_str(), &f["error"]),
+            (Some("done"), &serde_json::Value::Null),
+            "{f}"
+        );
+    }
+    let rows = t.app.store().fixed_evaluations(&id).await.expect("rows");
+    assert_eq!(rows.len(), 2);
+    for r in &rows {
+        let response: proto::EvaluationResponse =
+            serde_json::from_str(r.response.as_deref().expect("response")).expect("json");
+        assert_eq!(response.band_energy.len(), 5);
+        assert!(response.spectrum.is_some());
+        assert_eq!(r.worker.as_deref(), Some(w.url.as_str()));
+    }
+    let (s, list) = api.get("/v1/jobs").await;
+    assert_eq!(s, 200);
+    assert_eq!(list.as_array().map(Vec::len), Some(2));
+
+    // The same campaign again: the same record and jobs (200), nothing simulated.
+    let sims = support::simulations(&w.url).await;
+    let (s, again) = post_toml(&api, &text, "application/toml").await;
+    assert_eq!(s, 200, "{again}");
+    assert_eq!(again["id"], json_str(&id));
+    assert_eq!(again["status"], "succeeded", "{again}");
+    let again_ids: Vec<&str> = again["jobs"]
+        .as_array()
+        .expect("jobs")
+        .iter()
+        .filter_map(|j| j["job_id"].as_str())
+        .collect();
+    assert_eq!(again_ids, job_ids);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(
+        support::simulations(&w.url).await,
+        sims,
+        "a resubmission simulated"
+    );
+    let (_, list) = api.get("/v1/jobs").await;
+    assert_eq!(list.as_array().map(Vec::len), Some(2));
+    let (s, all) = api.get("/v1/campaigns").await;
+    assert_eq!(s, 200);
+    assert_eq!(all.as_array().map(Vec::len), Some(1));
+    assert_eq!(all[0]["id"], json_str(&id));
+
+    // Unknown ids, and no token.
+    for path in [
+        "/v1/campaigns/nope".to_owned(),
+        "/v1/campaigns/nope/report".to_owned(),
+        "/v1/jobs/nope/report".to_owned(),
+    ] {
+        let (s, v) = api.get(&path).await;
+        assert_eq!(
+            (s, v["error"]["code"].as_str()),
+            (404, Some("not_found")),
+            "{path}: {v}"
+        );
+    }
+    for path in [
+        "/v1/campaigns".to_owned(),
+        format!("/v1/campaigns/{id}"),
+        format!("/v1/campaigns/{id}/report"),
+        format!("/v1/jobs/{}/report", job_ids[0]),
+    ] {
+        let (s, _) = open.get(&path).await;
+        assert_eq!(s, 401, "{path}");
+    }
+
+    // The campaign report as a tar archive.
+    let (s, content_type, bytes) = api.get_bytes(&format!("/v1/campaigns/{id}/report")).await;
+    assert_eq!(s, 200);
+    assert_eq!(content_type, "application/x-tar");
+    let files = untar(&bytes);
+    let md = String::from_utf8(files["README.md"].clone()).expect("utf-8");
+    assert!(md.contains("# Campaign `rest-tiny`"), "{md}");
+    for e in ["P-G2", "P-G4", "light", "contrast"] {
+        assert!(md.contains(&format!("| {e} |")), "{e} missing:\n{md}");
+    }
+    assert!(!md.contains("not run"), "{md}");
+    for png in [
+        "job-P-G2.png",
+        "job-P-G4.png",
+        "spectrum-light.png",
+        "spectrum-contrast.png",
+    ] {
+        let data = files
+            .get(png)
+            .unwrap_or_else(|| panic!("{png} missing: {:?}", files.keys()));
+        assert!(data.starts_with(PNG), "{png} is not a PNG");
+        assert!(md.contains(&format!("({png})")), "{png} not linked:\n{md}");
+    }
+
+    // A job's report: the one-job campaign plus the run folder.
+    let (s, content_type, bytes) = api
+        .get_bytes(&format!("/v1/jobs/{}/report", job_ids[1]))
+        .await;
+    assert_eq!((s, content_type.as_str()), (200, "application/x-tar"));
+    let files = untar(&bytes);
+    let md = String::from_utf8(files["README.md"].clone()).expect("utf-8");
+    assert!(md.contains("| P-G4 |"), "{md}");
+    for png in ["job-P-G4.png", "spectrum.png"] {
+        assert!(
+            files.get(png).is_some_and(|d| d.starts_with(PNG)),
+            "{png}: {:?}",
+            files.keys()
+        );
+    }
+    let result: serde_json::Value = serde_json::from_slice(&files["result.json"]).expect("result");
+    assert_eq!(result["id"], json_str(&job_ids[1]));
+    assert_eq!(result["status"], "succeeded");
+    let csv = String::from_utf8(files["evaluations.csv"].clone()).expect("csv");
+    assert!(csv.starts_with("seq,source,"), "{csv}");
+    assert_eq!(
+        csv.lines().count() as u64,
+        1 + result["nfev"].as_u64().expect("nfev")
+    );
+
+    // A changed fixed entry is evaluated again; the unchanged one is not.
+    let (s, v) = post_toml(&api, &rest_campaign(12, "[1.0, 0.4]"), "application/toml").await;
+    assert_eq!(s, 200, "{v}");
+    let done = wait_campaign(&api, &id, Duration::from_secs(60)).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(support::simulations(&w.url).await, sims + 1);
+    t.stop().await;
+    w.stop().await;
+}
+
+fn json_str(s: &str) -> serde_json::Value {
+    serde_json::Value::String(s.to_owned())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn restart_resumes_pending_fixed_evaluations() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("restart.db");
+    let config = |workers: Vec<String>| Config {
+        db: db.clone(),
+        workers,
+        synchronous_full: false,
+        ..Config::default()
+    };
+    // No worker: the fixed evaluations stay pending.
+    let app = App::start(config(Vec::new())).await.expect("app");
+    let only_fixed = format!(
+        "name = \"restart\"\n{TINY}\n[[fixed]]\nid = \"a\"\ndensities = [0.4, 0.4]\n\n\
+         [[fixed]]\nid = \"b\"\ndensities = [0.4, 1.0]\n"
+    );
+    let c = Campaign::parse(&only_fixed).unwrap_or_else(|e| panic!("{e}\n{only_fixed}"));
+    assert_eq!((c.jobs.len(), c.fixed.len()), (0, 2));
+    let s = campaign::submit(&app, &c).await.expect("submit");
+    assert!(s.created);
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let view = campaign::view(app.store(), &s.campaign)
+        .await
+        .expect("view");
+    assert_eq!(view.status, proto::CampaignStatus::Running);
+    assert!(view
+        .fixed
+        .iter()
+        .all(|f| f.status == proto::FixedStatus::Pending));
+    app.shutdown().await;
+
+    // Restarted with a worker: both are evaluated, once.
+    let w = support::worker().await;
+    let app = App::start(config(vec![w.url.clone()]))
+        .await
+        .expect("restart");
+    let t0 = Instant::now();
+    loop {
+        let view = campaign::view(app.store(), &s.campaign)
+            .await
+            .expect("view");
+        if view.status != proto::CampaignStatus::Running {
+            assert_eq!(view.status, proto::CampaignStatus::Succeeded, "{view:?}");
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "{view:?}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(support::simulations(&w.url).await, 2);
+    app.shutdown().await;
+    w.stop().await;
 }

@@ -20,6 +20,9 @@ pub mod codes {
     pub const CONFLICT: &str = "conflict";
     /// Body or requested work over a configured cap (413).
     pub const TOO_LARGE: &str = "too_large";
+    /// A body of a content type the endpoint does not take, e.g. JSON where TOML is
+    /// expected (415).
+    pub const UNSUPPORTED_MEDIA_TYPE: &str = "unsupported_media_type";
     /// The simulation went unstable or did not converge (500).
     pub const SIMULATION_FAILED: &str = "simulation_failed";
     /// No capacity now, e.g. every worker slot busy or no worker registered (503).

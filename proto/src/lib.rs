@@ -18,11 +18,13 @@
 //! - [`fingerprint`]: the stable hash of an experiment ([`Experiment::fingerprint`]).
 //! - [`evaluation`]: the worker's `POST /v1/evaluate` request and response, [`Band`].
 //! - [`job`]: the coordinator's jobs, results and evaluation rows.
+//! - [`campaign`]: the coordinator's campaign views (`/v1/campaigns`).
 //! - [`workers`]: worker registration and the worker list, the worker's `/v1/info`.
 //! - [`error`]: the error body every endpoint returns.
 
 #![deny(missing_docs)]
 
+pub mod campaign;
 pub mod error;
 pub mod evaluation;
 pub mod experiment;
@@ -32,6 +34,7 @@ mod map_only;
 pub mod timestamp;
 pub mod workers;
 
+pub use campaign::{CampaignJobView, CampaignStatus, CampaignView, FixedStatus, FixedView};
 pub use error::{codes, ErrorBody, ErrorDetail};
 pub use evaluation::{Band, EvaluationRequest, EvaluationResponse, SpectrumGrid};
 pub use experiment::{Column, Direction, Experiment, Material, Pulse, Taper, Wave, Window};

@@ -234,6 +234,60 @@ pub struct WorkerView {
     failures: u64,
 }
 
+/// A campaign (`/v1/campaigns`).
+#[derive(ToSchema)]
+pub struct CampaignView {
+    /// Campaign id.
+    id: String,
+    /// The file's `name`, unique: submitting it again updates this campaign.
+    name: String,
+    /// The file's `figure`: `table1`, `fig2`, `fig3`, `fig6` or `other`.
+    #[schema(example = "table1")]
+    figure: String,
+    /// The file's `description`.
+    description: String,
+    /// `running` (a job queued or running, a fixed evaluation pending), `succeeded` (every
+    /// job succeeded, every fixed evaluation done) or `failed`.
+    #[schema(example = "running")]
+    status: String,
+    /// RFC 3339 UTC, first submission.
+    created_at: String,
+    /// RFC 3339 UTC, last submission.
+    updated_at: String,
+    /// `[[job]]` entries in file order.
+    jobs: Vec<CampaignJobView>,
+    /// `[[fixed]]` entries in file order.
+    fixed: Vec<FixedView>,
+}
+
+/// A `[[job]]` entry and its job.
+#[derive(ToSchema)]
+pub struct CampaignJobView {
+    /// The entry's id (the job's name).
+    entry: String,
+    /// The job's id.
+    job_id: String,
+    /// The job's status.
+    #[schema(example = "running")]
+    status: String,
+    /// Its evaluations so far.
+    nfev: u64,
+    /// delta once succeeded, else null.
+    fun: Option<f64>,
+}
+
+/// A `[[fixed]]` entry.
+#[derive(ToSchema)]
+pub struct FixedView {
+    /// The entry's id.
+    entry: String,
+    /// `pending`, `done` or `failed`.
+    #[schema(example = "done")]
+    status: String,
+    /// Why it failed, else null.
+    error: Option<String>,
+}
+
 /// The error body.
 #[derive(ToSchema)]
 pub struct ErrorBody {
@@ -374,7 +428,51 @@ mod tests {
             let doc_keys = keys(&schemas[name]["properties"]);
             assert_eq!(doc_keys, keys(&wire), "schema {name} vs proto");
         }
+        let fixed = proto::FixedView {
+            entry: String::new(),
+            status: proto::FixedStatus::Failed,
+            error: Some(String::new()),
+        };
+        let cjob = proto::CampaignJobView {
+            entry: String::new(),
+            job_id: String::new(),
+            status: proto::JobStatus::Succeeded,
+            nfev: 0,
+            fun: Some(0.0),
+        };
+        let campaign = proto::CampaignView {
+            id: String::new(),
+            name: String::new(),
+            figure: String::new(),
+            description: String::new(),
+            status: proto::CampaignStatus::Running,
+            created_at: String::new(),
+            updated_at: String::new(),
+            jobs: vec![cjob.clone()],
+            fixed: vec![fixed.clone()],
+        };
+        for (name, wire) in [
+            (
+                "CampaignView",
+                serde_json::to_value(&campaign).expect("json"),
+            ),
+            (
+                "CampaignJobView",
+                serde_json::to_value(&cjob).expect("json"),
+            ),
+            ("FixedView", serde_json::to_value(&fixed).expect("json")),
+        ] {
+            assert_eq!(
+                keys(&schemas[name]["properties"]),
+                keys(&wire),
+                "schema {name}"
+            );
+        }
         for path in [
+            "/v1/jobs/{id}/report",
+            "/v1/campaigns",
+            "/v1/campaigns/{id}",
+            "/v1/campaigns/{id}/report",
             "/v1/jobs",
             "/v1/jobs/{id}",
             "/v1/jobs/{id}/evaluations",

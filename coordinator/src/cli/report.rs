@@ -1,12 +1,13 @@
 //! `coordinator report CAMPAIGN.toml|JOB.toml|JOB.json --db FILE --out DIR`: the Markdown +
-//! PNG report of what the database holds for a campaign (or one job), no worker needed.
+//! PNG report of what the database holds for a campaign (or one job), no worker needed
+//! (fixed evaluations are those stored for the campaign of the file's name).
 //! A job file is reported as a one-job campaign, plus the folder `coordinator run` writes
 //! for it (`result.json`, `evaluations.csv`, `spectrum.png`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use coordinator::campaign::{Campaign, CampaignJob, Figure};
+use coordinator::campaign::Campaign;
 use coordinator::spec::JobSpec;
 use coordinator::store::Store;
 
@@ -47,23 +48,7 @@ fn read(args: &Args) -> Result<(Campaign, bool), String> {
         .name
         .clone()
         .unwrap_or_else(|| "job".to_string());
-    Ok((
-        Campaign {
-            name: id.clone(),
-            description: String::new(),
-            figure: Figure::Table1,
-            jobs: vec![CampaignJob {
-                group: id.clone(),
-                id,
-                run: None,
-                paper_delta: None,
-                note: None,
-                spec,
-            }],
-            fixed: Vec::new(),
-        },
-        true,
-    ))
+    Ok((Campaign::single(id, spec), true))
 }
 
 /// Runs `coordinator report`.
@@ -84,7 +69,8 @@ pub async fn run(args: Args) -> ExitCode {
         }
     };
     let mut code = ExitCode::SUCCESS;
-    match coordinator::figures::write(&store, &args.db, &campaign, &args.out).await {
+    let origin = format!("Database: `{}`.", args.db.display());
+    match coordinator::figures::write(&store, &campaign, &args.out, &origin).await {
         Ok(w) => {
             for (f, e) in &w.failed {
                 eprintln!("{f}: {e}");

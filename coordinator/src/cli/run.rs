@@ -7,9 +7,12 @@
 //! database after Ctrl-C and the search resumes (no stored point simulated again); run it
 //! after it finished and the stored result is printed without searching.
 //!
-//! A campaign file (TOML with `[[job]]` / `[[fixed]]` entries, `examples/README.md`) runs
-//! all its jobs concurrently and its fixed evaluations over the same pool and database, then
-//! writes the campaign report ([`coordinator::figures`]) into the report folder.
+//! A campaign file (TOML with `[[job]]` / `[[fixed]]` entries, `examples/README.md`) is
+//! submitted as `POST /v1/campaigns` would be ([`coordinator::campaign::submit`]: stored in
+//! the database's `campaigns` table, jobs found again by canonical request, fixed
+//! evaluations stored in `fixed_evaluations` and never simulated twice), runs all its jobs
+//! concurrently and its fixed evaluations over the same pool, then writes the campaign
+//! report ([`coordinator::figures`]) into the report folder.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -341,7 +344,7 @@ async fn run_campaign(args: Args) -> ExitCode {
                     );
                     ExitCode::from(130)
                 }
-                r = coordinator::campaign::run(&app, &db, &campaign, &say) => match r {
+                r = coordinator::campaign::run(&app, &campaign, &say) => match r {
                     Err(e) => {
                         eprintln!("error: {e}");
                         ExitCode::from(1)
@@ -350,8 +353,14 @@ async fn run_campaign(args: Args) -> ExitCode {
                         for (id, why) in outcome.failed_jobs.iter().chain(&outcome.failed_fixed) {
                             eprintln!("{id}: {why}");
                         }
-                        match coordinator::figures::write(app.store(), &db, &campaign, &report_dir)
-                            .await
+                        let origin = format!("Database: `{}`.", db.display());
+                        match coordinator::figures::write(
+                            app.store(),
+                            &campaign,
+                            &report_dir,
+                            &origin,
+                        )
+                        .await
                         {
                             Ok(w) => {
                                 eprintln!("report: {}", w.markdown.display());
