@@ -13,6 +13,7 @@ use std::collections::HashMap;
 
 use nalgebra::Vector3;
 use rayon::prelude::*;
+use wide::f64x4;
 
 use super::column::Role;
 use super::contact::{ContactState, HertzMindlin};
@@ -292,7 +293,8 @@ impl Assembly {
 
     /// Force on `j` of contact `c`.
     fn contact_force(&self, c: usize) -> V3 {
-        V3::from(self.forces[c].force)
+        let f = self.forces[c].force;
+        V3::new(f[0], f[1], f[2])
     }
 
     /// Current branch vector of contact `c`.
@@ -341,27 +343,23 @@ impl Assembly {
             .enumerate()
             .with_min_len(per_thread)
             .for_each(|(p, ((f, t), (v, w)))| {
-                let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
-                let (mut tx, mut ty, mut tz) = (0.0, 0.0, 0.0);
+                // Lane a of each register sums component a in adjacency order, exactly as
+                // three scalar sums would (the fourth lane adds zeros).
+                let mut fs = f64x4::splat(0.0);
+                let mut ts = f64x4::splat(0.0);
                 let (s, m, e) = (start[p] as usize, mid[p] as usize, start[p + 1] as usize);
                 for &c in &adj[s..m] {
                     let o = &forces[c as usize];
-                    fx -= o.force[0];
-                    fy -= o.force[1];
-                    fz -= o.force[2];
-                    tx += o.torque[0];
-                    ty += o.torque[1];
-                    tz += o.torque[2];
+                    fs -= f64x4::new(o.force);
+                    ts += f64x4::new(o.torque);
                 }
                 for &c in &adj[m..e] {
                     let o = &forces[c as usize];
-                    fx += o.force[0];
-                    fy += o.force[1];
-                    fz += o.force[2];
-                    tx += o.torque[0];
-                    ty += o.torque[1];
-                    tz += o.torque[2];
+                    fs += f64x4::new(o.force);
+                    ts += f64x4::new(o.torque);
                 }
+                let [fx, fy, fz, _] = fs.to_array();
+                let [mut tx, mut ty, mut tz, _] = ts.to_array();
                 if rolling {
                     let moment = |c: u32| {
                         let (b, l) = (&blocks[c as usize / LANES], c as usize % LANES);

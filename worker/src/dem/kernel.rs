@@ -6,7 +6,7 @@
 //! binary was built for (SSE2 or AVX), and the tests check it lane by lane.
 
 use nalgebra::Vector3;
-use wide::{f64x4, CmpEq, CmpGt};
+use wide::f64x4;
 
 use super::contact::HertzMindlin;
 
@@ -55,12 +55,17 @@ impl Default for ContactBlock {
 /// (`-` that on `i`) and the torque of the tangential force, the same on both spheres for
 /// equal radii. A rolling moment, when on, stays in [`ContactBlock::moment`] and acts `-` on
 /// `i`, `+` on `j`.
+///
+/// Each vector is padded to four values (the fourth is always 0) and the whole is one cache
+/// line: the kernel writes it with two 4x4 transposes and the per-sphere sums read each
+/// vector as one SIMD register.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C, align(64))]
 pub struct ContactForce {
-    /// Force on `j`, N.
-    pub force: [f64; 3],
-    /// Torque of the tangential force on each sphere, N m.
-    pub torque: [f64; 3],
+    /// Force on `j`, N (x, y, z, 0).
+    pub force: [f64; 4],
+    /// Torque of the tangential force on each sphere, N m (x, y, z, 0).
+    pub torque: [f64; 4],
 }
 
 /// What the kernel reads of one sphere, packed so that one lookup serves all of it.
@@ -136,9 +141,9 @@ fn scale(a: [f64x4; 3], s: f64x4) -> [f64x4; 3] {
 #[inline(always)]
 fn select(mask: f64x4, t: [f64x4; 3], f: [f64x4; 3]) -> [f64x4; 3] {
     [
-        mask.blend(t[0], f[0]),
-        mask.blend(t[1], f[1]),
-        mask.blend(t[2], f[2]),
+        mask.select(t[0], f[0]),
+        mask.select(t[1], f[1]),
+        mask.select(t[2], f[2]),
     ]
 }
 
@@ -152,7 +157,7 @@ impl HertzMindlin {
     /// applied as one small rotation (ScGeom::rotate applies the two in turn; the difference
     /// is their product, ~1e-12 here). The incident velocity uses arms of the full radius
     /// (YADE's `avoidGranularRatcheting`); torques act at the middle of the overlap.
-    #[inline]
+    #[inline(always)]
     pub fn interact_block(&self, b: &mut ContactBlock, out: &mut [ContactForce], s: &StepInput) {
         let zero = f64x4::splat(0.0);
         let [di, vi, wi] = gather(s.kin, &b.i);
@@ -163,15 +168,15 @@ impl HertzMindlin {
         let branch = [br[0] + d[0], br[1] + d[1], br[2] + d[2]];
         let dist = dot(branch, branch).sqrt();
         let u = f64x4::splat(2.0 * self.radius) - dist;
-        let touch = u.cmp_gt(zero);
+        let touch = u.simd_gt(zero);
         let n = scale(branch, f64x4::splat(1.0) / dist);
-        let up = touch.blend(u, zero);
+        let up = touch.select(u, zero);
         let sqrt_u = up.sqrt();
         let fn_mag = f64x4::splat(self.normal_coef) * up * sqrt_u;
         let mut force = scale(n, fn_mag);
 
         let prev = load(&b.normal);
-        let fresh = prev[0].cmp_eq(zero) & prev[1].cmp_eq(zero) & prev[2].cmp_eq(zero);
+        let fresh = prev[0].simd_eq(zero) & prev[1].simd_eq(zero) & prev[2].simd_eq(zero);
         let ws = [wi[0] + wj[0], wi[1] + wj[1], wi[2] + wj[2]];
         let twist = f64x4::splat(0.5 * s.dt) * dot(ws, n);
         let turned = cross(prev, n);
@@ -198,7 +203,7 @@ impl HertzMindlin {
             let s2 = sub(s1, scale(vt, ks_dt));
             let cap = f64x4::splat(self.friction) * fn_mag;
             let mag2 = dot(s2, s2);
-            let over = mag2.cmp_gt(cap * cap);
+            let over = mag2.simd_gt(cap * cap);
             shear = select(over, scale(s2, cap / mag2.sqrt()), s2);
             force = [
                 force[0] + shear[0],
@@ -216,7 +221,7 @@ impl HertzMindlin {
             let m2 = sub(m1, scale(sub(wj, wi), k_dt));
             let cap = f64x4::splat(self.rolling_cap) * fn_mag;
             let mag2 = dot(m2, m2);
-            let over = mag2.cmp_gt(cap * cap);
+            let over = mag2.simd_gt(cap * cap);
             moment = select(over, scale(m2, cap / mag2.sqrt()), m2);
         }
 
@@ -224,11 +229,13 @@ impl HertzMindlin {
         store(&mut b.moment, select(touch, moment, [zero; 3]));
         store(&mut b.normal, select(touch, n, [zero; 3]));
         b.overlap = u.to_array();
-        let f = select(touch, force, [zero; 3]).map(f64x4::to_array);
-        let t = select(touch, torque, [zero; 3]).map(f64x4::to_array);
+        let [fx, fy, fz] = select(touch, force, [zero; 3]);
+        let [tx, ty, tz] = select(touch, torque, [zero; 3]);
+        let f = f64x4::transpose([fx, fy, fz, zero]);
+        let t = f64x4::transpose([tx, ty, tz, zero]);
         for (l, o) in out.iter_mut().enumerate().take(LANES) {
-            o.force = [f[0][l], f[1][l], f[2][l]];
-            o.torque = [t[0][l], t[1][l], t[2][l]];
+            o.force = f[l].to_array();
+            o.torque = t[l].to_array();
         }
     }
 }
@@ -398,8 +405,15 @@ mod tests {
                         dt,
                     );
                     let bits = |a: [f64; 3]| a.map(f64::to_bits);
-                    assert_eq!(bits(out[l].force), bits(f), "force lane {l} case {case}");
-                    assert_eq!(bits(out[l].torque), bits(t), "torque lane {l}");
+                    let three = |a: [f64; 4]| [a[0], a[1], a[2]];
+                    assert_eq!(
+                        bits(three(out[l].force)),
+                        bits(f),
+                        "force lane {l} case {case}"
+                    );
+                    assert_eq!(bits(three(out[l].torque)), bits(t), "torque lane {l}");
+                    assert_eq!(out[l].force[3].to_bits(), 0, "force padding lane {l}");
+                    assert_eq!(out[l].torque[3].to_bits(), 0, "torque padding lane {l}");
                     assert_eq!(bits(col(&b.shear)), bits(s), "shear lane {l}");
                     assert_eq!(bits(col(&b.moment)), bits(m), "moment lane {l}");
                     assert_eq!(bits(col(&b.normal)), bits(n), "normal lane {l}");
