@@ -54,15 +54,20 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
     type Rejection = Error;
 
     async fn from_request(req: Request, state: &S) -> Result<Self> {
-        let bytes = Bytes::from_request(req, state).await.map_err(|e| {
-            if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                Error::TooLarge(format!("body: {}", e.body_text()))
-            } else {
-                Error::InvalidRequest(format!("body: {}", e.body_text()))
-            }
-        })?;
+        let bytes = body_bytes(req, state).await?;
         parse_json(&bytes).map(ApiJson)
     }
+}
+
+/// The request body, with axum's rejections as API.md errors (413 over the body limit).
+async fn body_bytes<S: Send + Sync>(req: Request, state: &S) -> Result<Bytes> {
+    Bytes::from_request(req, state).await.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            Error::TooLarge(format!("body: {}", e.body_text()))
+        } else {
+            Error::InvalidRequest(format!("body: {}", e.body_text()))
+        }
+    })
 }
 
 /// Parses a request body; errors name the path of the offending field.
@@ -119,13 +124,7 @@ impl<S: Send + Sync> FromRequest<S> for TomlText {
                 )));
             }
         }
-        let bytes = Bytes::from_request(req, state).await.map_err(|e| {
-            if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                Error::TooLarge(format!("body: {}", e.body_text()))
-            } else {
-                Error::InvalidRequest(format!("body: {}", e.body_text()))
-            }
-        })?;
+        let bytes = body_bytes(req, state).await?;
         String::from_utf8(bytes.to_vec())
             .map(TomlText)
             .map_err(|e| Error::InvalidRequest(format!("body: not UTF-8: {e}")))
