@@ -12,6 +12,7 @@ mod neighbours;
 mod prepare;
 mod pulse;
 mod recording;
+mod team;
 mod timestep;
 mod velocity;
 

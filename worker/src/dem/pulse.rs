@@ -119,24 +119,27 @@ pub fn simulate(
         omega: plan.w_p,
     }));
     let axis = exp.wave.axis();
-    let mut velocity = vec![0.0; layers * plan.samples];
-    let mut means = vec![0.0; layers];
-    for l in 0..plan.samples {
-        if l > 0 {
-            for _ in 0..plan.steps_per_sample {
-                asm.step();
+    let velocity = super::team::run_hot(|| {
+        let mut velocity = vec![0.0; layers * plan.samples];
+        let mut means = vec![0.0; layers];
+        for l in 0..plan.samples {
+            if l > 0 {
+                for _ in 0..plan.steps_per_sample {
+                    asm.step();
+                }
+            }
+            asm.layer_mean_velocity(axis, layers, &mut means);
+            for (k, &v) in means.iter().enumerate() {
+                if !v.is_finite() {
+                    return Err(Error::Simulation(format!(
+                        "unstable: layer {k} velocity is {v} at sample {l}"
+                    )));
+                }
+                velocity[k * plan.samples + l] = v;
             }
         }
-        asm.layer_mean_velocity(axis, layers, &mut means);
-        for (k, &v) in means.iter().enumerate() {
-            if !v.is_finite() {
-                return Err(Error::Simulation(format!(
-                    "unstable: layer {k} velocity is {v} at sample {l}"
-                )));
-            }
-            velocity[k * plan.samples + l] = v;
-        }
-    }
+        Ok(velocity)
+    })?;
     Ok(Recording {
         layers,
         samples: plan.samples,
