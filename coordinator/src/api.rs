@@ -200,11 +200,7 @@ async fn method_not_allowed() -> Response {
 }
 
 async fn view_of(app: &App, id: &str) -> Result<proto::Job> {
-    let job = app
-        .store()
-        .job(id)
-        .await?
-        .ok_or_else(|| Error::NotFound(format!("no job {id}")))?;
+    let job = app.store().existing_job(id).await?;
     app.store().job_view(&job).await
 }
 
@@ -371,13 +367,6 @@ async fn list_campaigns(State(app): State<App>) -> Result<Json<Vec<proto::Campai
     Ok(Json(out))
 }
 
-async fn campaign_of(app: &App, id: &str) -> Result<crate::store::CampaignRecord> {
-    app.store()
-        .campaign(id)
-        .await?
-        .ok_or_else(|| Error::NotFound(format!("no campaign {id}")))
-}
-
 /// One campaign.
 #[utoipa::path(get, path = "/v1/campaigns/{id}", tag = "campaigns",
     params(("id" = String, Path, description = "Campaign id")),
@@ -389,7 +378,7 @@ async fn get_campaign(
     State(app): State<App>,
     Path(id): Path<String>,
 ) -> Result<Json<proto::CampaignView>> {
-    let c = campaign_of(&app, &id).await?;
+    let c = app.store().existing_campaign(&id).await?;
     Ok(Json(campaign::view(app.store(), &c).await?))
 }
 

@@ -209,12 +209,7 @@ impl Jobs {
     /// Cancels a queued or running job and waits (up to [`STOP_WAIT`]) for its search to
     /// stop. The in-flight evaluation, if any, is abandoned (not stored).
     pub async fn cancel(&self, id: &str) -> Result<()> {
-        let job = self
-            .inner
-            .store
-            .job(id)
-            .await?
-            .ok_or_else(|| Error::NotFound(format!("no job {id}")))?;
+        let job = self.inner.store.existing_job(id).await?;
         if job.status.is_terminal() {
             return Err(Error::Conflict(format!(
                 "job {id} is {}; only queued or running jobs can be cancelled",
@@ -242,12 +237,7 @@ impl Jobs {
     /// Resumes a failed or cancelled job: back to `queued`, then searched again from its
     /// start against its stored evaluations.
     pub async fn resume(&self, id: &str) -> Result<()> {
-        let job = self
-            .inner
-            .store
-            .job(id)
-            .await?
-            .ok_or_else(|| Error::NotFound(format!("no job {id}")))?;
+        let job = self.inner.store.existing_job(id).await?;
         if !matches!(job.status, JobStatus::Failed | JobStatus::Cancelled) {
             return Err(Error::Conflict(format!(
                 "job {id} is {}; only failed or cancelled jobs can be resumed",
@@ -351,11 +341,7 @@ impl Inner {
             }
             e = stopped(&mut stop) => return Err(e),
         };
-        let job = self
-            .store
-            .job(id)
-            .await?
-            .ok_or_else(|| Error::NotFound(format!("no job {id}")))?;
+        let job = self.store.existing_job(id).await?;
         let spec = Arc::new(JobSpec::from_stored(&job.spec)?);
         if !self
             .store

@@ -74,10 +74,7 @@ pub async fn evaluations_csv(store: &Store, job_id: &str, dimension: usize) -> R
 
 /// Writes the report of job `job_id` into `dir` (created if needed).
 pub async fn write(store: &Store, job_id: &str, dir: &Path) -> Result<Report> {
-    let job = store
-        .job(job_id)
-        .await?
-        .ok_or_else(|| Error::NotFound(format!("no job {job_id}")))?;
+    let job = store.existing_job(job_id).await?;
     let spec = JobSpec::from_stored(&job.spec)?;
     let view = store.job_view(&job).await?;
     std::fs::create_dir_all(dir)?;
@@ -206,11 +203,7 @@ async fn archive(app: &App, plan: Plan) -> Result<Vec<u8>> {
 /// `GET /v1/campaigns/{id}/report`: the campaign report (`coordinator report`) of stored
 /// campaign `id`, with the jobs its last submission found, whatever their state.
 pub async fn campaign_archive(app: &App, id: &str) -> Result<Archive> {
-    let rec = app
-        .store()
-        .campaign(id)
-        .await?
-        .ok_or_else(|| Error::NotFound(format!("no campaign {id}")))?;
+    let rec = app.store().existing_campaign(id).await?;
     let campaign = Campaign::parse(&rec.source)
         .map_err(|e| Error::Corrupt(format!("campaigns.source of {id}: {e}")))?;
     let mapped = app.store().campaign_jobs(id).await?;
@@ -249,11 +242,7 @@ pub async fn campaign_archive(app: &App, id: &str) -> Result<Archive> {
 /// `coordinator run` folder (`result.json`, `evaluations.csv`, `spectrum.png` once it has
 /// a best point), whatever its state.
 pub async fn job_archive(app: &App, id: &str) -> Result<Archive> {
-    let job = app
-        .store()
-        .job(id)
-        .await?
-        .ok_or_else(|| Error::NotFound(format!("no job {id}")))?;
+    let job = app.store().existing_job(id).await?;
     let campaign = Campaign::single(job.name.clone(), JobSpec::from_stored(&job.spec)?);
     let origin = format!(
         "Job `{}` of the coordinator; report made {}.",

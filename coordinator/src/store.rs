@@ -416,6 +416,13 @@ impl Store {
         })
     }
 
+    /// The job `id`, or [`Error::NotFound`] (404) naming it.
+    pub async fn existing_job(&self, id: &str) -> Result<JobRecord> {
+        self.job(id)
+            .await?
+            .ok_or_else(|| Error::NotFound(format!("no job {id}")))
+    }
+
     /// The job `id`, if it exists.
     pub async fn job(&self, id: &str) -> Result<Option<JobRecord>> {
         let row = sqlx::query("SELECT * FROM jobs WHERE id = ?")
@@ -1048,6 +1055,13 @@ impl Store {
             created,
             to_run,
         })
+    }
+
+    /// The campaign `id`, or [`Error::NotFound`] (404) naming it.
+    pub async fn existing_campaign(&self, id: &str) -> Result<CampaignRecord> {
+        self.campaign(id)
+            .await?
+            .ok_or_else(|| Error::NotFound(format!("no campaign {id}")))
     }
 
     /// The campaign `id`, if it exists.
