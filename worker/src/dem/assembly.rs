@@ -415,11 +415,6 @@ impl Assembly {
     /// One velocity Verlet step of `dt`: half kick, drift, forces, half kick. Rigid grips
     /// follow their prescribed motion; with damping on, each force and torque component is
     /// scaled by `1 - c sign(F_i v_i)` (YADE local damping, SPEC section 3).
-    ///
-    /// Never inlined: inlined into its callers (the pulse loop runs inside a closure) the
-    /// passes' closures stopped being inlined into rayon's loops, and a step cost 8 % more
-    /// instructions (callgrind).
-    #[inline(never)]
     pub fn step(&mut self) {
         let dt = self.dt;
         let t0 = self.time;
