@@ -166,7 +166,7 @@ async fn bad_input_gets_4xx_and_stores_nothing() {
         assert!(msg.contains(needle), "{body}: {msg}");
     }
     let big = format!(r#"{{"name": "{}", "band": {band}}}"#, "x".repeat(5000));
-    let (s, v) = t.api.post_raw("/v1/jobs", &big).await;
+    let (s, v) = t.api.post_raw("/v1/jobs", big).await;
     assert_eq!(s, 413, "{v}");
     assert_eq!(v["error"]["code"], "too_large");
     // Other routes.

@@ -278,6 +278,40 @@ impl Api {
         .await
     }
 
+    /// POSTs `body` as text with `content_type` (none: no header).
+    pub async fn post_body(
+        &self,
+        path: &str,
+        content_type: Option<&str>,
+        body: &str,
+    ) -> (u16, Value) {
+        let mut r = self
+            .auth(self.client.post(format!("{}{path}", self.url)))
+            .body(body.to_owned());
+        if let Some(ct) = content_type {
+            r = r.header("content-type", ct);
+        }
+        Self::finish(r).await
+    }
+
+    /// GETs raw bytes: status, content type, body.
+    pub async fn get_bytes(&self, path: &str) -> (u16, String, Vec<u8>) {
+        let resp = self
+            .auth(self.client.get(format!("{}{path}", self.url)))
+            .send()
+            .await
+            .expect("request");
+        let status = resp.status().as_u16();
+        let content_type = resp
+            .headers()
+            .get("content-type")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("")
+            .to_owned();
+        let body = resp.bytes().await.expect("body").to_vec();
+        (status, content_type, body)
+    }
+
     /// Creates a job; panics unless 201.
     pub async fn create_job(&self, body: &Value) -> String {
         let (s, v) = self.post("/v1/jobs", body).await;

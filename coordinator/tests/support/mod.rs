@@ -6,178 +6,22 @@
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use coordinator::local::LocalWorker;
 use coordinator::{App, Config};
 use serde_json::{json, Value};
 use tokio::sync::oneshot;
 
-/// The tiny column: a few milliseconds of physics per evaluation.
-pub fn tiny() -> Value {
-    json!({"column": {"k": 2, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}})
-}
+/// The JSON client and the tiny column are the end-to-end harness's (tests/src/lib.rs).
+// Each test binary that includes this module uses a different part of it.
+#[allow(unused_imports)]
+pub use e2e::{tiny, Api};
 
 /// `Gamma_i` of SPEC section 6.
 pub fn stripe(i: usize) -> Value {
     let e = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
     json!({"omega": [0.0, 2.0], "mu_over_pi": [e[i - 1], e[i]]})
-}
-
-/// A JSON client for one base URL.
-#[derive(Clone)]
-pub struct Api {
-    /// Base URL.
-    pub url: String,
-    client: reqwest::Client,
-    token: Option<String>,
-}
-
-impl Api {
-    pub fn new(url: &str) -> Api {
-        Api {
-            url: url.to_owned(),
-            client: reqwest::Client::new(),
-            token: None,
-        }
-    }
-
-    pub fn with_token(mut self, t: &str) -> Api {
-        self.token = Some(t.to_owned());
-        self
-    }
-
-    fn auth(&self, r: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
-        match &self.token {
-            Some(t) => r.bearer_auth(t),
-            None => r,
-        }
-    }
-
-    async fn finish(r: reqwest::RequestBuilder) -> (u16, Value) {
-        let resp = r.send().await.expect("request");
-        let status = resp.status().as_u16();
-        let text = resp.text().await.expect("body");
-        let v = serde_json::from_str(&text).unwrap_or(Value::String(text));
-        (status, v)
-    }
-
-    pub async fn get(&self, path: &str) -> (u16, Value) {
-        Self::finish(self.auth(self.client.get(format!("{}{path}", self.url)))).await
-    }
-
-    pub async fn get_text(&self, path: &str) -> String {
-        self.auth(self.client.get(format!("{}{path}", self.url)))
-            .send()
-            .await
-            .expect("request")
-            .text()
-            .await
-            .expect("text")
-    }
-
-    pub async fn post(&self, path: &str, body: &Value) -> (u16, Value) {
-        Self::finish(
-            self.auth(self.client.post(format!("{}{path}", self.url)))
-                .json(body),
-        )
-        .await
-    }
-
-    pub async fn post_raw(&self, path: &str, body: &str) -> (u16, Value) {
-        Self::finish(
-            self.auth(self.client.post(format!("{}{path}", self.url)))
-                .header("content-type", "application/json")
-                .body(body.to_owned()),
-        )
-        .await
-    }
-
-    /// POSTs `body` as text with `content_type` (none: no header).
-    pub async fn post_body(
-        &self,
-        path: &str,
-        content_type: Option<&str>,
-        body: &str,
-    ) -> (u16, Value) {
-        let mut r = self
-            .auth(self.client.post(format!("{}{path}", self.url)))
-            .body(body.to_owned());
-        if let Some(ct) = content_type {
-            r = r.header("content-type", ct);
-        }
-        Self::finish(r).await
-    }
-
-    /// GETs raw bytes: status, content type, body.
-    pub async fn get_bytes(&self, path: &str) -> (u16, String, Vec<u8>) {
-        let resp = self
-            .auth(self.client.get(format!("{}{path}", self.url)))
-            .send()
-            .await
-            .expect("request");
-        let status = resp.status().as_u16();
-        let content_type = resp
-            .headers()
-            .get("content-type")
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or("")
-            .to_owned();
-        let body = resp.bytes().await.expect("body").to_vec();
-        (status, content_type, body)
-    }
-
-    /// Creates a job; panics unless 201.
-    pub async fn create_job(&self, body: &Value) -> String {
-        let (s, v) = self.post("/v1/jobs", body).await;
-        assert_eq!(s, 201, "{v}");
-        v["id"].as_str().expect("id").to_owned()
-    }
-
-    /// Polls the job until its status is terminal.
-    pub async fn wait_done(&self, id: &str, timeout: Duration) -> Value {
-        let t0 = Instant::now();
-        loop {
-            let (s, v) = self.get(&format!("/v1/jobs/{id}")).await;
-            assert_eq!(s, 200, "{v}");
-            if matches!(
-                v["status"].as_str(),
-                Some("succeeded" | "failed" | "cancelled")
-            ) {
-                return v;
-            }
-            assert!(
-                t0.elapsed() < timeout,
-                "job {id} not done in {timeout:?}: {v}"
-            );
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-    }
-
-    /// Polls until the job has at least `n` evaluations.
-    pub async fn wait_evaluations(&self, id: &str, n: u64, timeout: Duration) {
-        let t0 = Instant::now();
-        loop {
-            let (_, v) = self.get(&format!("/v1/jobs/{id}")).await;
-            if v["nfev"].as_u64().unwrap_or(0) >= n {
-                return;
-            }
-            assert!(
-                t0.elapsed() < timeout,
-                "job {id}: fewer than {n} evaluations: {v}"
-            );
-            tokio::time::sleep(Duration::from_millis(10)).await;
-        }
-    }
-
-    /// All evaluations of a job.
-    pub async fn evaluations(&self, id: &str) -> Vec<Value> {
-        let (s, v) = self
-            .get(&format!("/v1/jobs/{id}/evaluations?limit=10000"))
-            .await;
-        assert_eq!(s, 200, "{v}");
-        v.as_array().expect("array").clone()
-    }
 }
 
 /// A coordinator in this process.
@@ -240,11 +84,7 @@ pub async fn worker() -> LocalWorker {
 
 /// `worker_simulations_total` of a worker.
 pub async fn simulations(url: &str) -> u64 {
-    let text = Api::new(url).get_text("/metrics").await;
-    text.lines()
-        .find_map(|l| l.strip_prefix("worker_simulations_total "))
-        .and_then(|v| v.trim().parse().ok())
-        .expect("worker_simulations_total")
+    Api::new(url).simulations().await
 }
 
 /// A worker service on its own runtime and thread, which [`KillableWorker::kill`] drops
