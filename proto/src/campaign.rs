@@ -102,27 +102,7 @@ impl FixedStatus {
     }
 }
 
-impl std::fmt::Display for FixedStatus {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// A string that is not a [`FixedStatus`] wire name.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown fixed evaluation status `{0}`")]
-pub struct UnknownFixedStatus(pub String);
-
-impl std::str::FromStr for FixedStatus {
-    type Err = UnknownFixedStatus;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        FixedStatus::ALL
-            .into_iter()
-            .find(|st| st.as_str() == s)
-            .ok_or_else(|| UnknownFixedStatus(s.to_owned()))
-    }
-}
+crate::names::wire_names!(FixedStatus, "fixed evaluation status");
 
 impl CampaignStatus {
     /// The campaign's status from its entries' ([`CampaignView::status`]).

@@ -152,27 +152,7 @@ impl JobStatus {
     }
 }
 
-impl std::fmt::Display for JobStatus {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// A string that is not a [`JobStatus`] wire name.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown job status `{0}`")]
-pub struct UnknownJobStatus(pub String);
-
-impl std::str::FromStr for JobStatus {
-    type Err = UnknownJobStatus;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        JobStatus::ALL
-            .into_iter()
-            .find(|st| st.as_str() == s)
-            .ok_or_else(|| UnknownJobStatus(s.to_owned()))
-    }
-}
+crate::names::wire_names!(JobStatus, "job status");
 
 /// The best point found so far.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

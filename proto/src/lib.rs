@@ -21,6 +21,7 @@
 //! - [`campaign`]: the coordinator's campaign views (`/v1/campaigns`).
 //! - [`workers`]: worker registration and the worker list, the worker's `/v1/info`.
 //! - [`error`]: the error body every endpoint returns.
+//! - [`names`]: the status enums' wire names, both ways.
 
 #![deny(missing_docs)]
 
@@ -31,6 +32,7 @@ pub mod experiment;
 pub mod fingerprint;
 pub mod job;
 mod map_only;
+pub mod names;
 pub mod timestamp;
 pub mod workers;
 
