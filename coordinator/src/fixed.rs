@@ -135,16 +135,7 @@ async fn evaluate(guard: Running) {
                 }
                 // The coordinator stops: the row stays pending for the next start.
                 Err(DispatchError::Closed) => return,
-                Err(DispatchError::Exhausted { attempts, cause }) => {
-                    Err(format!("failed after {attempts} attempts; last: {cause}"))
-                }
-                Err(DispatchError::Rejected {
-                    worker,
-                    status,
-                    message,
-                }) => Err(format!(
-                    "worker {worker} rejected the request ({status}): {message}"
-                )),
+                Err(e) => Err(e.to_string()),
             }
         }
     };

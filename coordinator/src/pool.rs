@@ -76,10 +76,12 @@ pub enum Outcome {
     },
 }
 
-/// Why an evaluation could not be answered.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// Why an evaluation could not be answered. Its text is what a fixed evaluation stores as
+/// its error; a job wraps it in [`crate::error::Error`] with the evaluation's name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum DispatchError {
     /// Every attempt failed.
+    #[error("failed after {attempts} attempts; last: {cause}")]
     Exhausted {
         /// Attempts made.
         attempts: u32,
@@ -87,6 +89,7 @@ pub enum DispatchError {
         cause: String,
     },
     /// A worker answered 4xx.
+    #[error("worker {worker} rejected the request ({status}): {message}")]
     Rejected {
         /// Its URL.
         worker: String,
@@ -96,6 +99,7 @@ pub enum DispatchError {
         message: String,
     },
     /// The pool is gone (the coordinator stops).
+    #[error("the coordinator is shutting down")]
     Closed,
 }
 
