@@ -102,8 +102,8 @@ pub struct Assembly {
     /// The pairs, in contact order: contact `c` is lane `c % 4` of block `c / 4`.
     pairs: Vec<Pair>,
     blocks: Vec<ContactBlock>,
-    /// What each contact exerts (padded to whole blocks).
-    forces: Vec<ContactForce>,
+    /// What each contact exerts, a block's four lanes together (padded to whole blocks).
+    forces: Vec<[ContactForce; LANES]>,
     /// Adjacency in CSR form: sphere `p` is `i` of the contacts `adj[adj_start[p]..adj_mid[p]]`
     /// and `j` of `adj[adj_mid[p]..adj_start[p + 1]]`, each list in contact order.
     adj_start: Vec<u32>,
@@ -208,7 +208,7 @@ impl Assembly {
     fn set_contacts(&mut self, pairs: Vec<Pair>, states: &[ContactState]) {
         let nblocks = pairs.len().div_ceil(LANES);
         self.blocks = vec![ContactBlock::default(); nblocks];
-        self.forces = vec![ContactForce::default(); nblocks * LANES];
+        self.forces = vec![[ContactForce::default(); LANES]; nblocks];
         for (c, (p, st)) in pairs.iter().zip(states).enumerate() {
             let (b, l) = (&mut self.blocks[c / LANES], c % LANES);
             b.i[l] = p.i;
@@ -293,7 +293,7 @@ impl Assembly {
 
     /// Force on `j` of contact `c`.
     fn contact_force(&self, c: usize) -> V3 {
-        let f = self.forces[c].force;
+        let f = self.forces[c / LANES][c % LANES].force;
         V3::new(f[0], f[1], f[2])
     }
 
@@ -315,7 +315,7 @@ impl Assembly {
         };
         self.blocks
             .par_iter_mut()
-            .zip(self.forces.par_chunks_mut(LANES))
+            .zip(self.forces.par_iter_mut())
             .with_min_len(per_thread)
             .for_each(|(b, o)| law.interact_block(b, o, &input));
     }
@@ -325,7 +325,7 @@ impl Assembly {
     fn compute_forces_and_kick(&mut self, kick: Option<Kick>) {
         self.compute_contacts();
         let per_thread = chunk(self.x_ref.len());
-        let forces = &self.forces;
+        let forces = self.forces.as_flattened();
         let blocks = &self.blocks;
         let rolling = self.law.rolling_stiffness > 0.0;
         let adj = &self.adj;

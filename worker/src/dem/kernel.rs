@@ -158,7 +158,12 @@ impl HertzMindlin {
     /// is their product, ~1e-12 here). The incident velocity uses arms of the full radius
     /// (YADE's `avoidGranularRatcheting`); torques act at the middle of the overlap.
     #[inline(always)]
-    pub fn interact_block(&self, b: &mut ContactBlock, out: &mut [ContactForce], s: &StepInput) {
+    pub fn interact_block(
+        &self,
+        b: &mut ContactBlock,
+        out: &mut [ContactForce; LANES],
+        s: &StepInput,
+    ) {
         let zero = f64x4::splat(0.0);
         let [di, vi, wi] = gather(s.kin, &b.i);
         let [dj, vj, wj] = gather(s.kin, &b.j);
@@ -175,20 +180,18 @@ impl HertzMindlin {
         let fn_mag = f64x4::splat(self.normal_coef) * up * sqrt_u;
         let mut force = scale(n, fn_mag);
 
+        // A lane that did not touch last step has a zero normal and (stored under the same
+        // mask, below) a +0 shear and moment, which any finite turn leaves +0 bit for bit:
+        // so no lane needs to be told apart as fresh.
         let prev = load(&b.normal);
-        let fresh = prev[0].simd_eq(zero) & prev[1].simd_eq(zero) & prev[2].simd_eq(zero);
         let ws = [wi[0] + wj[0], wi[1] + wj[1], wi[2] + wj[2]];
         let twist = f64x4::splat(0.5 * s.dt) * dot(ws, n);
         let turned = cross(prev, n);
-        let turn = select(
-            fresh,
-            [zero; 3],
-            [
-                turned[0] + n[0] * twist,
-                turned[1] + n[1] * twist,
-                turned[2] + n[2] * twist,
-            ],
-        );
+        let turn = [
+            turned[0] + n[0] * twist,
+            turned[1] + n[1] * twist,
+            turned[2] + n[2] * twist,
+        ];
 
         let mut torque = [zero; 3];
         let mut shear = [zero; 3];
@@ -233,7 +236,7 @@ impl HertzMindlin {
         let [tx, ty, tz] = select(touch, torque, [zero; 3]);
         let f = f64x4::transpose([fx, fy, fz, zero]);
         let t = f64x4::transpose([tx, ty, tz, zero]);
-        for (l, o) in out.iter_mut().enumerate().take(LANES) {
+        for (l, o) in out.iter_mut().enumerate() {
             o.force = f[l].to_array();
             o.torque = t[l].to_array();
         }
@@ -283,10 +286,17 @@ mod tests {
         let mut force = sc(n, fn_mag);
         let ws = [wi[0] + wj[0], wi[1] + wj[1], wi[2] + wj[2]];
         let twist = (0.5 * dt) * dot(ws, n);
-        let t = cross(prev, n);
+        // A fresh contact (zero previous normal) turns nothing: its stored shear and moment
+        // are +0, and so stay, bit for bit.
         let turn = if prev == [0.0; 3] {
+            assert_eq!(
+                (shear0, moment0),
+                (z, z),
+                "a fresh contact has no stored state"
+            );
             z
         } else {
+            let t = cross(prev, n);
             [
                 t[0] + n[0] * twist,
                 t[1] + n[1] * twist,
@@ -368,15 +378,20 @@ mod tests {
                 for l in 0..LANES {
                     b.i[l] = l as u32;
                     b.j[l] = (l + 4) as u32;
-                    // Overlaps from -1e-6 (apart) to 1e-6; some lanes fresh, some with a
-                    // large stored shear that the cap must cut.
+                    // Overlaps from -1e-6 (apart) to 1e-6; some lanes fresh (no normal, so
+                    // no stored shear or moment either, as the kernel leaves them), some
+                    // with a large stored shear that the cap must cut.
                     let dir = V3::new(rng.next(), rng.next(), rng.next()).normalize();
                     let len = 2e-3 - 1e-6 * (2.0 * rng.next());
+                    let fresh = (case + l) % 3 == 0;
                     for a in 0..3 {
                         b.branch[a][l] = dir[a] * len;
-                        b.normal[a][l] = if (case + l) % 3 == 0 { 0.0 } else { dir[a] };
-                        b.shear[a][l] = rng.next() * if l == 2 { 10.0 } else { 1e-3 };
-                        b.moment[a][l] = rng.next() * 1e-6;
+                        let (shear, moment) = (rng.next(), rng.next());
+                        if !fresh {
+                            b.normal[a][l] = dir[a];
+                            b.shear[a][l] = shear * if l == 2 { 10.0 } else { 1e-3 };
+                            b.moment[a][l] = moment * 1e-6;
+                        }
                     }
                 }
                 let before = b;
