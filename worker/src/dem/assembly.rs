@@ -17,7 +17,7 @@ use wide::f64x4;
 
 use super::column::Role;
 use super::contact::{ContactState, HertzMindlin};
-use super::kernel::{ContactBlock, ContactForce, Kin, StepInput, LANES};
+use super::kernel::{ContactBlock, ContactForce, Kin, MomentBlock, StepInput, LANES};
 use super::neighbours::{find_pairs, Pair};
 
 type V3 = Vector3<f64>;
@@ -102,6 +102,8 @@ pub struct Assembly {
     /// The pairs, in contact order: contact `c` is lane `c % 4` of block `c / 4`.
     pairs: Vec<Pair>,
     blocks: Vec<ContactBlock>,
+    /// Rolling moments, one per block, when rolling resistance is on; empty otherwise.
+    moments: Vec<MomentBlock>,
     /// What each contact exerts, a block's four lanes together (padded to whole blocks).
     forces: Vec<[ContactForce; LANES]>,
     /// Adjacency in CSR form: sphere `p` is `i` of the contacts `adj[adj_start[p]..adj_mid[p]]`
@@ -172,6 +174,7 @@ impl Assembly {
             layer,
             pairs: Vec::new(),
             blocks: Vec::new(),
+            moments: Vec::new(),
             forces: Vec::new(),
             adj_start: Vec::new(),
             adj_mid: Vec::new(),
@@ -208,6 +211,8 @@ impl Assembly {
     fn set_contacts(&mut self, pairs: Vec<Pair>, states: &[ContactState]) {
         let nblocks = pairs.len().div_ceil(LANES);
         self.blocks = vec![ContactBlock::default(); nblocks];
+        let rolling = self.law.rolling_stiffness > 0.0;
+        self.moments = vec![[[0.0; LANES]; 3]; if rolling { nblocks } else { 0 }];
         self.forces = vec![[ContactForce::default(); LANES]; nblocks];
         for (c, (p, st)) in pairs.iter().zip(states).enumerate() {
             let (b, l) = (&mut self.blocks[c / LANES], c % LANES);
@@ -215,10 +220,13 @@ impl Assembly {
             b.j[l] = p.j;
             for a in 0..3 {
                 b.shear[a][l] = st.shear[a];
-                b.moment[a][l] = st.moment[a];
                 b.normal[a][l] = st.normal[a];
             }
-            b.overlap[l] = st.overlap;
+            if let Some(m) = self.moments.get_mut(c / LANES) {
+                for (row, value) in m.iter_mut().zip(st.moment.iter()) {
+                    row[l] = *value;
+                }
+            }
         }
         self.pairs = pairs;
         self.refresh_branches();
@@ -275,10 +283,10 @@ impl Assembly {
             .map(|c| {
                 let (b, l) = (&self.blocks[c / LANES], c % LANES);
                 let col = |m: &[[f64; LANES]; 3]| V3::new(m[0][l], m[1][l], m[2][l]);
-                let u = b.overlap[l];
+                let u = self.overlap(c);
                 ContactState {
                     shear: col(&b.shear),
-                    moment: col(&b.moment),
+                    moment: self.moments.get(c / LANES).map_or(V3::zeros(), col),
                     normal: col(&b.normal),
                     overlap: u,
                     normal_force: if u > 0.0 {
@@ -305,6 +313,13 @@ impl Assembly {
             + (self.kin[p.j as usize].disp - self.kin[p.i as usize].disp)
     }
 
+    /// Overlap of contact `c` (<= 0 when apart), m: the kernel's arithmetic, so with the
+    /// displacements of the last evaluation it is the overlap that evaluation used.
+    fn overlap(&self, c: usize) -> f64 {
+        let l = self.branch(c);
+        2.0 * self.law.radius - (l.x * l.x + l.y * l.y + l.z * l.z).sqrt()
+    }
+
     /// Evaluates every contact with the current displacements and half-step velocities.
     fn compute_contacts(&mut self) {
         let law = self.law;
@@ -313,11 +328,20 @@ impl Assembly {
             kin: &self.kin,
             dt: self.dt,
         };
-        self.blocks
-            .par_iter_mut()
-            .zip(self.forces.par_iter_mut())
-            .with_min_len(per_thread)
-            .for_each(|(b, o)| law.interact_block(b, o, &input));
+        if self.moments.is_empty() {
+            self.blocks
+                .par_iter_mut()
+                .zip(self.forces.par_iter_mut())
+                .with_min_len(per_thread)
+                .for_each(|(b, o)| law.interact_block(b, None, o, &input));
+        } else {
+            self.blocks
+                .par_iter_mut()
+                .zip(self.moments.par_iter_mut())
+                .zip(self.forces.par_iter_mut())
+                .with_min_len(per_thread)
+                .for_each(|((b, m), o)| law.interact_block(b, Some(m), o, &input));
+        }
     }
 
     /// Evaluates the contacts, then per sphere sums its contacts in adjacency order and, with
@@ -326,8 +350,8 @@ impl Assembly {
         self.compute_contacts();
         let per_thread = chunk(self.x_ref.len());
         let forces = self.forces.as_flattened();
-        let blocks = &self.blocks;
-        let rolling = self.law.rolling_stiffness > 0.0;
+        let moments = &self.moments;
+        let rolling = !moments.is_empty();
         let adj = &self.adj;
         let start = &self.adj_start;
         let mid = &self.adj_mid;
@@ -362,8 +386,8 @@ impl Assembly {
                 let [mut tx, mut ty, mut tz, _] = ts.to_array();
                 if rolling {
                     let moment = |c: u32| {
-                        let (b, l) = (&blocks[c as usize / LANES], c as usize % LANES);
-                        [b.moment[0][l], b.moment[1][l], b.moment[2][l]]
+                        let (m, l) = (&moments[c as usize / LANES], c as usize % LANES);
+                        [m[0][l], m[1][l], m[2][l]]
                     };
                     for &c in &adj[s..m] {
                         let mo = moment(c);
@@ -507,7 +531,7 @@ impl Assembly {
             rotational += 0.5 * 0.4 * m * r2 * self.angvel[p].norm_squared();
         }
         let elastic = (0..self.pairs.len())
-            .map(|c| self.blocks[c / LANES].overlap[c % LANES])
+            .map(|c| self.overlap(c))
             .filter(|&u| u > 0.0)
             .map(|u| self.law.normal_energy(u))
             .sum();
@@ -532,7 +556,7 @@ impl Assembly {
     pub fn isotropic_modulus(&self) -> V3 {
         let mut s = V3::zeros();
         for c in 0..self.pairs.len() {
-            let u = self.blocks[c / LANES].overlap[c % LANES];
+            let u = self.overlap(c);
             if u <= 0.0 {
                 continue;
             }

@@ -15,7 +15,10 @@ type V3 = Vector3<f64>;
 /// Contacts per block (SIMD lanes).
 pub const LANES: usize = 4;
 
-/// Four contacts' identity and persistent state, structure-of-arrays.
+/// Four contacts' identity and persistent state, structure-of-arrays. What a step needs and
+/// nothing more (the step streams every block through the cache once): the rolling moments,
+/// when on, are a [`MomentBlock`] beside it, and the overlap is recomputed from the branch
+/// when asked for.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactBlock {
     /// First sphere of each lane.
@@ -28,11 +31,11 @@ pub struct ContactBlock {
     pub shear: [[f64; LANES]; 3],
     /// Unit normal at the previous step (all zero before the first touch).
     pub normal: [[f64; LANES]; 3],
-    /// Accumulated rolling moment on `j`, N m.
-    pub moment: [[f64; LANES]; 3],
-    /// Overlap at the last evaluation (<= 0 when apart), m.
-    pub overlap: [f64; LANES],
 }
+
+/// Four contacts' accumulated rolling moment on `j` (x, y, z rows), N m: kept only when
+/// rolling resistance is on.
+pub type MomentBlock = [[f64; LANES]; 3];
 
 /// A lane no sphere pair occupies: its branch is far beyond any contact, so it never touches.
 const IDLE_BRANCH: f64 = 1e150;
@@ -45,15 +48,13 @@ impl Default for ContactBlock {
             branch: [[IDLE_BRANCH; LANES], [0.0; LANES], [0.0; LANES]],
             shear: [[0.0; LANES]; 3],
             normal: [[0.0; LANES]; 3],
-            moment: [[0.0; LANES]; 3],
-            overlap: [-IDLE_BRANCH; LANES],
         }
     }
 }
 
 /// What one contact exerts this step, laid out for the per-sphere sums: the force on `j`
 /// (`-` that on `i`) and the torque of the tangential force, the same on both spheres for
-/// equal radii. A rolling moment, when on, stays in [`ContactBlock::moment`] and acts `-` on
+/// equal radii. A rolling moment, when on, stays in the [`MomentBlock`] and acts `-` on
 /// `i`, `+` on `j`.
 ///
 /// Each vector is padded to four values (the fourth is always 0) and the whole is one cache
@@ -148,7 +149,8 @@ fn select(mask: f64x4, t: [f64x4; 3], f: [f64x4; 3]) -> [f64x4; 3] {
 }
 
 impl HertzMindlin {
-    /// Advances the four contacts of `b` by one step and writes what they exert (SPEC 2).
+    /// Advances the four contacts of `b` (and their rolling moments `m`, given exactly when
+    /// rolling resistance is on) by one step and writes what they exert (SPEC 2).
     ///
     /// Order as YADE: rotate the stored shear force with the contact frame, add `-k_s du_s`
     /// from the tangential relative displacement of the contact points, cap at
@@ -161,6 +163,7 @@ impl HertzMindlin {
     pub fn interact_block(
         &self,
         b: &mut ContactBlock,
+        m: Option<&mut MomentBlock>,
         out: &mut [ContactForce; LANES],
         s: &StepInput,
     ) {
@@ -216,22 +219,20 @@ impl HertzMindlin {
             let arm = radius - f64x4::splat(0.5) * up;
             torque = scale(cross(shear, n), arm);
         }
-        let mut moment = [zero; 3];
-        if self.rolling_stiffness > 0.0 {
-            let m0 = load(&b.moment);
+        if let Some(mb) = m {
+            let m0 = load(mb);
             let m1 = sub(m0, cross(m0, turn));
             let k_dt = f64x4::splat(self.rolling_stiffness * s.dt);
             let m2 = sub(m1, scale(sub(wj, wi), k_dt));
             let cap = f64x4::splat(self.rolling_cap) * fn_mag;
             let mag2 = dot(m2, m2);
             let over = mag2.simd_gt(cap * cap);
-            moment = select(over, scale(m2, cap / mag2.sqrt()), m2);
+            let moment = select(over, scale(m2, cap / mag2.sqrt()), m2);
+            store(mb, select(touch, moment, [zero; 3]));
         }
 
         store(&mut b.shear, select(touch, shear, [zero; 3]));
-        store(&mut b.moment, select(touch, moment, [zero; 3]));
         store(&mut b.normal, select(touch, n, [zero; 3]));
-        b.overlap = u.to_array();
         let [fx, fy, fz] = select(touch, force, [zero; 3]);
         let [tx, ty, tz] = select(touch, torque, [zero; 3]);
         let f = f64x4::transpose([fx, fy, fz, zero]);
@@ -349,6 +350,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)] // lane l of several arrays at once
     fn lanes_equal_the_scalar_reference_bit_for_bit() {
         let mut rng = Rng(42);
         for rolling in [false, true] {
@@ -375,6 +377,7 @@ mod tests {
                     })
                     .collect();
                 let mut b = ContactBlock::default();
+                let mut mb: MomentBlock = [[0.0; LANES]; 3];
                 for l in 0..LANES {
                     b.i[l] = l as u32;
                     b.j[l] = (l + 4) as u32;
@@ -390,14 +393,15 @@ mod tests {
                         if !fresh {
                             b.normal[a][l] = dir[a];
                             b.shear[a][l] = shear * if l == 2 { 10.0 } else { 1e-3 };
-                            b.moment[a][l] = moment * 1e-6;
+                            mb[a][l] = moment * 1e-6;
                         }
                     }
                 }
-                let before = b;
+                let (before, moments_before) = (b, mb);
                 let mut out = [ContactForce::default(); LANES];
                 let dt = 7e-8;
-                law.interact_block(&mut b, &mut out, &StepInput { kin: &kin, dt });
+                let m = rolling.then_some(&mut mb);
+                law.interact_block(&mut b, m, &mut out, &StepInput { kin: &kin, dt });
                 for l in 0..LANES {
                     let (i, j) = (l, l + 4);
                     let col = |m: &[[f64; LANES]; 3]| [m[0][l], m[1][l], m[2][l]];
@@ -408,7 +412,7 @@ mod tests {
                         before.branch[2][l] + d.z,
                     ];
                     let v = vel[j] - vel[i];
-                    let (f, t, s, m, n, u) = reference(
+                    let (f, t, s, m, n, _overlap) = reference(
                         &law,
                         branch,
                         [v.x, v.y, v.z],
@@ -416,7 +420,7 @@ mod tests {
                         [angvel[j].x, angvel[j].y, angvel[j].z],
                         col(&before.normal),
                         col(&before.shear),
-                        col(&before.moment),
+                        col(&moments_before),
                         dt,
                     );
                     let bits = |a: [f64; 3]| a.map(f64::to_bits);
@@ -430,9 +434,10 @@ mod tests {
                     assert_eq!(out[l].force[3].to_bits(), 0, "force padding lane {l}");
                     assert_eq!(out[l].torque[3].to_bits(), 0, "torque padding lane {l}");
                     assert_eq!(bits(col(&b.shear)), bits(s), "shear lane {l}");
-                    assert_eq!(bits(col(&b.moment)), bits(m), "moment lane {l}");
+                    if rolling {
+                        assert_eq!(bits(col(&mb)), bits(m), "moment lane {l}");
+                    }
                     assert_eq!(bits(col(&b.normal)), bits(n), "normal lane {l}");
-                    assert_eq!(b.overlap[l].to_bits(), u.to_bits(), "overlap lane {l}");
                 }
             }
         }
@@ -444,8 +449,10 @@ mod tests {
         let mut b = ContactBlock::default();
         let mut out = [ContactForce::default(); LANES];
         let kin = vec![Kin::default(); 1];
+        let mut mb: MomentBlock = [[0.0; LANES]; 3];
         law.interact_block(
             &mut b,
+            Some(&mut mb),
             &mut out,
             &StepInput {
                 kin: &kin,
@@ -453,7 +460,8 @@ mod tests {
             },
         );
         assert_eq!(out, [ContactForce::default(); LANES]);
-        assert!(b.overlap.iter().all(|&u| u < 0.0));
+        assert_eq!(b.normal, [[0.0; LANES]; 3], "an idle lane never touches");
+        assert_eq!(mb, [[0.0; LANES]; 3]);
     }
 
     #[test]
@@ -469,6 +477,7 @@ mod tests {
         let mut out = [ContactForce::default(); LANES];
         law.interact_block(
             &mut b,
+            None,
             &mut out,
             &StepInput {
                 kin: &kin,
@@ -476,7 +485,8 @@ mod tests {
             },
         );
         let fs = out[0].force[0].hypot(out[0].force[1]);
-        let fnm = law.normal_force(b.overlap[0]);
+        // The overlap exactly as the kernel finds it (|branch| is exact on one axis).
+        let fnm = law.normal_force(2.0 * law.radius - b.branch[2][0]);
         assert!((fs / (law.friction * fnm) - 1.0).abs() < 1e-12);
         // It resists the sliding of j along +x.
         assert!(out[0].force[0] < 0.0);
