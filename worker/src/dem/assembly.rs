@@ -30,6 +30,40 @@ fn chunk(n: usize) -> usize {
     n.div_ceil(rayon::current_num_threads()).max(1)
 }
 
+/// A 64-byte-aligned local: its presence makes the compiler align the stack frame of the
+/// function it lives in to 64 bytes.
+#[repr(C, align(64))]
+struct FrameAlign([u64; 8]);
+
+/// Evaluates a run of blocks (and their rolling moments, when `moments` is not empty) in
+/// order.
+///
+/// The kernel keeps more values live than there are vector registers, so the compiler
+/// spills some to the stack. The frame is aligned to 64 bytes so that no 32-byte spill slot
+/// straddles two cache lines: without it the alignment depended on the callers' frames, and
+/// unrelated changes elsewhere moved one pulse between ~150 and ~250 us per step
+/// (BENCHMARKS.md).
+#[inline(never)]
+fn evaluate(
+    law: &HertzMindlin,
+    blocks: &mut [ContactBlock],
+    moments: &mut [MomentBlock],
+    forces: &mut [[ContactForce; LANES]],
+    input: &StepInput,
+) {
+    let frame = FrameAlign([0; 8]);
+    std::hint::black_box(&frame);
+    if moments.is_empty() {
+        for (b, o) in blocks.iter_mut().zip(forces) {
+            law.interact_block(b, None, o, input);
+        }
+    } else {
+        for ((b, m), o) in blocks.iter_mut().zip(moments).zip(forces) {
+            law.interact_block(b, Some(m), o, input);
+        }
+    }
+}
+
 /// The prescribed motion of the actuator grip: `u(t) = A sin(w t)` on `[0, T_p)`, then 0
 /// (SPEC section 4).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -328,19 +362,19 @@ impl Assembly {
             kin: &self.kin,
             dt: self.dt,
         };
+        let (blocks, forces) = (
+            self.blocks.par_chunks_mut(per_thread),
+            self.forces.par_chunks_mut(per_thread),
+        );
         if self.moments.is_empty() {
-            self.blocks
-                .par_iter_mut()
-                .zip(self.forces.par_iter_mut())
-                .with_min_len(per_thread)
-                .for_each(|(b, o)| law.interact_block(b, None, o, &input));
+            blocks
+                .zip(forces)
+                .for_each(|(b, o)| evaluate(&law, b, &mut [], o, &input));
         } else {
-            self.blocks
-                .par_iter_mut()
-                .zip(self.moments.par_iter_mut())
-                .zip(self.forces.par_iter_mut())
-                .with_min_len(per_thread)
-                .for_each(|((b, m), o)| law.interact_block(b, Some(m), o, &input));
+            blocks
+                .zip(self.moments.par_chunks_mut(per_thread))
+                .zip(forces)
+                .for_each(|((b, m), o)| evaluate(&law, b, m, o, &input));
         }
     }
 
