@@ -89,6 +89,51 @@ pub struct StepInput<'a> {
 }
 
 /// The kinematics of the four spheres `idx` as lanes: displacement, velocity, spin (x, y, z).
+///
+/// With AVX, each vector's x and y of spheres (0, 2) and of (1, 3) come as two 16-byte loads
+/// into one register each, which one unpack turns into the x and the y lanes; z likewise
+/// from the (y, z) pairs. That is 8 loads and 3 shuffles per vector where building every
+/// lane from a scalar takes 12 loads, 8 of them with a shuffle.
+#[cfg(target_feature = "avx")]
+#[inline(always)]
+fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
+    use safe_arch::{
+        load_unaligned_m128d, m128d, set_m128d_m256d, unpack_hi_m256d, unpack_lo_m256d,
+    };
+    let k = [
+        &kin[idx[0] as usize],
+        &kin[idx[1] as usize],
+        &kin[idx[2] as usize],
+        &kin[idx[3] as usize],
+    ];
+    let lanes = |v: safe_arch::m256d| f64x4::new(v.to_array());
+    let axes = |f: fn(&Kin) -> &V3| {
+        // Components `at` and `at + 1` of sphere `s`'s vector.
+        let pair = |s: usize, at: usize| -> m128d {
+            match <&[f64; 2]>::try_from(&f(k[s]).as_slice()[at..at + 2]) {
+                Ok(p) => load_unaligned_m128d(p),
+                Err(_) => unreachable!("two components of a 3-vector"),
+            }
+        };
+        let (xy02, xy13) = (
+            set_m128d_m256d(pair(2, 0), pair(0, 0)),
+            set_m128d_m256d(pair(3, 0), pair(1, 0)),
+        );
+        let (yz02, yz13) = (
+            set_m128d_m256d(pair(2, 1), pair(0, 1)),
+            set_m128d_m256d(pair(3, 1), pair(1, 1)),
+        );
+        [
+            lanes(unpack_lo_m256d(xy02, xy13)),
+            lanes(unpack_hi_m256d(xy02, xy13)),
+            lanes(unpack_hi_m256d(yz02, yz13)),
+        ]
+    };
+    [axes(|k| &k.disp), axes(|k| &k.vel), axes(|k| &k.angvel)]
+}
+
+/// The kinematics of the four spheres `idx` as lanes: displacement, velocity, spin (x, y, z).
+#[cfg(not(target_feature = "avx"))]
 #[inline(always)]
 fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
     let k = [
