@@ -148,6 +148,32 @@ fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
     [axes(|k| &k.disp), axes(|k| &k.vel), axes(|k| &k.angvel)]
 }
 
+/// Lanes of three rows (x, y, z) as four padded vectors `[x, y, z, 0]`, one per lane: with
+/// AVX a 4x4 transpose in eight shuffles.
+#[inline(always)]
+fn columns(rows: [f64x4; 3]) -> [[f64; 4]; LANES] {
+    #[cfg(target_feature = "avx")]
+    {
+        use safe_arch::{m256d, permute2z_m256d, unpack_hi_m256d, unpack_lo_m256d};
+        let [x, y, z] = rows.map(|r| m256d::from_array(r.to_array()));
+        let zero = m256d::default();
+        // Lanes (0, 2) and (1, 3): e.g. xy02 = [x0 y0 | x2 y2].
+        let (xy02, xy13) = (unpack_lo_m256d(x, y), unpack_hi_m256d(x, y));
+        let (z02, z13) = (unpack_lo_m256d(z, zero), unpack_hi_m256d(z, zero));
+        [
+            permute2z_m256d::<0x20>(xy02, z02).to_array(),
+            permute2z_m256d::<0x20>(xy13, z13).to_array(),
+            permute2z_m256d::<0x31>(xy02, z02).to_array(),
+            permute2z_m256d::<0x31>(xy13, z13).to_array(),
+        ]
+    }
+    #[cfg(not(target_feature = "avx"))]
+    {
+        let [x, y, z] = rows.map(f64x4::to_array);
+        [0, 1, 2, 3].map(|l| [x[l], y[l], z[l], 0.0])
+    }
+}
+
 #[inline(always)]
 fn load(a: &[[f64; LANES]; 3]) -> [f64x4; 3] {
     [f64x4::new(a[0]), f64x4::new(a[1]), f64x4::new(a[2])]
@@ -278,13 +304,11 @@ impl HertzMindlin {
 
         store(&mut b.shear, select(touch, shear, [zero; 3]));
         store(&mut b.normal, select(touch, n, [zero; 3]));
-        let [fx, fy, fz] = select(touch, force, [zero; 3]);
-        let [tx, ty, tz] = select(touch, torque, [zero; 3]);
-        let f = f64x4::transpose([fx, fy, fz, zero]);
-        let t = f64x4::transpose([tx, ty, tz, zero]);
-        for (l, o) in out.iter_mut().enumerate() {
-            o.force = f[l].to_array();
-            o.torque = t[l].to_array();
+        let f = columns(select(touch, force, [zero; 3]));
+        let t = columns(select(touch, torque, [zero; 3]));
+        for ((o, f), t) in out.iter_mut().zip(f).zip(t) {
+            o.force = f;
+            o.torque = t;
         }
     }
 }
