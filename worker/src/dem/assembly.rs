@@ -351,7 +351,7 @@ impl Assembly {
     /// displacements of the last evaluation it is the overlap that evaluation used.
     fn overlap(&self, c: usize) -> f64 {
         let l = self.branch(c);
-        2.0 * self.law.radius - (l.x * l.x + l.y * l.y + l.z * l.z).sqrt()
+        2.0 * self.law.radius - l.z.mul_add(l.z, l.y.mul_add(l.y, l.x * l.x)).sqrt()
     }
 
     /// Evaluates every contact with the current displacements and half-step velocities.

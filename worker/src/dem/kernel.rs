@@ -3,7 +3,10 @@
 //!
 //! Every lane performs exactly the IEEE operations, in exactly the order, of the scalar
 //! reference (`tests::reference`), so results are bit-identical whatever the SIMD width the
-//! binary was built for (SSE2 or AVX), and the tests check it lane by lane.
+//! binary was built for (SSE2 or AVX), and the tests check it lane by lane. Products that are
+//! summed (dot and cross products, `b - a k` updates) are fused multiply-adds, rounded once:
+//! the FMA instruction where the build has it (x86-64-v3), the correctly rounded
+//! `f64::mul_add` lane by lane where it does not, so the bits are the same either way.
 
 use nalgebra::Vector3;
 use wide::f64x4;
@@ -186,18 +189,44 @@ fn store(dst: &mut [[f64; LANES]; 3], v: [f64x4; 3]) {
     }
 }
 
+/// `a b + c`, rounded once (see the module doc).
+#[inline(always)]
+fn fma(a: f64x4, b: f64x4, c: f64x4) -> f64x4 {
+    #[cfg(target_feature = "fma")]
+    {
+        a.mul_add(b, c)
+    }
+    #[cfg(not(target_feature = "fma"))]
+    {
+        let (a, b, c) = (a.to_array(), b.to_array(), c.to_array());
+        f64x4::new([0, 1, 2, 3].map(|l| a[l].mul_add(b[l], c[l])))
+    }
+}
+
 #[inline(always)]
 fn cross(a: [f64x4; 3], b: [f64x4; 3]) -> [f64x4; 3] {
     [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
+        fma(a[1], b[2], -(a[2] * b[1])),
+        fma(a[2], b[0], -(a[0] * b[2])),
+        fma(a[0], b[1], -(a[1] * b[0])),
     ]
 }
 
 #[inline(always)]
 fn dot(a: [f64x4; 3], b: [f64x4; 3]) -> f64x4 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    fma(a[2], b[2], fma(a[1], b[1], a[0] * b[0]))
+}
+
+/// `b + a k`, each component rounded once.
+#[inline(always)]
+fn add_scaled(b: [f64x4; 3], a: [f64x4; 3], k: f64x4) -> [f64x4; 3] {
+    [fma(a[0], k, b[0]), fma(a[1], k, b[1]), fma(a[2], k, b[2])]
+}
+
+/// `b - a k`, each component rounded once.
+#[inline(always)]
+fn sub_scaled(b: [f64x4; 3], a: [f64x4; 3], k: f64x4) -> [f64x4; 3] {
+    add_scaled(b, [-a[0], -a[1], -a[2]], k)
 }
 
 #[inline(always)]
@@ -261,11 +290,7 @@ impl HertzMindlin {
         let ws = [wi[0] + wj[0], wi[1] + wj[1], wi[2] + wj[2]];
         let twist = f64x4::splat(0.5 * s.dt) * dot(ws, n);
         let turned = cross(prev, n);
-        let turn = [
-            turned[0] + n[0] * twist,
-            turned[1] + n[1] * twist,
-            turned[2] + n[2] * twist,
-        ];
+        let turn = add_scaled(turned, n, twist);
 
         let mut torque = [zero; 3];
         let mut shear = [zero; 3];
@@ -274,10 +299,10 @@ impl HertzMindlin {
             let s1 = sub(s0, cross(s0, turn));
             let radius = f64x4::splat(self.radius);
             let spin = cross(ws, n);
-            let vc = sub(dv, scale(spin, radius));
-            let vt = sub(vc, scale(n, dot(vc, n)));
+            let vc = sub_scaled(dv, spin, radius);
+            let vt = sub_scaled(vc, n, dot(vc, n));
             let ks_dt = f64x4::splat(self.shear_coef) * sqrt_u * f64x4::splat(s.dt);
-            let s2 = sub(s1, scale(vt, ks_dt));
+            let s2 = sub_scaled(s1, vt, ks_dt);
             let cap = f64x4::splat(self.friction) * fn_mag;
             let mag2 = dot(s2, s2);
             let over = mag2.simd_gt(cap * cap);
@@ -294,7 +319,7 @@ impl HertzMindlin {
             let m0 = load(mb);
             let m1 = sub(m0, cross(m0, turn));
             let k_dt = f64x4::splat(self.rolling_stiffness * s.dt);
-            let m2 = sub(m1, scale(sub(wj, wi), k_dt));
+            let m2 = sub_scaled(m1, sub(wj, wi), k_dt);
             let cap = f64x4::splat(self.rolling_cap) * fn_mag;
             let mag2 = dot(m2, m2);
             let over = mag2.simd_gt(cap * cap);
@@ -336,12 +361,15 @@ mod tests {
     ) -> Lane {
         let cross = |a: [f64; 3], b: [f64; 3]| {
             [
-                a[1] * b[2] - a[2] * b[1],
-                a[2] * b[0] - a[0] * b[2],
-                a[0] * b[1] - a[1] * b[0],
+                a[1].mul_add(b[2], -(a[2] * b[1])),
+                a[2].mul_add(b[0], -(a[0] * b[2])),
+                a[0].mul_add(b[1], -(a[1] * b[0])),
             ]
         };
-        let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let dot = |a: [f64; 3], b: [f64; 3]| a[2].mul_add(b[2], a[1].mul_add(b[1], a[0] * b[0]));
+        // b - a k, each component rounded once.
+        let sub_scaled =
+            |b: [f64; 3], a: [f64; 3], k: f64| [0, 1, 2].map(|x| (-a[x]).mul_add(k, b[x]));
         let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
         let sc = |a: [f64; 3], s: f64| [a[0] * s, a[1] * s, a[2] * s];
         let z = [0.0; 3];
@@ -367,18 +395,14 @@ mod tests {
             z
         } else {
             let t = cross(prev, n);
-            [
-                t[0] + n[0] * twist,
-                t[1] + n[1] * twist,
-                t[2] + n[2] * twist,
-            ]
+            [0, 1, 2].map(|x| n[x].mul_add(twist, t[x]))
         };
         let (mut shear, mut torque, mut moment) = (z, z, z);
         if law.shear_coef > 0.0 {
             let s1 = sub(shear0, cross(shear0, turn));
-            let vc = sub(dv, sc(cross(ws, n), law.radius));
-            let vt = sub(vc, sc(n, dot(vc, n)));
-            let s2 = sub(s1, sc(vt, law.shear_coef * sqrt_u * dt));
+            let vc = sub_scaled(dv, cross(ws, n), law.radius);
+            let vt = sub_scaled(vc, n, dot(vc, n));
+            let s2 = sub_scaled(s1, vt, law.shear_coef * sqrt_u * dt);
             let cap = law.friction * fn_mag;
             let mag2 = dot(s2, s2);
             shear = if mag2 > cap * cap {
@@ -395,7 +419,7 @@ mod tests {
         }
         if law.rolling_stiffness > 0.0 {
             let m1 = sub(moment0, cross(moment0, turn));
-            let m2 = sub(m1, sc(sub(wj, wi), law.rolling_stiffness * dt));
+            let m2 = sub_scaled(m1, sub(wj, wi), law.rolling_stiffness * dt);
             let cap = law.rolling_cap * fn_mag;
             let mag2 = dot(m2, m2);
             moment = if mag2 > cap * cap {
