@@ -308,7 +308,7 @@ densities = {contrast}
 }
 
 async fn post_toml(api: &support::Api, body: &str, content_type: &str) -> (u16, serde_json::Value) {
-    api.post_body("/v1/campaigns", Some(content_type), body)
+    api.post_body("/v1/campaigns", Some(content_type), body.to_owned())
         .await
 }
 

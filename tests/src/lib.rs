@@ -270,12 +270,7 @@ impl Api {
 
     /// POST of a raw body as `application/json`.
     pub async fn post_raw(&self, path: &str, body: impl Into<reqwest::Body>) -> (u16, Value) {
-        Self::finish(
-            self.auth(self.client.post(format!("{}{path}", self.url)))
-                .header("content-type", "application/json")
-                .body(body),
-        )
-        .await
+        self.post_body(path, Some("application/json"), body).await
     }
 
     /// POSTs `body` as text with `content_type` (none: no header).
@@ -283,11 +278,11 @@ impl Api {
         &self,
         path: &str,
         content_type: Option<&str>,
-        body: &str,
+        body: impl Into<reqwest::Body>,
     ) -> (u16, Value) {
         let mut r = self
             .auth(self.client.post(format!("{}{path}", self.url)))
-            .body(body.to_owned());
+            .body(body);
         if let Some(ct) = content_type {
             r = r.header("content-type", ct);
         }

@@ -350,7 +350,11 @@ impl Assembly {
     /// Overlap of contact `c` (<= 0 when apart), m: the kernel's arithmetic, so with the
     /// displacements of the last evaluation it is the overlap that evaluation used.
     fn overlap(&self, c: usize) -> f64 {
-        let l = self.branch(c);
+        self.overlap_at(self.branch(c))
+    }
+
+    /// The overlap for current branch vector `l`, as the kernel computes it.
+    fn overlap_at(&self, l: V3) -> f64 {
         2.0 * self.law.radius - l.z.mul_add(l.z, l.y.mul_add(l.y, l.x * l.x)).sqrt()
     }
 
@@ -590,11 +594,11 @@ impl Assembly {
     pub fn isotropic_modulus(&self) -> V3 {
         let mut s = V3::zeros();
         for c in 0..self.pairs.len() {
-            let u = self.overlap(c);
+            let l = self.branch(c);
+            let u = self.overlap_at(l);
             if u <= 0.0 {
                 continue;
             }
-            let l = self.branch(c);
             s += l.component_mul(&l) * self.law.normal_stiffness(u);
         }
         s / self.volume()
