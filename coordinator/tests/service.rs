@@ -730,6 +730,7 @@ async fn unstable_simulations_become_nan_values_and_the_search_goes_on() {
                             time_step: 1e-7,
                             steps: 10,
                             particles: 32,
+                            simulated_particles: 32,
                             w_ref: 1.0,
                             equilibrium_overlap: 1e-7,
                             fingerprint: req.experiment.fingerprint(),

@@ -111,8 +111,12 @@ pub struct EvaluationResponse {
     pub time_step: f64,
     /// Number of time steps integrated.
     pub steps: u64,
-    /// Number of spheres, `4 K^2 N`.
+    /// Number of spheres of the column the experiment names, `4 K^2 N`.
     pub particles: u64,
+    /// Number of spheres integrated: `2 N` on the reduced cell, `particles` on the full one
+    /// (SPEC section 1). 0 when read from a worker that predates the field.
+    #[serde(default)]
+    pub simulated_particles: u64,
     /// Reference frequency `w_ref`, rad/s.
     pub w_ref: f64,
     /// Equilibrium contact overlap `u_eq` after preparation, m.
@@ -150,6 +154,7 @@ mod tests {
             time_step: 2.8e-7,
             steps: 912,
             particles: 1800,
+            simulated_particles: 100,
             w_ref: 5.3e5,
             equilibrium_overlap: 2.6e-7,
             fingerprint: Experiment::default().fingerprint(),
@@ -263,6 +268,7 @@ mod tests {
             "time_step",
             "steps",
             "particles",
+            "simulated_particles",
             "w_ref",
             "equilibrium_overlap",
             "fingerprint",

@@ -173,6 +173,21 @@ pub enum Taper {
     Hann,
 }
 
+/// Which lateral cell is integrated: `"reduced"` or `"full"` (SPEC section 1).
+///
+/// The answer is the same either way (within 1e-7 relative): a perfect lattice under a
+/// laterally uniform pulse moves layer by layer, so `"reduced"` integrates one sphere per
+/// particle layer with explicit periodic images, `"full"` every sphere of the `K x K` cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Lateral {
+    /// The smallest periodic cell with the column's symmetry (default).
+    #[default]
+    Reduced,
+    /// All `K x K` cubic cells.
+    Full,
+}
+
 /// One simulated column and how it is read: everything but the crystal densities.
 ///
 /// Its identity is [`Experiment::fingerprint`]; the part a prepared column depends on is
@@ -200,6 +215,8 @@ pub struct Experiment {
     pub density_range: [f64; 2],
     /// Fraction of the critical time step used (default 0.1).
     pub time_step_safety: f64,
+    /// Lateral cell integrated (default `"reduced"`).
+    pub lateral: Lateral,
 }
 
 #[derive(Deserialize)]
@@ -219,6 +236,7 @@ struct ExperimentDe {
     taper: Taper,
     density_range: [f64; 2],
     time_step_safety: f64,
+    lateral: Lateral,
 }
 
 map_only!(Experiment, ExperimentDe);
@@ -236,6 +254,7 @@ impl Default for Experiment {
             taper: Taper::default(),
             density_range: [0.4, 1.6],
             time_step_safety: 0.1,
+            lateral: Lateral::default(),
         }
     }
 }
@@ -278,6 +297,7 @@ mod tests {
         assert_eq!(e.taper, Taper::None);
         assert_eq!(e.density_range, [0.4, 1.6]);
         assert_eq!(e.time_step_safety, 0.1);
+        assert_eq!(e.lateral, Lateral::Reduced);
     }
 
     #[test]
@@ -312,7 +332,8 @@ mod tests {
           "direction": "forward",
           "taper": "none",
           "density_range": [0.4, 1.6],
-          "time_step_safety": 0.1
+          "time_step_safety": 0.1,
+          "lateral": "reduced"
         }))
         .expect("parse");
         assert_eq!(e, Experiment::default());
@@ -326,16 +347,19 @@ mod tests {
             (e.wave, e.window, e.direction, e.taper),
             (Wave::S, Window::Full, Direction::Both, Taper::Hann)
         );
-        let e = parse(json!({"direction": "backward"})).expect("parse");
+        let e = parse(json!({"direction": "backward", "lateral": "full"})).expect("parse");
         assert_eq!(e.direction, Direction::Backward);
+        assert_eq!(e.lateral, Lateral::Full);
         let v = serde_json::to_value(Experiment {
             wave: Wave::S,
             window: Window::Full,
             direction: Direction::Backward,
             taper: Taper::Hann,
+            lateral: Lateral::Full,
             ..Experiment::default()
         })
         .expect("serialize");
+        assert_eq!(v["lateral"], "full");
         assert_eq!(v["wave"], "S");
         assert_eq!(v["window"], "full");
         assert_eq!(v["direction"], "backward");
@@ -370,6 +394,9 @@ mod tests {
             json!({"window": "Detector"}),
             json!({"direction": "forwards"}),
             json!({"taper": "hamming"}),
+            json!({"lateral": "Full"}),
+            json!({"lateral": "primitive"}),
+            json!({"lateral": null}),
             json!({"density_range": [0.4]}),
             json!({"density_range": [0.4, 1.0, 1.6]}),
             json!({"density_range": 0.4}),
@@ -438,6 +465,7 @@ mod tests {
             taper: Taper::Hann,
             density_range: [0.1, 10.0],
             time_step_safety: 0.05,
+            lateral: Lateral::Full,
         };
         let s = serde_json::to_string(&e).expect("serialize");
         let back: Experiment = serde_json::from_str(&s).expect("parse");

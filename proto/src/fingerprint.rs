@@ -6,7 +6,8 @@
 //!
 //! 1. the version tag ([`FINGERPRINT_VERSION`], or [`COLUMN_FINGERPRINT_VERSION`] for the
 //!    column fingerprint) as a string;
-//! 2. every field in a fixed order (the order of API.md), each as its dotted name as a string
+//! 2. every field in a fixed order (the order of API.md, except that `lateral` follows
+//!    `confining_stress`: it belongs to the prepared column), each as its dotted name as a string
 //!    (`column.k`, `material.radius`, ..., `density_range[0]`), one type byte and its value:
 //!    - `u` + the integer as `u64` big-endian;
 //!    - `f` + the IEEE-754 bits of the `f64`, big-endian, with `-0.0` written as `0.0` (the
@@ -26,16 +27,19 @@
 
 use sha2::{Digest, Sha256};
 
-use crate::experiment::{Direction, Experiment, Taper, Wave, Window};
+use crate::experiment::{Direction, Experiment, Lateral, Taper, Wave, Window};
 
 /// Version tag that starts the canonical encoding of [`Experiment::fingerprint`].
-pub const FINGERPRINT_VERSION: &str = "pco-experiment-v1";
+///
+/// All three tags went from v1 to v2 on 2026-12-16, when `lateral` was added: a v1 value
+/// meant the full `K x K` cell.
+pub const FINGERPRINT_VERSION: &str = "pco-experiment-v2";
 
 /// Version tag that starts the canonical encoding of [`Experiment::column_fingerprint`].
-pub const COLUMN_FINGERPRINT_VERSION: &str = "pco-column-v1";
+pub const COLUMN_FINGERPRINT_VERSION: &str = "pco-column-v2";
 
 /// Version tag that starts the canonical encoding of [`Experiment::evaluation_key`].
-pub const EVALUATION_KEY_VERSION: &str = "pco-evaluation-v1";
+pub const EVALUATION_KEY_VERSION: &str = "pco-evaluation-v2";
 
 /// Number of hex characters in a fingerprint (16 bytes of the SHA-256 digest).
 pub const FINGERPRINT_HEX_LEN: usize = 32;
@@ -122,6 +126,13 @@ fn direction_name(d: Direction) -> &'static str {
     }
 }
 
+fn lateral_name(l: Lateral) -> &'static str {
+    match l {
+        Lateral::Reduced => "reduced",
+        Lateral::Full => "full",
+    }
+}
+
 fn taper_name(t: Taper) -> &'static str {
     match t {
         Taper::None => "none",
@@ -130,7 +141,8 @@ fn taper_name(t: Taper) -> &'static str {
 }
 
 impl Experiment {
-    /// Writes the fields a prepared column depends on: column, material, confining stress.
+    /// Writes the fields a prepared column depends on: column, material, confining stress and
+    /// the lateral cell.
     fn encode_column(&self, c: &mut Canonical) {
         let col = &self.column;
         c.uint("column.k", u64::from(col.k));
@@ -147,6 +159,7 @@ impl Experiment {
         c.float("material.rolling_stiffness", m.rolling_stiffness);
         c.float("material.rolling_friction", m.rolling_friction);
         c.float("confining_stress", self.confining_stress);
+        c.enumeration("lateral", lateral_name(self.lateral));
     }
 
     /// Writes every field, in API.md order.
@@ -183,10 +196,11 @@ impl Experiment {
     }
 
     /// Identity of the prepared column (SPEC section 3): hashes only what the prepared
-    /// equilibrium depends on, `column`, `material` and `confining_stress`, under its own
-    /// version tag ([`COLUMN_FINGERPRINT_VERSION`]), so it never equals an experiment
-    /// fingerprint. Experiments that differ only in wave, pulse, window, direction, taper,
-    /// density range or time-step safety share it, and so can share one prepared column.
+    /// equilibrium depends on, `column`, `material`, `confining_stress` and `lateral` (the two
+    /// cells are different assemblies), under its own version tag
+    /// ([`COLUMN_FINGERPRINT_VERSION`]), so it never equals an experiment fingerprint.
+    /// Experiments that differ only in wave, pulse, window, direction, taper, density range or
+    /// time-step safety share it, and so can share one prepared column.
     ///
     /// The whole material is included, even parameters the preparation may not use (rolling
     /// resistance), so that a cache keyed by it never serves a column prepared differently.
@@ -217,11 +231,11 @@ mod tests {
     use crate::experiment::{Column, Material, Pulse};
     use serde_json::json;
 
-    /// The fingerprint of the default experiment under `pco-experiment-v1`. If this test
+    /// The fingerprint of the default experiment under `pco-experiment-v2`. If this test
     /// fails, the canonical encoding changed: bump [`FINGERPRINT_VERSION`] and re-pin,
     /// never re-pin alone.
     const DEFAULT_FINGERPRINT: &str = "cd34b8001776b0803fe65ba1a59a312d";
-    /// The column fingerprint of the default experiment under `pco-column-v1`.
+    /// The column fingerprint of the default experiment under `pco-column-v2`.
     const DEFAULT_COLUMN_FINGERPRINT: &str = "95ca70ae4e3ed044d6f639e55afef8cc";
 
     fn fp(v: serde_json::Value) -> String {
@@ -242,7 +256,7 @@ mod tests {
             .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)));
         assert!(e
             .canonical_bytes()
-            .starts_with(b"\0\0\0\x11pco-experiment-v1"));
+            .starts_with(b"\0\0\0\x11pco-experiment-v2"));
     }
 
     #[test]
@@ -255,7 +269,7 @@ mod tests {
           "confining_stress": 1.0e5, "wave": "P",
           "pulse": {"frequency_ratio": 0.2, "amplitude_ratio": 0.01},
           "window": "detector", "direction": "forward", "taper": "none",
-          "density_range": [0.4, 1.6], "time_step_safety": 0.1
+          "density_range": [0.4, 1.6], "time_step_safety": 0.1, "lateral": "reduced"
         }"#;
         let reordered = r#"{
           "time_step_safety": 1e-1, "density_range": [4e-1, 16e-1], "taper": "none",
@@ -349,6 +363,7 @@ mod tests {
                 true,
             ),
             ("confining_stress", exp(|e| e.confining_stress = 2e5), true),
+            ("lateral", exp(|e| e.lateral = Lateral::Full), true),
             ("wave", exp(|e| e.wave = Wave::S), false),
             (
                 "pulse.frequency_ratio",

@@ -39,7 +39,9 @@ pub mod workers;
 pub use campaign::{CampaignJobView, CampaignStatus, CampaignView, FixedStatus, FixedView};
 pub use error::{codes, ErrorBody, ErrorDetail};
 pub use evaluation::{Band, EvaluationRequest, EvaluationResponse, SpectrumGrid};
-pub use experiment::{Column, Direction, Experiment, Material, Pulse, Taper, Wave, Window};
+pub use experiment::{
+    Column, Direction, Experiment, Lateral, Material, Pulse, Taper, Wave, Window,
+};
 pub use fingerprint::FINGERPRINT_VERSION;
 pub use job::{
     Best, EvaluationRow, EvaluationSource, EvaluationsQuery, Job, JobRequest, JobResult, JobStatus,

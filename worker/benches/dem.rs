@@ -8,7 +8,13 @@ use worker::experiment::Experiment;
 
 fn bench_step(c: &mut Criterion) {
     let exp = Experiment::default();
-    let prepared = dem::prepare(&exp.column, &exp.material, exp.confining_stress).expect("prepare");
+    let prepared = dem::prepare(
+        &exp.column,
+        &exp.material,
+        exp.confining_stress,
+        exp.lateral,
+    )
+    .expect("prepare");
     let plan = Plan::new(&prepared, &exp).expect("plan");
     let densities = vec![1.0; exp.column.crystal];
     for threads in [1usize, 2] {

@@ -46,7 +46,7 @@ pub fn run(threads: usize, repetitions: usize) -> Result<BenchReport> {
     pool.install(|| {
         let exp = Experiment::default();
         let t = Instant::now();
-        let prepared = dem::prepare(&exp.column, &exp.material, exp.confining_stress)?;
+        let prepared = crate::evaluation::prepare_column(&exp)?;
         let prepare_wall_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let plan = Plan::new(&prepared, &exp)?;

@@ -24,13 +24,7 @@ pub struct PreparedExperiment {
 impl PreparedExperiment {
     /// Prepares the column and plans the run.
     pub fn new(experiment: &Experiment) -> Result<Self> {
-        experiment.validate()?;
-        let column = Arc::new(dem::prepare(
-            &experiment.column,
-            &experiment.material,
-            experiment.confining_stress,
-        )?);
-        Self::with_column(experiment, column)
+        Self::with_column(experiment, Arc::new(prepare_column(experiment)?))
     }
 
     /// Plans `experiment` on an already prepared column (which must have been prepared from
@@ -47,9 +41,22 @@ impl PreparedExperiment {
     /// Approximate heap size, bytes: what a cache of prepared experiments charges for it.
     pub fn size_bytes(&self) -> usize {
         // Per sphere ~12 vectors of 3 f64 plus scalars; per contact ~30 f64 of state.
-        let n = self.experiment.column.particles();
+        let n = self.column.assembly.len();
         n * (12 * 24 + 64) + 6 * n * (30 * 8 + 16)
     }
+}
+
+/// Relaxes the column `experiment` runs on (SPEC section 3): what the column, material,
+/// confining stress and lateral cell fix, shared by every experiment with its
+/// `column_fingerprint`.
+pub fn prepare_column(experiment: &Experiment) -> Result<PreparedColumn> {
+    experiment.validate()?;
+    dem::prepare(
+        &experiment.column,
+        &experiment.material,
+        experiment.confining_stress,
+        experiment.lateral,
+    )
 }
 
 /// What one evaluation yields.

@@ -282,6 +282,17 @@ pub enum Taper {
     Hann,
 }
 
+/// Which lateral cell a pulse integrates (SPEC section 1, "Lateral symmetry").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Lateral {
+    /// The primitive cell of a particle layer: one sphere per layer, its periodic images
+    /// explicit. The layer response does not depend on `K`, so neither does the answer.
+    #[default]
+    Reduced,
+    /// All `K x K` cubic cells, `2 K^2` spheres per layer.
+    Full,
+}
+
 /// One numerical experiment: everything but the crystal densities.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Experiment {
@@ -305,6 +316,8 @@ pub struct Experiment {
     pub density_range: (f64, f64),
     /// Fraction of the critical step used (SPEC section 2), in (0, 1].
     pub time_step_safety: f64,
+    /// The lateral cell integrated.
+    pub lateral: Lateral,
 }
 
 impl Default for Experiment {
@@ -320,6 +333,7 @@ impl Default for Experiment {
             taper: Taper::default(),
             density_range: (0.4, 1.6),
             time_step_safety: 0.1,
+            lateral: Lateral::default(),
         }
     }
 }

@@ -12,7 +12,9 @@
 //! - [`Error`] -> `proto::ErrorBody` and an HTTP status with [`error_body`] / [`http_status`].
 
 use crate::error::{Error, Result};
-use crate::experiment::{ColumnShape, Direction, Experiment, Material, Pulse, Taper, Wave, Window};
+use crate::experiment::{
+    ColumnShape, Direction, Experiment, Lateral, Material, Pulse, Taper, Wave, Window,
+};
 use crate::spectrum::Band;
 
 fn count_from_wire(field: &str, v: u32) -> Result<usize> {
@@ -82,6 +84,20 @@ fn taper_to_wire(t: Taper) -> proto::Taper {
     }
 }
 
+fn lateral_from_wire(l: proto::Lateral) -> Lateral {
+    match l {
+        proto::Lateral::Reduced => Lateral::Reduced,
+        proto::Lateral::Full => Lateral::Full,
+    }
+}
+
+fn lateral_to_wire(l: Lateral) -> proto::Lateral {
+    match l {
+        Lateral::Reduced => proto::Lateral::Reduced,
+        Lateral::Full => proto::Lateral::Full,
+    }
+}
+
 impl TryFrom<&proto::Experiment> for Experiment {
     type Error = Error;
 
@@ -117,6 +133,7 @@ impl TryFrom<&proto::Experiment> for Experiment {
             taper: taper_from_wire(w.taper),
             density_range: (w.density_range[0], w.density_range[1]),
             time_step_safety: w.time_step_safety,
+            lateral: lateral_from_wire(w.lateral),
         };
         e.validate()?;
         Ok(e)
@@ -168,6 +185,7 @@ impl TryFrom<&Experiment> for proto::Experiment {
             taper: taper_to_wire(e.taper),
             density_range: [e.density_range.0, e.density_range.1],
             time_step_safety: e.time_step_safety,
+            lateral: lateral_to_wire(e.lateral),
         })
     }
 }
@@ -308,6 +326,7 @@ pub fn response(
         time_step: prep.plan.dt,
         steps: prep.plan.steps as u64,
         particles: prep.experiment.column.particles() as u64,
+        simulated_particles: prep.column.assembly.len() as u64,
         w_ref: prep.plan.w_ref,
         equilibrium_overlap: prep.column.overlap,
         fingerprint: input.fingerprint.clone(),
@@ -350,10 +369,11 @@ mod tests {
             "confining_stress": 2e5, "wave": "S",
             "pulse": {"frequency_ratio": 0.15, "amplitude_ratio": 0.02},
             "window": "full", "direction": "both", "taper": "hann",
-            "density_range": [0.5, 2.0], "time_step_safety": 0.2
+            "density_range": [0.5, 2.0], "time_step_safety": 0.2, "lateral": "full"
         }))
         .expect("parse");
         let e = Experiment::try_from(&w).expect("valid");
+        assert_eq!(e.lateral, Lateral::Full);
         assert_eq!(
             e.column,
             ColumnShape {

@@ -3,11 +3,11 @@
 //! Run in release: `cargo test --release`.
 
 use nalgebra::Vector3;
-use worker::dem::{self, group_velocity, simulate, simulate_chain, Drive, Plan, PreparedColumn};
+use worker::dem::{self, group_velocity, simulate, simulate_chain, Plan, PreparedColumn};
 use worker::experiment::{ColumnShape, Experiment, Wave};
 
 fn prepared(exp: &Experiment) -> PreparedColumn {
-    dem::prepare(&exp.column, &exp.material, exp.confining_stress).expect("prepare")
+    worker::evaluation::prepare_column(exp).expect("prepare")
 }
 
 /// A narrower column than the default: wave speeds along z do not depend on K, and K = 2
@@ -223,11 +223,7 @@ fn p_wave_keeps_transverse_layer_velocities_at_round_off() {
     let plan = Plan::new(&p, &exp).expect("plan");
     let mut asm = p.pulse_assembly(&exp.cell_layer_densities(&[1.0; 8]));
     asm.set_dt(plan.dt);
-    asm.set_drive(Some(Drive {
-        axis: 2,
-        amplitude: plan.amplitude,
-        omega: plan.w_p,
-    }));
+    asm.set_drive(Some(plan.drive(Wave::P)));
     let layers = exp.column.particle_layers();
     let mut m = vec![0.0; layers];
     let (mut vz, mut vxy) = (0.0f64, 0.0f64);
@@ -302,11 +298,11 @@ fn layer_velocities_are_bit_identical_with_one_and_two_threads() {
 fn invalid_input_is_a_typed_error_naming_the_field() {
     let mut exp = Experiment::default();
     exp.column.k = 1;
-    let err = dem::prepare(&exp.column, &exp.material, 1e5).expect_err("k = 1");
+    let err = dem::prepare(&exp.column, &exp.material, 1e5, exp.lateral).expect_err("k = 1");
     assert_eq!(err.field(), Some("column.k"));
 
     let exp = Experiment::default();
-    let err = dem::prepare(&exp.column, &exp.material, -1.0).expect_err("sigma");
+    let err = dem::prepare(&exp.column, &exp.material, -1.0, exp.lateral).expect_err("sigma");
     assert_eq!(err.field(), Some("confining_stress"));
 
     let small = Experiment {

@@ -103,14 +103,20 @@ fn s_branch_overlay_tops_out_near_1_56() {
     // tolerance on that two-digit figure. Computed from the prepared column's stiffnesses,
     // as the plot does.
     let exp = Experiment::default();
-    let column = dem::prepare(&exp.column, &exp.material, exp.confining_stress).expect("prep");
+    let column = dem::prepare(
+        &exp.column,
+        &exp.material,
+        exp.confining_stress,
+        exp.lateral,
+    )
+    .expect("prep");
     let top = Branch::homogeneous(Wave::S, &column).top();
     println!("S branch top: Omega = {top:.5}");
     assert!((top - 1.56).abs() < 0.01, "top {top}");
     // Without friction the S overlay is the plain chain, topping out at 2.
     let mut m = exp.material;
     m.friction_angle_deg = 0.0;
-    let column = dem::prepare(&exp.column, &m, exp.confining_stress).expect("prep");
+    let column = dem::prepare(&exp.column, &m, exp.confining_stress, exp.lateral).expect("prep");
     assert_eq!(Branch::homogeneous(Wave::S, &column), Branch::Chain);
 }
 

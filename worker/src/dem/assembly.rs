@@ -15,6 +15,7 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use wide::f64x4;
 
+use super::cell::PeriodicCell;
 use super::column::Role;
 use super::contact::{ContactState, HertzMindlin};
 use super::kernel::{ContactBlock, ContactForce, Kin, MomentBlock, StepInput, LANES};
@@ -82,9 +83,17 @@ impl Drive {
         2.0 * std::f64::consts::PI / self.omega
     }
 
+    /// Whether the pulse is on at `t`: `0 <= t < T_p`, the end decided with a tolerance of
+    /// `1e-9 T_p`. Time is a sum of steps, so an instant that is `T_p` exactly (with the
+    /// default `w_p`, sample 20) lands a few ulps either side of it; without the tolerance the
+    /// grip's recorded velocity there would be `A w_p` or 0 by round-off.
+    pub fn is_on(&self, t: f64) -> bool {
+        t >= 0.0 && t < self.period() * (1.0 - 1e-9)
+    }
+
     /// Displacement at `t` (half-open: on at 0, off at `T_p`).
     pub fn displacement(&self, t: f64) -> f64 {
-        if (0.0..self.period()).contains(&t) {
+        if self.is_on(t) {
             self.amplitude * (self.omega * t).sin()
         } else {
             0.0
@@ -93,7 +102,7 @@ impl Drive {
 
     /// Velocity at `t` (half-open like the displacement).
     pub fn velocity(&self, t: f64) -> f64 {
-        if (0.0..self.period()).contains(&t) {
+        if self.is_on(t) {
             self.amplitude * self.omega * (self.omega * t).cos()
         } else {
             0.0
@@ -113,8 +122,7 @@ struct Kick {
 #[derive(Debug, Clone)]
 pub struct Assembly {
     law: HertzMindlin,
-    box_size: V3,
-    periodic: [bool; 3],
+    cell: PeriodicCell,
     skin: f64,
     dt: f64,
     damping: f64,
@@ -174,8 +182,7 @@ impl Assembly {
     pub fn new(
         law: HertzMindlin,
         positions: Vec<V3>,
-        box_size: V3,
-        periodic: [bool; 3],
+        cell: PeriodicCell,
         masses: &[f64],
         role: Vec<Role>,
         layer: Vec<u32>,
@@ -187,8 +194,7 @@ impl Assembly {
         let inv_inertia: Vec<f64> = masses.iter().map(|m| 1.0 / (0.4 * m * r * r)).collect();
         let mut a = Assembly {
             law,
-            box_size,
-            periodic,
+            cell,
             // Spheres may move 0.05 R before the list is rebuilt; in a lattice the next shell
             // is at 2.83 R, so the list holds exactly the touching pairs.
             skin: 0.1 * r,
@@ -225,7 +231,7 @@ impl Assembly {
     fn rebuild_contacts(&mut self) {
         let positions = self.positions();
         let cutoff = 2.0 * self.law.radius + self.skin;
-        let pairs = find_pairs(&positions, self.box_size, self.periodic, cutoff);
+        let pairs = find_pairs(&positions, &self.cell, cutoff);
         let old: HashMap<Pair, ContactState> = self
             .pairs
             .iter()
@@ -267,15 +273,10 @@ impl Assembly {
         self.build_adjacency();
     }
 
-    /// Recomputes the reference branch vectors from the reference positions and the box.
+    /// Recomputes the reference branch vectors from the reference positions and the cell.
     fn refresh_branches(&mut self) {
-        let l = self.box_size;
         for (c, p) in self.pairs.iter().enumerate() {
-            let img = V3::new(
-                p.image[0] as f64 * l.x,
-                p.image[1] as f64 * l.y,
-                p.image[2] as f64 * l.z,
-            );
+            let img = self.cell.shift(p.shift);
             let br = self.x_ref[p.j as usize] + img - self.x_ref[p.i as usize];
             let (b, lane) = (&mut self.blocks[c / LANES], c % LANES);
             for a in 0..3 {
@@ -627,15 +628,15 @@ impl Assembly {
         (net / n as f64) / (contact / m as f64)
     }
 
-    /// Box volume, m^3.
+    /// Cell volume, m^3.
     pub fn volume(&self) -> f64 {
-        self.box_size.x * self.box_size.y * self.box_size.z
+        self.cell.volume()
     }
 
-    /// Scales the box and every position affinely by `factor` per axis (stress control), and
+    /// Scales the cell and every position affinely by `factor` per axis (stress control), and
     /// re-evaluates the forces.
     pub fn scale_box(&mut self, factor: V3) {
-        self.box_size = self.box_size.component_mul(&factor);
+        self.cell.scale(factor);
         for x in &mut self.x_ref {
             *x = x.component_mul(&factor);
         }
@@ -664,16 +665,16 @@ impl Assembly {
         self.compute_forces();
     }
 
-    /// Drops every contact whose periodic image along `axis` is not the box itself and stops
-    /// treating `axis` as periodic (SPEC section 3, step 2).
+    /// Drops every contact whose periodic image along cell vector `axis` is not the cell
+    /// itself and stops treating `axis` as periodic (SPEC section 3, step 2).
     pub fn open_axis(&mut self, axis: usize) {
-        self.periodic[axis] = false;
+        self.cell.periodic[axis] = false;
         let (pairs, states): (Vec<Pair>, Vec<ContactState>) = self
             .pairs
             .iter()
             .copied()
             .zip(self.contact_states())
-            .filter(|(p, _)| p.image[axis] == 0)
+            .filter(|(p, _)| p.shift[axis] == 0)
             .unzip();
         self.set_contacts(pairs, &states);
     }
@@ -712,9 +713,9 @@ impl Assembly {
         &self.law
     }
 
-    /// Box edge lengths.
-    pub fn box_size(&self) -> V3 {
-        self.box_size
+    /// The periodic cell.
+    pub fn cell(&self) -> &PeriodicCell {
+        &self.cell
     }
 
     /// The time step, s.
@@ -766,6 +767,32 @@ impl Assembly {
 }
 
 impl Assembly {
+    /// The same spheres repeated on a wider cell, at rest: every sphere once per offset (in
+    /// sphere order, then offset order), with its mass, role and layer; contacts found anew.
+    /// `cell` must be a supercell of this one with `offsets` its copies of it.
+    pub fn tiled(&self, offsets: &[V3], cell: PeriodicCell) -> Assembly {
+        let source: Vec<usize> = (0..self.len())
+            .flat_map(|p| std::iter::repeat_n(p, offsets.len()))
+            .collect();
+        let positions: Vec<V3> = self
+            .positions()
+            .iter()
+            .flat_map(|x| offsets.iter().map(move |o| x + o))
+            .collect();
+        let masses: Vec<f64> = source.iter().map(|&p| 1.0 / self.inv_mass[p]).collect();
+        let mut asm = Assembly::new(
+            self.law,
+            positions,
+            cell,
+            &masses,
+            source.iter().map(|&p| self.role[p]).collect(),
+            source.iter().map(|&p| self.layer[p]).collect(),
+            self.dt,
+        );
+        asm.set_damping(self.damping);
+        asm
+    }
+
     /// Brings every sphere to rest (velocities and half-step velocities zero) and
     /// re-evaluates the forces.
     pub fn stop(&mut self) {

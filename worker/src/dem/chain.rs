@@ -16,21 +16,9 @@ pub fn simulate_chain(exp: &Experiment, plan: &Plan, densities: &[f64]) -> Recor
         .collect();
     let k = plan.k_mode;
     let dt = plan.dt;
-    let period = plan.pulse_period;
-    let disp_at = |t: f64| {
-        if (0.0..period).contains(&t) {
-            plan.amplitude * (plan.w_p * t).sin()
-        } else {
-            0.0
-        }
-    };
-    let vel_at = |t: f64| {
-        if (0.0..period).contains(&t) {
-            plan.amplitude * plan.w_p * (plan.w_p * t).cos()
-        } else {
-            0.0
-        }
-    };
+    let drive = plan.drive(exp.wave);
+    let disp_at = |t: f64| drive.displacement(t);
+    let vel_at = |t: f64| drive.velocity(t);
     let driven = |i: usize| i < 2;
     let fixed = |i: usize| i + 2 >= layers;
     let mut u = vec![0.0; layers];

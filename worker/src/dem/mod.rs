@@ -4,6 +4,7 @@
 //! time step), simulate once per density vector ([`simulate`]).
 
 mod assembly;
+mod cell;
 mod chain;
 mod column;
 mod contact;
@@ -17,6 +18,7 @@ mod timestep;
 mod velocity;
 
 pub use assembly::{Assembly, Drive, Energy};
+pub use cell::PeriodicCell;
 pub use chain::simulate_chain;
 pub use column::{Column, Role};
 pub use contact::{ContactState, HertzMindlin};
@@ -25,5 +27,5 @@ pub use neighbours::{find_pairs, Pair};
 pub use prepare::{prepare, PreparedColumn, STRESS_TOLERANCE};
 pub use pulse::{simulate, Plan};
 pub use recording::Recording;
-pub use timestep::stiffest_mode;
+pub use timestep::{stiffest_mode, stiffest_mode_with, LANCZOS_STEPS};
 pub use velocity::group_velocity;

@@ -8,7 +8,7 @@ use super::assembly::Assembly;
 use super::column::{Column, Role};
 use super::contact::HertzMindlin;
 use crate::error::{Error, Result};
-use crate::experiment::{ColumnShape, Material};
+use crate::experiment::{ColumnShape, Lateral, Material};
 
 type V3 = Vector3<f64>;
 
@@ -27,12 +27,23 @@ const GAIN: f64 = 0.5;
 /// Largest strain applied in one controller step.
 const MAX_STRAIN_STEP: f64 = 1e-4;
 const MAX_ITERATIONS: usize = 100_000;
+/// The settling phase's target, in units of the round-off floor of the unbalanced force,
+/// `eps 2R / u_eq` (an overlap is `2R - |l|`, resolved to about `eps 2R`; measured floor
+/// 1.0-1.5 of it).
+const SETTLE_FLOOR_FACTOR: f64 = 4.0;
+/// The settling phase also ends after this many steps without a new lowest unbalanced force
+/// (the floor fluctuates; a target just below it would never be met).
+const SETTLE_PATIENCE: usize = 200;
+/// Steps the settling phase may take at most; with defaults it ends after about 500.
+const MAX_SETTLE_STEPS: usize = 20_000;
 
 /// A column relaxed to the confining stress, at rest, fully periodic.
 #[derive(Debug, Clone)]
 pub struct PreparedColumn {
     /// The shape it was built from.
     pub shape: ColumnShape,
+    /// The lateral cell it was built on.
+    pub lateral: Lateral,
     /// The material.
     pub material: Material,
     /// Confining stress `sigma`, Pa.
@@ -49,12 +60,20 @@ pub struct PreparedColumn {
     pub unbalanced_force: f64,
     /// Controller steps taken.
     pub iterations: usize,
+    /// Damped steps with the box fixed after the controller converged.
+    pub settle_steps: usize,
     /// The relaxed fully periodic assembly (reference density everywhere, at rest).
     pub assembly: Assembly,
 }
 
-/// Relaxes a `shape` column of `material` to isotropic stress `sigma` (SPEC section 3).
-pub fn prepare(shape: &ColumnShape, material: &Material, sigma: f64) -> Result<PreparedColumn> {
+/// Relaxes a `shape` column of `material` to isotropic stress `sigma` (SPEC section 3), on the
+/// `lateral` cell.
+pub fn prepare(
+    shape: &ColumnShape,
+    material: &Material,
+    sigma: f64,
+    lateral: Lateral,
+) -> Result<PreparedColumn> {
     shape.validate()?;
     material.validate()?;
     if !(sigma.is_finite() && sigma > 0.0) {
@@ -67,7 +86,7 @@ pub fn prepare(shape: &ColumnShape, material: &Material, sigma: f64) -> Result<P
     let r = material.radius;
     let u_analytic = law.fcc_equilibrium_overlap(sigma);
     let a = 2f64.sqrt() * (2.0 * r - START_FRACTION * u_analytic);
-    let column = Column::fcc(*shape, a);
+    let column = Column::fcc(*shape, a, lateral);
     let m0 = material.mass(1.0);
     let masses = vec![m0; column.len()];
     // A stable relaxation step: the stiffest mode of the lattice is below
@@ -77,8 +96,7 @@ pub fn prepare(shape: &ColumnShape, material: &Material, sigma: f64) -> Result<P
     let mut asm = Assembly::new(
         law,
         column.positions.clone(),
-        column.box_size,
-        [true, true, true],
+        column.cell,
         &masses,
         vec![Role::Free; column.len()],
         column.particle_layer.clone(),
@@ -116,6 +134,27 @@ pub fn prepare(shape: &ColumnShape, material: &Material, sigma: f64) -> Result<P
         asm.step();
         iterations += 1;
     }
+    // Settle with the box fixed: rescaling the box re-rounds every absolute position (about
+    // 3e-17 m at z = 0.14 m), which leaves an unbalanced force near 2e-10 whatever the
+    // controller's tolerance; a fixed box lets the damped spheres find the balance down to
+    // the round-off of the overlaps themselves (measured: 2.5e-10 -> 2e-12 in ~500 steps).
+    // Left unbalanced, that residue sets spheres moving by ~1e-11 m/s before the pulse
+    // arrives, 1e-8 of the pulse's velocities, differently on every lateral cell.
+    let settle_target = SETTLE_FLOOR_FACTOR * f64::EPSILON * 2.0 * r / u_analytic;
+    let (mut settle_steps, mut lowest, mut since_lowest) = (0, f64::INFINITY, 0);
+    while settle_steps < MAX_SETTLE_STEPS && since_lowest < SETTLE_PATIENCE {
+        let unbalanced = asm.unbalanced_force();
+        if unbalanced < settle_target {
+            break;
+        }
+        if unbalanced < lowest {
+            (lowest, since_lowest) = (unbalanced, 0);
+        } else {
+            since_lowest += 1;
+        }
+        asm.step();
+        settle_steps += 1;
+    }
     asm.stop();
     asm.set_damping(0.0);
 
@@ -128,6 +167,7 @@ pub fn prepare(shape: &ColumnShape, material: &Material, sigma: f64) -> Result<P
     let contact_force = touching.iter().map(|s| s.normal_force).sum::<f64>() / count;
     Ok(PreparedColumn {
         shape: *shape,
+        lateral,
         material: *material,
         confining_stress: sigma,
         stress,
@@ -136,6 +176,7 @@ pub fn prepare(shape: &ColumnShape, material: &Material, sigma: f64) -> Result<P
         contact_distance: 2.0 * r - overlap,
         unbalanced_force,
         iterations,
+        settle_steps,
         assembly: asm,
     })
 }
@@ -151,9 +192,9 @@ impl PreparedColumn {
         )
     }
 
-    /// Particle-layer spacing `h = a / 2`, m.
+    /// Particle-layer spacing `h = a / 2`, m: the cell's height over its `2N` layers.
     pub fn layer_spacing(&self) -> f64 {
-        self.assembly.box_size().x / self.shape.k as f64 / 2.0
+        self.assembly.cell().vectors[2].z / self.shape.particle_layers() as f64
     }
 
     /// The column ready for a pulse (SPEC section 3, step 2): contacts across z dropped,
@@ -175,5 +216,20 @@ impl PreparedColumn {
         asm.set_damping(0.0);
         asm.refresh_forces();
         asm
+    }
+
+    /// The pulse-time column the time step is estimated on (SPEC sections 1-2): the pulse
+    /// assembly itself on the full cell; on the reduced cell, two copies of it side by side
+    /// (the `1 x 1` cubic cell, [`Column::cubic_from_reduced`]), wide enough for the
+    /// stiffest lattice mode, whose neighbours within a layer move against each other.
+    pub fn stiffness_probe(&self, cell_layer_density: &[f64]) -> Assembly {
+        let asm = self.pulse_assembly(cell_layer_density);
+        match self.lateral {
+            Lateral::Full => asm,
+            Lateral::Reduced => {
+                let (offsets, cell) = Column::cubic_from_reduced(asm.cell());
+                asm.tiled(&offsets, cell)
+            }
+        }
     }
 }

@@ -69,8 +69,7 @@ impl Plan {
 
         // The stiffest mode at the lightest admissible density (SPEC section 2).
         let lightest = vec![exp.density_range.0; exp.column.n];
-        let asm = prepared.pulse_assembly(&lightest);
-        let omega_max = stiffest_mode(&asm);
+        let omega_max = stiffest_mode(&prepared.stiffness_probe(&lightest));
         if !(omega_max.is_finite() && omega_max > 0.0) {
             return Err(Error::Simulation(format!(
                 "no stiff mode found (w_max = {omega_max})"
@@ -100,6 +99,17 @@ impl Plan {
     }
 }
 
+impl Plan {
+    /// The actuator's motion for a `wave` pulse (SPEC section 4).
+    pub fn drive(&self, wave: Wave) -> Drive {
+        Drive {
+            axis: wave.axis(),
+            amplitude: self.amplitude,
+            omega: self.w_p,
+        }
+    }
+}
+
 /// Sends the pulse of `exp` through the prepared column with crystal `densities` and records
 /// the layer-mean velocity along the pulse axis (SPEC section 4).
 pub fn simulate(
@@ -113,11 +123,7 @@ pub fn simulate(
     let layers = exp.column.particle_layers();
     let mut asm = prepared.pulse_assembly(&exp.cell_layer_densities(densities));
     asm.set_dt(plan.dt);
-    asm.set_drive(Some(Drive {
-        axis: exp.wave.axis(),
-        amplitude: plan.amplitude,
-        omega: plan.w_p,
-    }));
+    asm.set_drive(Some(plan.drive(exp.wave)));
     let axis = exp.wave.axis();
     let velocity = super::team::run_hot(|| {
         let mut velocity = vec![0.0; layers * plan.samples];

@@ -16,11 +16,19 @@ type V3 = Vector3<f64>;
 
 /// Lanczos steps. Ritz values converge fastest at the ends of the spectrum; 80 steps put the
 /// largest within ~1e-4 of `w_max^2` for the default column, far finer than the step needs.
-const LANCZOS_STEPS: usize = 80;
+pub const LANCZOS_STEPS: usize = 80;
 
 /// `w_max`, rad/s, of the assembly's free spheres with its current masses; grips are rigid
-/// (their contacts act as springs to ground).
+/// (their contacts act as springs to ground). [`LANCZOS_STEPS`] steps: an estimate from
+/// below, within ~1e-4 (measured: 2.59624e6 against 2.59647e6 rad/s converged, default
+/// column at the lightest density).
 pub fn stiffest_mode(asm: &Assembly) -> f64 {
+    stiffest_mode_with(asm, LANCZOS_STEPS)
+}
+
+/// [`stiffest_mode`] with `lanczos_steps` steps (400 converge it to 1e-12 on the default
+/// column, at 5x to 25x the cost).
+pub fn stiffest_mode_with(asm: &Assembly, lanczos_steps: usize) -> f64 {
     let pairs = asm.contacts();
     let states = asm.contact_states();
     let (inv_mass, inv_inertia) = asm.inverse_inertia();
@@ -95,7 +103,7 @@ pub fn stiffest_mode(asm: &Assembly) -> f64 {
         }
     };
 
-    let m = LANCZOS_STEPS.min(dim);
+    let m = lanczos_steps.clamp(1, dim);
     let mut basis: Vec<Vec<f64>> = Vec::with_capacity(m);
     // A fixed, dense, sign-alternating start vector (splitmix64), so every mode is present.
     let mut seed = 0x9E37_79B9_7F4A_7C15u64;

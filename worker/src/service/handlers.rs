@@ -16,7 +16,7 @@ use super::error::ApiError;
 use super::json::ApiJson;
 use super::metrics::Outcome;
 use super::AppState;
-use crate::dem::{self, PreparedColumn};
+use crate::dem::PreparedColumn;
 use crate::error::Error;
 use crate::evaluation::{self, PreparedExperiment};
 use crate::experiment::ColumnShape;
@@ -176,11 +176,7 @@ fn compute(
             .columns()
             .get_or_try_insert(&wire_experiment.column_fingerprint(), || {
                 let t = Instant::now();
-                let column = Arc::new(dem::prepare(
-                    &exp.column,
-                    &exp.material,
-                    exp.confining_stress,
-                )?);
+                let column = Arc::new(evaluation::prepare_column(exp)?);
                 let prep = PreparedExperiment::with_column(exp, column.clone())?;
                 let cost = prep.size_bytes();
                 let plans = Lru::new(PLANS_PER_COLUMN);
