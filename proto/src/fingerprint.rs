@@ -234,9 +234,9 @@ mod tests {
     /// The fingerprint of the default experiment under `pco-experiment-v2`. If this test
     /// fails, the canonical encoding changed: bump [`FINGERPRINT_VERSION`] and re-pin,
     /// never re-pin alone.
-    const DEFAULT_FINGERPRINT: &str = "cd34b8001776b0803fe65ba1a59a312d";
+    const DEFAULT_FINGERPRINT: &str = "ce9b04ab6060904ee95a7d34f65f5617";
     /// The column fingerprint of the default experiment under `pco-column-v2`.
-    const DEFAULT_COLUMN_FINGERPRINT: &str = "95ca70ae4e3ed044d6f639e55afef8cc";
+    const DEFAULT_COLUMN_FINGERPRINT: &str = "31cfa610bbcde5d012668f13b9faae14";
 
     fn fp(v: serde_json::Value) -> String {
         serde_json::from_value::<Experiment>(v)

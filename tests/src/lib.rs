@@ -19,9 +19,11 @@ pub fn tiny() -> Value {
     json!({"column": {"k": 2, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}})
 }
 
-/// A column long enough (about 0.1 s per evaluation) to be caught mid-evaluation.
+/// A column long enough (about 0.1 s per evaluation, on the full lateral cell: the reduced
+/// one would finish before it is caught) to be caught mid-evaluation.
 pub fn slow() -> Value {
-    json!({"column": {"k": 2, "n": 20, "buffer": 1, "crystal": 2, "detector": 15}})
+    json!({"column": {"k": 2, "n": 20, "buffer": 1, "crystal": 2, "detector": 15},
+           "lateral": "full"})
 }
 
 /// `Gamma_2`, the band with cells on the tiny column.

@@ -50,6 +50,9 @@ pub struct Experiment {
     density_range: Option<[f64; 2]>,
     /// Fraction of the critical time step (default 0.1).
     time_step_safety: Option<f64>,
+    /// `"reduced"` (default: the smallest periodic cell) or `"full"` (all K x K cells).
+    #[schema(example = "reduced")]
+    lateral: Option<String>,
 }
 
 /// Column geometry (SPEC section 1).
