@@ -58,6 +58,12 @@ fn prepared_state_matches_analytic_equilibrium() {
         p.overlap
     );
     assert!(p.unbalanced_force < 1e-5);
+    // The settling phase brings it to the round-off floor of the net forces.
+    assert!(
+        p.unbalanced_force < 1e-11,
+        "unbalanced {:e}",
+        p.unbalanced_force
+    );
 }
 
 /// Max |E(t) - E(0)| over the perturbation energy, and the drift (mean error over the last

@@ -19,9 +19,11 @@ pub struct Args {
     /// Address to listen on; port 0 picks a free port.
     #[arg(long, default_value = "127.0.0.1:8081")]
     listen: String,
-    /// Evaluations run at once; beyond them the worker answers 503 with Retry-After.
-    #[arg(long, default_value_t = 1)]
-    slots: usize,
+    /// Evaluations run at once; beyond them the worker answers 503 with Retry-After
+    /// [default: the number of cores, each slot on one thread: on the reduced cell a second
+    /// thread shortens one evaluation by little, while a second slot doubles throughput].
+    #[arg(long)]
+    slots: Option<usize>,
     /// Threads per slot [default: all cores / slots].
     #[arg(long)]
     threads_per_slot: Option<usize>,
@@ -96,7 +98,9 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
             .ok_or_else(|| format!("--cache-mb: {mb} is too large"))?,
     };
     Ok(ServiceConfig {
-        slots: args.slots,
+        slots: args
+            .slots
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(d.slots, |c| c.get())),
         threads_per_slot: args.threads_per_slot,
         token,
         max_body_bytes: args.max_body_bytes.unwrap_or(d.max_body_bytes),

@@ -31,6 +31,11 @@ fn chunk(n: usize) -> usize {
     n.div_ceil(rayon::current_num_threads()).max(1)
 }
 
+/// `a . b` as the kernel computes it: `a_z b_z + (a_y b_y + a_x b_x)`, fused.
+fn dot(a: &V3, b: &V3) -> f64 {
+    a.z.mul_add(b.z, a.y.mul_add(b.y, a.x * b.x))
+}
+
 /// A 64-byte-aligned local: its presence makes the compiler align the stack frame of the
 /// function it lives in to 64 bytes.
 #[repr(C, align(64))]
@@ -282,6 +287,7 @@ impl Assembly {
             for a in 0..3 {
                 b.branch[a][lane] = br[a];
             }
+            b.length[lane] = dot(&br, &br).sqrt();
         }
     }
 
@@ -340,23 +346,32 @@ impl Assembly {
         V3::new(f[0], f[1], f[2])
     }
 
-    /// Current branch vector of contact `c`.
-    fn branch(&self, c: usize) -> V3 {
+    /// Reference branch vector of contact `c`, its length, and the relative displacement
+    /// since the reference.
+    fn branch_parts(&self, c: usize) -> (V3, f64, V3) {
         let p = self.pairs[c];
         let (b, l) = (&self.blocks[c / LANES], c % LANES);
-        V3::new(b.branch[0][l], b.branch[1][l], b.branch[2][l])
-            + (self.kin[p.j as usize].disp - self.kin[p.i as usize].disp)
+        (
+            V3::new(b.branch[0][l], b.branch[1][l], b.branch[2][l]),
+            b.length[l],
+            self.kin[p.j as usize].disp - self.kin[p.i as usize].disp,
+        )
+    }
+
+    /// Current branch vector of contact `c`.
+    fn branch(&self, c: usize) -> V3 {
+        let (reference, _, d) = self.branch_parts(c);
+        reference + d
     }
 
     /// Overlap of contact `c` (<= 0 when apart), m: the kernel's arithmetic, so with the
     /// displacements of the last evaluation it is the overlap that evaluation used.
     fn overlap(&self, c: usize) -> f64 {
-        self.overlap_at(self.branch(c))
-    }
-
-    /// The overlap for current branch vector `l`, as the kernel computes it.
-    fn overlap_at(&self, l: V3) -> f64 {
-        2.0 * self.law.radius - l.z.mul_add(l.z, l.y.mul_add(l.y, l.x * l.x)).sqrt()
+        let (reference, length, d) = self.branch_parts(c);
+        let l = reference + d;
+        let stretch =
+            2.0f64.mul_add(dot(&reference, &d), dot(&d, &d)) / (dot(&l, &l).sqrt() + length);
+        (2.0 * self.law.radius - length) - stretch
     }
 
     /// Evaluates every contact with the current displacements and half-step velocities.
@@ -596,7 +611,7 @@ impl Assembly {
         let mut s = V3::zeros();
         for c in 0..self.pairs.len() {
             let l = self.branch(c);
-            let u = self.overlap_at(l);
+            let u = self.overlap(c);
             if u <= 0.0 {
                 continue;
             }

@@ -30,6 +30,9 @@ pub struct ContactBlock {
     pub j: [u32; LANES],
     /// Reference branch vector `x_ref_j + image - x_ref_i` (x, y, z rows), m.
     pub branch: [[f64; LANES]; 3],
+    /// Its length `|l_ref|`, m: the overlap is `(2R - |l_ref|)` minus the stretch since the
+    /// reference, which is computed from the small displacements alone (`interact_block`).
+    pub length: [f64; LANES],
     /// Accumulated tangential force on `j`, N.
     pub shear: [[f64; LANES]; 3],
     /// Unit normal at the previous step (all zero before the first touch).
@@ -49,6 +52,7 @@ impl Default for ContactBlock {
             i: [0; LANES],
             j: [0; LANES],
             branch: [[IDLE_BRANCH; LANES], [0.0; LANES], [0.0; LANES]],
+            length: [IDLE_BRANCH; LANES],
             shear: [[0.0; LANES]; 3],
             normal: [[0.0; LANES]; 3],
         }
@@ -273,9 +277,14 @@ impl HertzMindlin {
         let d = sub(dj, di);
         let dv = sub(vj, vi);
         let br = load(&b.branch);
+        let length = f64x4::new(b.length);
         let branch = [br[0] + d[0], br[1] + d[1], br[2] + d[2]];
         let dist = dot(branch, branch).sqrt();
-        let u = f64x4::splat(2.0 * self.radius) - dist;
+        // |l| - |l_ref| = (2 l_ref.d + d.d) / (|l| + |l_ref|): from the displacements, so
+        // the motion is resolved to round-off of itself, not of 2R - |l| (eps 2R ~ 4e-19 m,
+        // ~4e-10 of a 0.01 u_eq pulse's relative motion of neighbours).
+        let stretch = fma(f64x4::splat(2.0), dot(br, d), dot(d, d)) / (dist + length);
+        let u = (f64x4::splat(2.0 * self.radius) - length) - stretch;
         let touch = u.simd_gt(zero);
         let n = scale(branch, f64x4::splat(1.0) / dist);
         let up = touch.select(u, zero);
@@ -350,7 +359,7 @@ mod tests {
     #[allow(clippy::too_many_arguments)]
     fn reference(
         law: &HertzMindlin,
-        branch: [f64; 3],
+        (reference_branch, length, d): ([f64; 3], f64, [f64; 3]),
         dv: [f64; 3],
         wi: [f64; 3],
         wj: [f64; 3],
@@ -373,8 +382,10 @@ mod tests {
         let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
         let sc = |a: [f64; 3], s: f64| [a[0] * s, a[1] * s, a[2] * s];
         let z = [0.0; 3];
+        let branch = [0, 1, 2].map(|x| reference_branch[x] + d[x]);
         let dist = dot(branch, branch).sqrt();
-        let u = 2.0 * law.radius - dist;
+        let stretch = 2.0f64.mul_add(dot(reference_branch, d), dot(d, d)) / (dist + length);
+        let u = (2.0 * law.radius - length) - stretch;
         if u <= 0.0 {
             return (z, z, z, z, z, u);
         }
@@ -480,6 +491,7 @@ mod tests {
                     let dir = V3::new(rng.next(), rng.next(), rng.next()).normalize();
                     let len = 2e-3 - 1e-6 * (2.0 * rng.next());
                     let fresh = (case + l) % 3 == 0;
+                    b.length[l] = (dir * len).norm();
                     for a in 0..3 {
                         b.branch[a][l] = dir[a] * len;
                         let (shear, moment) = (rng.next(), rng.next());
@@ -499,15 +511,10 @@ mod tests {
                     let (i, j) = (l, l + 4);
                     let col = |m: &[[f64; LANES]; 3]| [m[0][l], m[1][l], m[2][l]];
                     let d = disp[j] - disp[i];
-                    let branch = [
-                        before.branch[0][l] + d.x,
-                        before.branch[1][l] + d.y,
-                        before.branch[2][l] + d.z,
-                    ];
                     let v = vel[j] - vel[i];
                     let (f, t, s, m, n, _overlap) = reference(
                         &law,
-                        branch,
+                        (col(&before.branch), before.length[l], [d.x, d.y, d.z]),
                         [v.x, v.y, v.z],
                         [angvel[i].x, angvel[i].y, angvel[i].z],
                         [angvel[j].x, angvel[j].y, angvel[j].z],
@@ -565,6 +572,7 @@ mod tests {
         b.j[0] = 1;
         b.branch[0][0] = 0.0;
         b.branch[2][0] = 2.0e-3 - 2.5e-7;
+        b.length[0] = b.branch[2][0];
         let mut kin = vec![Kin::default(); 2];
         kin[1].vel = V3::new(1.0, 0.0, 0.0);
         let mut out = [ContactForce::default(); LANES];

@@ -27,10 +27,10 @@ const GAIN: f64 = 0.5;
 /// Largest strain applied in one controller step.
 const MAX_STRAIN_STEP: f64 = 1e-4;
 const MAX_ITERATIONS: usize = 100_000;
-/// The settling phase's target, in units of the round-off floor of the unbalanced force,
-/// `eps 2R / u_eq` (an overlap is `2R - |l|`, resolved to about `eps 2R`; measured floor
-/// 1.0-1.5 of it).
-const SETTLE_FLOOR_FACTOR: f64 = 4.0;
+/// The settling phase's target for the unbalanced force (about 4500 eps): with overlaps
+/// resolved from the displacements (`kernel`), the floor is a few eps, reached in ~4000
+/// steps; 1e-12 takes ~800 and leaves pre-pulse drift velocities below 1e-10 of a pulse's.
+const SETTLE_TARGET: f64 = 1e-12;
 /// The settling phase also ends after this many steps without a new lowest unbalanced force
 /// (the floor fluctuates; a target just below it would never be met).
 const SETTLE_PATIENCE: usize = 200;
@@ -136,15 +136,14 @@ pub fn prepare(
     }
     // Settle with the box fixed: rescaling the box re-rounds every absolute position (about
     // 3e-17 m at z = 0.14 m), which leaves an unbalanced force near 2e-10 whatever the
-    // controller's tolerance; a fixed box lets the damped spheres find the balance down to
-    // the round-off of the overlaps themselves (measured: 2.5e-10 -> 2e-12 in ~500 steps).
-    // Left unbalanced, that residue sets spheres moving by ~1e-11 m/s before the pulse
-    // arrives, 1e-8 of the pulse's velocities, differently on every lateral cell.
-    let settle_target = SETTLE_FLOOR_FACTOR * f64::EPSILON * 2.0 * r / u_analytic;
+    // controller's tolerance; with the box fixed the damped spheres find the balance
+    // (measured: 2.5e-10 -> 1e-12 in ~800 steps). Left unbalanced, that residue sets spheres
+    // drifting by ~1e-11 m/s before the pulse arrives, 1e-8 of the pulse's velocities,
+    // differently on every lateral cell.
     let (mut settle_steps, mut lowest, mut since_lowest) = (0, f64::INFINITY, 0);
     while settle_steps < MAX_SETTLE_STEPS && since_lowest < SETTLE_PATIENCE {
         let unbalanced = asm.unbalanced_force();
-        if unbalanced < settle_target {
+        if unbalanced < SETTLE_TARGET {
             break;
         }
         if unbalanced < lowest {
