@@ -90,6 +90,12 @@ async fn bad_jobs_get_4xx_and_leave_the_database_unchanged() {
             "unknown field `typo`",
         ),
         (
+            format!("{{{b}, \"experiment\": {{\"lateral\": \"primitive\"}}}}"),
+            400,
+            "invalid_experiment",
+            "experiment.lateral",
+        ),
+        (
             format!("{{{e}, \"band\": {{\"omega\": [0, 2], \"mu_over_pi\": [0.2, 0.4], \"x\": 1}}}}"),
             400,
             "invalid_request",
@@ -250,5 +256,15 @@ async fn bad_evaluations_get_4xx_and_simulate_nothing() {
             "{v}"
         );
     }
+    // A lateral cell other than the two is named in the message.
+    let body = format!("{{{e}, {bands}, \"densities\": [1.0, 1.0]}}").replacen(
+        "\"experiment\": {",
+        "\"experiment\": {\"lateral\": \"Full\", ",
+        1,
+    );
+    let (s, v) = api.post_raw("/v1/evaluate", body).await;
+    assert_eq!((s, v["error"]["code"].as_str()), (400, Some(bad)), "{v}");
+    let message = v["error"]["message"].as_str().unwrap_or_default();
+    assert!(message.starts_with("experiment.lateral"), "{v}");
     assert_eq!(api.simulations().await, sims, "a bad request was simulated");
 }

@@ -238,6 +238,11 @@ fn bad_input_exits_2_with_one_line_naming_the_field() {
             with(&|v| v["experiment"]["wave"] = json!("Q")),
             "experiment.wave",
         ),
+        (
+            "unknown lateral cell",
+            with(&|v| v["experiment"]["lateral"] = json!("primitive")),
+            "experiment.lateral",
+        ),
         // JSON has no NaN: the literal is malformed JSON, rejected by the parser.
         (
             "NaN density",
