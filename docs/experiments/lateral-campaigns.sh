@@ -4,12 +4,13 @@
 # differences (issue 13). Also writes the reduced run's report beside each database.
 #
 #   bash docs/experiments/lateral-campaigns.sh [OUT_DIR]    # default /tmp/lateral-campaigns
+#   CAMPAIGNS=fig6-meander bash docs/experiments/lateral-campaigns.sh   # one of them
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 out="${1:-/tmp/lateral-campaigns}"
 mkdir -p "$out"
 cargo build --release -p coordinator >/dev/null
-for c in fig2-wave-speed fig3-homogeneous fig6-meander; do
+for c in ${CAMPAIGNS:-fig2-wave-speed fig3-homogeneous fig6-meander}; do
   for lateral in reduced full; do
     # The campaign's shared [experiment] table takes the cell; entries inherit it.
     sed "s/^\[experiment\]$/[experiment]\nlateral = \"$lateral\"/" "examples/$c.toml" >"$out/$c-$lateral.toml"

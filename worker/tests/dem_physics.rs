@@ -60,7 +60,7 @@ fn prepared_state_matches_analytic_equilibrium() {
     assert!(p.unbalanced_force < 1e-5);
     // The settling phase brings it to the round-off floor of the net forces.
     assert!(
-        p.unbalanced_force < 1e-11,
+        p.unbalanced_force < 1e-13,
         "unbalanced {:e}",
         p.unbalanced_force
     );

@@ -15,7 +15,7 @@
 
 use worker::dem::{stiffest_mode_with, Plan, PreparedColumn};
 use worker::evaluation::{self, PreparedExperiment};
-use worker::experiment::{Experiment, Lateral, Wave};
+use worker::experiment::{Experiment, Lateral, Taper, Wave};
 use worker::spectrum::Band;
 
 fn with_lateral(exp: &Experiment, lateral: Lateral) -> Experiment {
@@ -87,6 +87,13 @@ fn reduced_cell_matches_the_full_column_for_p_waves() {
     for (i, d) in density_vectors(&exp).iter().enumerate() {
         check(&format!("P densities #{i}"), &exp, d);
     }
+    // The Hann taper reads bands far below the strongest (Gamma_5 of an alternating crystal
+    // is ~7 orders below Gamma_1), where round-off noise would show first.
+    let hann = Experiment {
+        taper: Taper::Hann,
+        ..Experiment::default()
+    };
+    check("P hann", &hann, &[1.6, 0.4, 1.6, 0.4, 1.6, 0.4, 1.6, 0.4]);
 }
 
 #[test]

@@ -27,14 +27,17 @@ const GAIN: f64 = 0.5;
 /// Largest strain applied in one controller step.
 const MAX_STRAIN_STEP: f64 = 1e-4;
 const MAX_ITERATIONS: usize = 100_000;
-/// The settling phase's target for the unbalanced force (about 4500 eps): with overlaps
-/// resolved from the displacements (`kernel`), the floor is a few eps, reached in ~4000
-/// steps; 1e-12 takes ~800 and leaves pre-pulse drift velocities below 1e-10 of a pulse's.
-const SETTLE_TARGET: f64 = 1e-12;
+/// The settling phase's target for the unbalanced force (about 45 eps): with overlaps
+/// resolved from the displacements (`kernel`), the floor is a few eps. 1e-14 takes ~2,500
+/// steps (20-30 ms on the reduced cell, 0.4-0.5 s on the full default column); what is left
+/// sets spheres drifting by ~1e-15 of a pulse's velocities. At 1e-12 the deepest band of
+/// the fig6 campaign (11 orders below Gamma_1) still differed by 1.5e-6 between the two
+/// lateral cells; at 1e-14, 1.4e-8.
+const SETTLE_TARGET: f64 = 1e-14;
 /// The settling phase also ends after this many steps without a new lowest unbalanced force
 /// (the floor fluctuates; a target just below it would never be met).
 const SETTLE_PATIENCE: usize = 200;
-/// Steps the settling phase may take at most; with defaults it ends after about 500.
+/// Steps the settling phase may take at most; with defaults it ends after about 2,500.
 const MAX_SETTLE_STEPS: usize = 20_000;
 
 /// A column relaxed to the confining stress, at rest, fully periodic.
@@ -137,9 +140,9 @@ pub fn prepare(
     // Settle with the box fixed: rescaling the box re-rounds every absolute position (about
     // 3e-17 m at z = 0.14 m), which leaves an unbalanced force near 2e-10 whatever the
     // controller's tolerance; with the box fixed the damped spheres find the balance
-    // (measured: 2.5e-10 -> 1e-12 in ~800 steps). Left unbalanced, that residue sets spheres
-    // drifting by ~1e-11 m/s before the pulse arrives, 1e-8 of the pulse's velocities,
-    // differently on every lateral cell.
+    // (measured: 2.5e-10 -> 1e-14 in ~2,500 steps). Left unbalanced, that residue sets
+    // spheres drifting by ~1e-11 m/s before the pulse arrives, 1e-8 of the pulse's
+    // velocities, differently on every lateral cell.
     let (mut settle_steps, mut lowest, mut since_lowest) = (0, f64::INFINITY, 0);
     while settle_steps < MAX_SETTLE_STEPS && since_lowest < SETTLE_PATIENCE {
         let unbalanced = asm.unbalanced_force();
