@@ -81,7 +81,7 @@ impl ColumnShape {
             return Err(Error::invalid(
                 "column.k",
                 format!(
-                    "must be at least 2 (a sphere would touch its own periodic image), got {}",
+                    "must be at least 2 (the narrowest full column validated), got {}",
                     self.k
                 ),
             ));
