@@ -3,15 +3,10 @@
 //!
 //! The reduced cell integrates one sphere per particle layer and the full one `2 K^2`; they
 //! agree only if the explicit periodic images, the self-contacts and the time step on the
-//! wider probe cell are right. Band energies must agree within 1e-7 relative (SPEC section
-//! 1); measured 5e-12 (S) to 5e-9 (P), printed by each case.
-//!
-//! Recorded layer velocities must agree within 3e-9 of their maximum. Issue 13 asked for
-//! 1e-9: S runs are at 1e-10, P runs at 1.8e-9 to 2.4e-9. The P difference is no defect of
-//! the reduced cell: it sits on the pulse front of every layer with the same sign, and full
-//! columns of different widths differ from each other the same way (the all-light P run:
-//! full K = 2 against K = 3, 1.4e-9 of max). A defect in the images, self-contacts or step
-//! moves values by orders of magnitude more.
+//! wider probe cell are right. Tolerances (issue 13): band energies within 1e-7 relative
+//! (SPEC section 1), recorded layer velocities within 1e-9 of their maximum. Each case prints
+//! what it measured; a defect in the images, self-contacts or step moves values by orders of
+//! magnitude more.
 
 use worker::dem::{stiffest_mode_with, Plan, PreparedColumn};
 use worker::evaluation::{self, PreparedExperiment};
@@ -69,7 +64,7 @@ fn check(label: &str, exp: &Experiment, densities: &[f64]) {
     println!("{label}: band energies {band:.2e} relative, velocities {velocity:.2e} of max");
     assert!(band < 1e-7, "{label}: band energies differ by {band:e}");
     assert!(
-        velocity < 3e-9,
+        velocity < 1e-9,
         "{label}: velocities differ by {velocity:e} of max"
     );
 }

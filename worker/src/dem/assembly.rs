@@ -159,6 +159,9 @@ pub struct Assembly {
     adj_mid: Vec<u32>,
     adj: Vec<u32>,
     disp_at_build: Vec<V3>,
+    /// Displacements when the drive was set: the actuator moves by the drive from there
+    /// (its prepared position, not the bare lattice site).
+    drive_origin: Vec<V3>,
     rebuilds: usize,
 }
 
@@ -225,6 +228,7 @@ impl Assembly {
             adj_mid: Vec::new(),
             adj: Vec::new(),
             disp_at_build: vec![V3::zeros(); n],
+            drive_origin: vec![V3::zeros(); n],
             rebuilds: 0,
         };
         a.rebuild_contacts();
@@ -515,6 +519,7 @@ impl Assembly {
         let inv_mass = &self.inv_mass;
         let inv_inertia = &self.inv_inertia;
         let at_build = &self.disp_at_build;
+        let origin = &self.drive_origin;
         let max_moved2 = self
             .kin
             .par_iter_mut()
@@ -532,8 +537,8 @@ impl Assembly {
                         v[drive_axis] = (ua1 - ua0) / dt;
                         k.vel = v;
                         k.angvel = V3::zeros();
-                        let mut u = V3::zeros();
-                        u[drive_axis] = ua1;
+                        let mut u = origin[p];
+                        u[drive_axis] += ua1;
                         k.disp = u;
                     }
                     Role::Fixed => {
@@ -670,9 +675,14 @@ impl Assembly {
     }
 
     /// Sets the actuator motion and restarts the clock at 0.
+    ///
+    /// The actuator is displaced by the drive from where it is now. (Resetting it to the bare
+    /// lattice site instead jumped it by its prepared displacement, ~1e-17 m, which launched
+    /// a disturbance of ~2e-12 m/s along with every pulse, different on every cell.)
     pub fn set_drive(&mut self, drive: Option<Drive>) {
         self.drive = drive;
         self.time = 0.0;
+        self.drive_origin = self.kin.iter().map(|k| k.disp).collect();
     }
 
     /// Recomputes forces after a change of state made outside `step`.
