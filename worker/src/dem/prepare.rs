@@ -32,7 +32,7 @@ const MAX_ITERATIONS: usize = 100_000;
 /// steps (20-30 ms on the reduced cell, 0.4-0.5 s on the full default column); what is left
 /// sets spheres drifting by ~1e-15 of a pulse's velocities. At 1e-12 the deepest band of
 /// the fig6 campaign (11 orders below Gamma_1) still differed by 1.5e-6 between the two
-/// lateral cells; at 1e-14, 1.4e-8.
+/// lateral cells; at 1e-14, 2e-8.
 const SETTLE_TARGET: f64 = 1e-14;
 /// The settling phase also ends after this many steps without a new lowest unbalanced force
 /// (the floor fluctuates; a target just below it would never be met).
