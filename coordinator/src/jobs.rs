@@ -7,7 +7,12 @@
 //!    k"), and its stored value is returned: no network, no simulation;
 //! 2. else, if the simulation cache holds the point's densities (exact bits) for the
 //!    experiment with the job's band, a row with source `cache` is stored;
-//! 3. else the point is evaluated by the pool (the blocking thread waits on the async side),
+//! 3. else, if another job is simulating the same point right now (same fingerprint, same
+//!    density bits), the job waits for that simulation and stores it as `cache` too: one
+//!    simulation serves every band it was asked for, and the bits are those the job's own
+//!    would have (a [`Flight`] is held until the leader's row is stored, so no third job
+//!    asks the pool in between);
+//! 4. else the point is evaluated by the pool (the blocking thread waits on the async side),
 //!    and the row (with the simulation, merged into the cache) is stored.
 //!
 //! Rows are committed before the value is returned to the search. Powell's sequence of
@@ -95,6 +100,42 @@ struct Inner {
     permits: Arc<Semaphore>,
     progress: broadcast::Sender<Progress>,
     closing: AtomicBool,
+    /// Simulations in flight ([`Flight`]), by experiment fingerprint and density bits.
+    in_flight: Mutex<HashMap<FlightKey, watch::Receiver<Option<Simulation>>>>,
+}
+
+/// A point's identity for in-flight de-duplication: the experiment's fingerprint and the
+/// exact bits of its densities (as the simulation cache keys it).
+type FlightKey = (String, Vec<u8>);
+
+/// A simulation one job leads while others asking for the same point wait for it. Dropped
+/// (answered, failed or cancelled), it leaves the table; waiters that got no simulation
+/// from it look the point up again.
+struct Flight<'a> {
+    table: &'a Mutex<HashMap<FlightKey, watch::Receiver<Option<Simulation>>>>,
+    key: FlightKey,
+    answer: watch::Sender<Option<Simulation>>,
+}
+
+impl Flight<'_> {
+    /// Hands the simulation to every waiter.
+    fn land(&self, sim: &Simulation) {
+        self.answer.send_replace(Some(sim.clone()));
+    }
+}
+
+impl Drop for Flight<'_> {
+    fn drop(&mut self) {
+        lock(self.table).remove(&self.key);
+    }
+}
+
+/// What [`Inner::join_or_lead`] found for a point.
+enum Seat<'a> {
+    /// Another job is simulating it: wait for its answer.
+    Wait(watch::Receiver<Option<Simulation>>),
+    /// Nobody is: simulate it, and answer the jobs that come asking meanwhile.
+    Lead(Flight<'a>),
 }
 
 /// The job runner; cheap to clone.
@@ -127,6 +168,7 @@ impl Jobs {
                 permits: Arc::new(Semaphore::new(max_running.max(1))),
                 progress,
                 closing: AtomicBool::new(false),
+                in_flight: Mutex::new(HashMap::new()),
             }),
         }
     }
@@ -431,7 +473,8 @@ impl Inner {
     async fn measure_baseline(&self, id: &str, spec: &JobSpec) -> Result<f64> {
         let what = "baseline (d = 1)";
         let densities = spec.homogeneous();
-        let (b, source, sim) = match self.point(spec, &densities, what).await? {
+        let (point, _flight) = self.point(spec, &densities, what).await?;
+        let (b, source, sim) = match point {
             Point::Cached(s) => (s.energy(spec.band()), EvaluationSource::Cache, None),
             Point::Simulated(s) => (s.energy(spec.band()), EvaluationSource::Worker, Some(s)),
             Point::Unstable { message, worker } => {
@@ -453,14 +496,61 @@ impl Inner {
         Ok(b)
     }
 
-    /// The simulation of `densities`: from the cache when it has the job's band, else from
-    /// the pool.
-    async fn point(&self, spec: &JobSpec, densities: &[f64], what: &str) -> Result<Point> {
-        if let Some(sim) = self.store.simulation(&spec.fingerprint, densities).await? {
-            if sim.energy(spec.band()).is_some() {
-                return Ok(Point::Cached(sim));
-            }
+    /// The seat of a job asking for `key`: wait for the job already simulating it, or lead.
+    fn join_or_lead(&self, key: FlightKey) -> Seat<'_> {
+        let mut table = lock(&self.in_flight);
+        if let Some(waiting) = table.get(&key) {
+            return Seat::Wait(waiting.clone());
         }
+        let (answer, waiting) = watch::channel(None);
+        table.insert(key.clone(), waiting);
+        Seat::Lead(Flight {
+            table: &self.in_flight,
+            key,
+            answer,
+        })
+    }
+
+    /// The simulation of `densities`: from the cache when it has the job's band, else from
+    /// a job simulating the same point right now (SPEC 6: one simulation serves every band
+    /// it was asked for), else from the pool. With the point comes the [`Flight`] this job
+    /// leads, if any: keep it until the simulation is stored, so that no job asks the pool
+    /// for the point between the answer and the cache.
+    async fn point(
+        &self,
+        spec: &JobSpec,
+        densities: &[f64],
+        what: &str,
+    ) -> Result<(Point, Option<Flight<'_>>)> {
+        let key: FlightKey = (spec.fingerprint.clone(), bits::encode(densities));
+        let flight = loop {
+            if let Some(sim) = self.store.simulation(&spec.fingerprint, densities).await? {
+                if sim.energy(spec.band()).is_some() {
+                    return Ok((Point::Cached(sim), None));
+                }
+            }
+            match self.join_or_lead(key.clone()) {
+                Seat::Lead(flight) => break Some(flight),
+                Seat::Wait(mut answer) => {
+                    let sim = answer
+                        .wait_for(Option::is_some)
+                        .await
+                        .ok()
+                        .and_then(|s| s.clone());
+                    match sim {
+                        // The same bits a simulation of our own would give (workers are
+                        // deterministic); served like a cache hit.
+                        Some(sim) if sim.energy(spec.band()).is_some() => {
+                            return Ok((Point::Cached(sim), None))
+                        }
+                        // It lacked our band: simulate with ours.
+                        Some(_) => break None,
+                        // It failed or was cancelled: look again (cache, or lead).
+                        None => continue,
+                    }
+                }
+            }
+        };
         let request = proto::EvaluationRequest {
             experiment: spec.request.experiment.clone(),
             densities: densities.to_vec(),
@@ -468,19 +558,27 @@ impl Inner {
             spectrum: false,
         };
         match self.pool.evaluate(&request).await {
-            Ok(Outcome::Simulated { response, worker }) => Ok(Point::Simulated(Simulation {
-                bands: spec
-                    .bands
-                    .iter()
-                    .copied()
-                    .zip(response.band_energy.iter().copied())
-                    .collect(),
-                time_step: response.time_step,
-                steps: response.steps,
-                elapsed_s: response.elapsed_s,
-                worker,
-            })),
-            Ok(Outcome::Unstable { message, worker }) => Ok(Point::Unstable { message, worker }),
+            Ok(Outcome::Simulated { response, worker }) => {
+                let sim = Simulation {
+                    bands: spec
+                        .bands
+                        .iter()
+                        .copied()
+                        .zip(response.band_energy.iter().copied())
+                        .collect(),
+                    time_step: response.time_step,
+                    steps: response.steps,
+                    elapsed_s: response.elapsed_s,
+                    worker,
+                };
+                if let Some(flight) = &flight {
+                    flight.land(&sim);
+                }
+                Ok((Point::Simulated(sim), flight))
+            }
+            Ok(Outcome::Unstable { message, worker }) => {
+                Ok((Point::Unstable { message, worker }, None))
+            }
             Err(DispatchError::Exhausted { attempts, cause }) => Err(Error::EvaluationFailed {
                 what: what.to_owned(),
                 attempts,
@@ -547,14 +645,17 @@ impl Objective {
             failure: None,
         };
         let mut to_cache = None;
+        // Held until the row (and its simulation) is stored.
+        let mut _flight = None;
         if densities.iter().any(|d| !d.is_finite()) {
             row.failure = Some("x is not finite: nothing was simulated".to_owned());
         } else {
             let mut stop = self.stop.clone();
-            let point = tokio::select! {
+            let (point, flight) = tokio::select! {
                 p = self.inner.point(&spec, &densities, &what) => p?,
                 e = stopped(&mut stop) => return Err(e),
             };
+            _flight = flight;
             match point {
                 Point::Cached(sim) => {
                     row.source = EvaluationSource::Cache;
