@@ -34,9 +34,12 @@ pub struct Args {
     /// Worker services to start in this process.
     #[arg(long, default_value_t = 1)]
     local_workers: usize,
-    /// Slots of each local worker.
-    #[arg(long, default_value_t = 1)]
-    slots: usize,
+    /// Slots of each local worker, and the slots assumed of each `--worker` [default: local
+    /// workers share the cores one slot per core, one thread each (on the reduced cell a
+    /// second thread hardly shortens an evaluation, a second slot doubles throughput);
+    /// `--worker`s get 1].
+    #[arg(long)]
+    slots: Option<usize>,
     /// Remote workers to use as well (repeatable).
     #[arg(long = "worker", value_name = "URL")]
     workers: Vec<String>,
@@ -270,7 +273,7 @@ async fn start_app(args: &Args, db: &Path, workers: Vec<String>) -> Result<App, 
     App::start(Config {
         db: db.to_owned(),
         workers,
-        static_slots: u32::try_from(args.slots.max(1)).unwrap_or(1),
+        static_slots: u32::try_from(args.slots.unwrap_or(1).max(1)).unwrap_or(1),
         token: None,
         pool: coordinator::pool::PoolConfig {
             worker_token: super::env_token("PCO_WORKER_TOKEN"),
@@ -297,7 +300,11 @@ fn paths(args: &Args) -> (PathBuf, PathBuf) {
 
 /// Starts the local workers and lists every worker URL (local, then `--worker`).
 async fn start_workers(args: &Args) -> Result<(Vec<LocalWorker>, Vec<String>), ExitCode> {
-    let locals = match LocalWorker::start_many(args.local_workers, args.slots).await {
+    let slots = args.slots.unwrap_or_else(|| {
+        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        (cores / args.local_workers.max(1)).max(1)
+    });
+    let locals = match LocalWorker::start_many(args.local_workers, slots).await {
         Ok(l) => l,
         Err(e) => {
             eprintln!("error: cannot start local workers: {e}");
