@@ -17,13 +17,11 @@ pub fn simulate_chain(exp: &Experiment, plan: &Plan, densities: &[f64]) -> Recor
     let k = plan.k_mode;
     let dt = plan.dt;
     let drive = plan.drive(exp.wave);
-    let disp_at = |t: f64| drive.displacement(t);
-    let vel_at = |t: f64| drive.velocity(t);
     let driven = |i: usize| i < 2;
     let fixed = |i: usize| i + 2 >= layers;
     let mut u = vec![0.0; layers];
     let mut v = vec![0.0; layers];
-    v[0] = vel_at(0.0);
+    v[0] = drive.velocity(0.0);
     v[1] = v[0];
     let force = |u: &[f64], f: &mut [f64]| {
         for i in 0..layers {
@@ -42,7 +40,7 @@ pub fn simulate_chain(exp: &Experiment, plan: &Plan, densities: &[f64]) -> Recor
                 let t1 = t + dt;
                 for i in 0..layers {
                     if driven(i) {
-                        u[i] = disp_at(t1);
+                        u[i] = drive.displacement(t1);
                     } else if !fixed(i) {
                         v[i] += 0.5 * dt * f[i] / mass[i];
                         u[i] += dt * v[i];
@@ -51,7 +49,7 @@ pub fn simulate_chain(exp: &Experiment, plan: &Plan, densities: &[f64]) -> Recor
                 force(&u, &mut f);
                 for i in 0..layers {
                     if driven(i) {
-                        v[i] = vel_at(t1);
+                        v[i] = drive.velocity(t1);
                     } else if !fixed(i) {
                         v[i] += 0.5 * dt * f[i] / mass[i];
                     }

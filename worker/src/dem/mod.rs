@@ -27,5 +27,5 @@ pub use neighbours::{find_pairs, Pair};
 pub use prepare::{prepare, PreparedColumn, STRESS_TOLERANCE};
 pub use pulse::{simulate, Plan};
 pub use recording::Recording;
-pub use timestep::{stiffest_mode, stiffest_mode_with, LANCZOS_STEPS};
+pub use timestep::{stiffest_mode, stiffest_mode_with};
 pub use velocity::group_velocity;

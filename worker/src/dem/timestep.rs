@@ -16,7 +16,7 @@ type V3 = Vector3<f64>;
 
 /// Lanczos steps. Ritz values converge fastest at the ends of the spectrum; 80 steps put the
 /// largest within ~1e-4 of `w_max^2` for the default column, far finer than the step needs.
-pub const LANCZOS_STEPS: usize = 80;
+const LANCZOS_STEPS: usize = 80;
 
 /// `w_max`, rad/s, of the assembly's free spheres with its current masses; grips are rigid
 /// (their contacts act as springs to ground). [`LANCZOS_STEPS`] steps: an estimate from
