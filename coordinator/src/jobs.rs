@@ -101,18 +101,21 @@ struct Inner {
     progress: broadcast::Sender<Progress>,
     closing: AtomicBool,
     /// Simulations in flight ([`Flight`]), by experiment fingerprint and density bits.
-    in_flight: Mutex<HashMap<FlightKey, watch::Receiver<Option<Simulation>>>>,
+    in_flight: FlightTable,
 }
 
 /// A point's identity for in-flight de-duplication: the experiment's fingerprint and the
 /// exact bits of its densities (as the simulation cache keys it).
 type FlightKey = (String, Vec<u8>);
 
+/// The points in flight, each with the receiver its waiters clone.
+type FlightTable = Mutex<HashMap<FlightKey, watch::Receiver<Option<Simulation>>>>;
+
 /// A simulation one job leads while others asking for the same point wait for it. Dropped
 /// (answered, failed or cancelled), it leaves the table; waiters that got no simulation
 /// from it look the point up again.
 struct Flight<'a> {
-    table: &'a Mutex<HashMap<FlightKey, watch::Receiver<Option<Simulation>>>>,
+    table: &'a FlightTable,
     key: FlightKey,
     answer: watch::Sender<Option<Simulation>>,
 }
