@@ -201,7 +201,7 @@ async fn method_not_allowed() -> Response {
 
 async fn view_of(app: &App, id: &str) -> Result<proto::Job> {
     let job = app.store().existing_job(id).await?;
-    app.store().job_view(&job).await
+    app.job_view(&job).await
 }
 
 /// Create a job: validate, store (status `queued`), start its search.
@@ -228,7 +228,7 @@ async fn list_jobs(State(app): State<App>) -> Result<Json<Vec<proto::Job>>> {
     let jobs = app.store().jobs().await?;
     let mut out = Vec::with_capacity(jobs.len());
     for j in &jobs {
-        out.push(app.store().job_view(j).await?);
+        out.push(app.job_view(j).await?);
     }
     Ok(Json(out))
 }
@@ -463,7 +463,8 @@ async fn openapi() -> Json<utoipa::openapi::OpenApi> {
     components(schemas(
         schema::JobRequest, schema::Experiment, schema::Column, schema::Material,
         schema::Pulse, schema::Band, schema::OptimizerOptions, schema::Job, schema::Best,
-        schema::JobResult, schema::EvaluationRow, schema::WorkerRegistration,
+        schema::JobResult, schema::Phases, schema::ScreenSummary, schema::StartSummary,
+        schema::JobProgress, schema::EvaluationRow, schema::WorkerRegistration,
         schema::WorkerView, schema::ErrorBody, schema::ErrorDetail, schema::CampaignView,
         schema::CampaignJobView, schema::FixedView,
     )),

@@ -122,8 +122,9 @@ async fn evaluate(guard: Running) {
     let outcome = match serde_json::from_str::<proto::EvaluationRequest>(request_json) {
         Err(e) => Err(format!("the stored request is unreadable: {e}")),
         Ok(request) => {
+            let tenant = format!("campaign {campaign_id}");
             let reply = tokio::select! {
-                r = inner.pool.evaluate(&request) => r,
+                r = inner.pool.evaluate(&tenant, &request) => r,
                 _ = stop.wait_for(|s| *s) => return,
             };
             match reply {

@@ -1,43 +1,63 @@
-//! Running jobs: one Powell search per job on a blocking thread, its objective backed by
-//! the store and the pool, and the job life cycle around it.
+//! Running jobs: each job's searches (SPEC section 7), their objective backed by the store
+//! and the pool, and the job life cycle around them.
 //!
-//! The objective's `k`-th call of a job (`seq = k`):
-//! 1. if the job has a stored evaluation `k` (a resumed or replayed search), its `x` must
-//!    equal the requested point bit for bit (else the job fails: "replay diverged at seq
-//!    k"), and its stored value is returned: no network, no simulation;
+//! A job runs one of three [`Method`]s: a single Powell search; several Powell searches at
+//! once (`starts`); or the global search, a screen of binary layouts (every batch of
+//! [`Screen`] sent to the pool at once) and then Powell polishes from the best distinct
+//! layouts, all at once. Each Powell search runs on a blocking thread of its own. Every
+//! evaluation row carries the search that asked for it, `(phase, start)`, and its `step` in
+//! that search's own sequence; the row's `seq` is only the order rows were committed.
+//!
+//! A new evaluation of a point:
+//! 1. if the search has a stored row at this step (a resumed or replayed search), its `x`
+//!    must equal the requested point bit for bit (else the job fails: "replay diverged"),
+//!    and its stored value is returned: no network, no simulation;
 //! 2. else, if the simulation cache holds the point's densities (exact bits) for the
 //!    experiment with the job's band, a row with source `cache` is stored;
-//! 3. else, if another job is simulating the same point right now (same fingerprint, same
-//!    density bits), the job waits for that simulation and stores it as `cache` too: one
-//!    simulation serves every band it was asked for, and the bits are those the job's own
-//!    would have (a [`Flight`] is held until the leader's row is stored, so no third job
-//!    asks the pool in between);
-//! 4. else the point is evaluated by the pool (the blocking thread waits on the async side),
-//!    and the row (with the simulation, merged into the cache) is stored.
+//! 3. else, if another search (of this job or another) is simulating the same point right
+//!    now (same fingerprint, same density bits), it waits for that simulation and stores it
+//!    as `cache` too: one simulation serves every band it was asked for, and the bits are
+//!    those its own would have (a [`Flight`] is held until the leader's row is stored, so no
+//!    third search asks the pool in between);
+//! 4. else the point is evaluated by the pool (in the job's lane of the fair queue), and
+//!    the row (with the simulation, merged into the cache) is stored.
 //!
-//! Rows are committed before the value is returned to the search. Powell's sequence of
-//! points is a pure function of the values it was given, so re-running a search from its
-//! start against its stored rows reproduces it bit for bit, and then continues it: that is
-//! the whole of resume, after a crash as after a cancel.
+//! Rows are committed before the value is returned to the search. Every search's sequence
+//! of points is a pure function of the job and the values it was given (Powell's, and the
+//! screen's, which takes a batch's values in any order), so re-running the job from its
+//! start against its stored rows reproduces it bit for bit, whatever the pool and the
+//! order replies arrived in, and then continues it: that is the whole of resume, after a
+//! crash as after a cancel.
+//!
+//! A multi-start or global job's result is the best point evaluated (ties: the screen
+//! first, then the lower start and step), with the SciPy fields of the Powell search that
+//! ended lowest, `nfev` counting every evaluation, and `phases`. A Powell search whose
+//! evaluations fail (a worker error after retries, a 4xx) or that Powell gives up ends on
+//! its own; the job fails only when none ends with a finite value, or when the screen
+//! cannot be completed.
 //!
 //! Normalisation: `value = L(d(X), band) / baseline` with `baseline = L(d = 1, band)`, the
-//! homogeneous column. When `d(x0)` is exactly the homogeneous column (the default
-//! `x0 = pi/2` over a range centred on 1), the first evaluation is the baseline and its
-//! value is 1; otherwise the baseline is measured first (through the same cache and pool)
-//! and kept with the job only (it is not one of the search's evaluations, so
+//! homogeneous column. A single Powell search whose `d(x0)` is exactly the homogeneous
+//! column (the default `x0 = pi/2` over a range centred on 1) measures it as its first
+//! evaluation, whose value is 1; every other job measures it first (through the same cache
+//! and pool) and keeps it with the job only (it is not one of the search's evaluations, so
 //! `nfev == rows`). A baseline that is 0 or not finite fails the job.
 //!
 //! Unstable simulations: a worker's 500 `simulation_failed` is recorded as a row with value
-//! NaN (band energy NULL, the message in `failure`) and NaN goes to Powell, which handles
-//! it as SciPy does. Such failures are not put into the shared cache. A non-finite `X`
-//! (which Powell can only reach through NaN values) is not simulated: its value is NaN.
+//! NaN (band energy NULL, the message in `failure`) and NaN goes to the search, which
+//! handles it as SciPy does (the screen ranks it last). Such failures are not put into the
+//! shared cache. A non-finite `X` (which Powell can only reach through NaN values) is not
+//! simulated: its value is NaN.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use proto::{EvaluationSource, JobResult, JobStatus};
+use proto::{
+    EvaluationSource, JobProgress, JobResult, JobStatus, Phase, Phases, ScreenSummary,
+    StartSummary,
+};
 use tokio::runtime::Handle;
 use tokio::sync::{broadcast, watch, Semaphore};
 
@@ -45,7 +65,9 @@ use crate::bits;
 use crate::error::{Error, Result};
 use crate::metrics::{Metrics, Served};
 use crate::pool::{DispatchError, Outcome, Pool};
-use crate::powell::{try_minimize_powell, TryObjective, TryPowellError};
+use crate::powell::{try_minimize_powell, PowellResult, TryObjective, TryPowellError};
+use crate::search::screen::{self, Screen};
+use crate::search::Method;
 use crate::spec::JobSpec;
 use crate::store::{NewEvaluation, Replayed, Simulation, Store};
 
@@ -75,8 +97,10 @@ impl Stop {
 pub struct Progress {
     /// The job.
     pub job_id: String,
-    /// The evaluation's position.
+    /// The evaluation's row (`seq`).
     pub seq: u64,
+    /// The search that asked for it.
+    pub phase: Phase,
     /// The value given to the search.
     pub value: f64,
     /// Where it came from.
@@ -90,6 +114,7 @@ pub struct Progress {
 struct Active {
     stop: watch::Sender<Stop>,
     done: watch::Receiver<bool>,
+    progress: Arc<Mutex<JobProgress>>,
 }
 
 struct Inner {
@@ -186,6 +211,13 @@ impl Jobs {
         self.inner.closing.load(Ordering::SeqCst)
     }
 
+    /// Where the search of job `id` is, if it runs in this process.
+    pub fn progress(&self, id: &str) -> Option<JobProgress> {
+        lock(&self.inner.active)
+            .get(id)
+            .map(|a| lock(&a.progress).clone())
+    }
+
     /// Whether a search of job `id` is running in this process.
     pub fn is_active(&self, id: &str) -> bool {
         lock(&self.inner.active).contains_key(id)
@@ -202,17 +234,19 @@ impl Jobs {
         }
         let (stop_tx, stop_rx) = watch::channel(Stop::Run);
         let (done_tx, done_rx) = watch::channel(false);
+        let progress = Arc::new(Mutex::new(JobProgress::default()));
         active.insert(
             id.to_owned(),
             Active {
                 stop: stop_tx,
                 done: done_rx,
+                progress: Arc::clone(&progress),
             },
         );
         let inner = Arc::clone(&self.inner);
         let id = id.to_owned();
         tokio::spawn(async move {
-            let outcome = Inner::drive(&inner, &id, stop_rx).await;
+            let outcome = Inner::drive(&inner, &id, stop_rx, progress).await;
             if let Err(e) = inner.conclude(&id, outcome).await {
                 tracing::error!(job = %id, error = %e, "cannot record the job's end");
             }
@@ -379,8 +413,9 @@ impl Inner {
         self: &Arc<Self>,
         id: &str,
         mut stop: watch::Receiver<Stop>,
+        progress: Arc<Mutex<JobProgress>>,
     ) -> Result<JobResult> {
-        let permit = tokio::select! {
+        let _permit = tokio::select! {
             p = Arc::clone(&self.permits).acquire_owned() => {
                 p.map_err(|_| Error::ShuttingDown)?
             }
@@ -400,48 +435,87 @@ impl Inner {
         {
             return Err(Error::Cancelled);
         }
-        let replay = self.store.replay(id).await?;
+        let mut replay = Replays::new(self.store.replay(id).await?)?;
         let mut baseline = job.baseline;
-        let homogeneous = spec.homogeneous();
-        let starts_homogeneous = bits::same_bits(&spec.map.densities(&spec.x0), &homogeneous);
-        if baseline.is_none() && !starts_homogeneous {
+        // A single Powell search from the homogeneous column measures the baseline as its
+        // first evaluation; every other search needs it before its first value.
+        let first_is_baseline = spec.method == Method::Powell
+            && bits::same_bits(&spec.map.densities(&spec.x0), &spec.homogeneous());
+        if baseline.is_none() && !first_is_baseline {
             let b = tokio::select! {
                 b = self.measure_baseline(id, &spec) => b?,
                 e = stopped(&mut stop) => return Err(e),
             };
             baseline = Some(b);
         }
-        tracing::info!(job = %id, replay = replay.len(), "search starts");
-        let mut objective = Objective {
+        tracing::info!(job = %id, replay = replay.len(), method = ?spec.method, "search starts");
+        let run = Arc::new(Run {
             inner: Arc::clone(self),
-            handle: Handle::current(),
             job_id: id.to_owned(),
             spec: Arc::clone(&spec),
-            replay,
-            seq: 0,
-            baseline,
+            baseline: Mutex::new(baseline),
             stop,
+            progress,
+        });
+        let result = match &spec.method {
+            Method::Powell => {
+                run.set_progress(|p| {
+                    p.phase = Phase::Powell;
+                    p.starts_total = 1;
+                    p.starts_running = 1;
+                });
+                let r = run
+                    .powell(Phase::Powell, 0, spec.x0.clone(), replay.take(Phase::Powell, 0))
+                    .await?;
+                Ok(JobResult {
+                    x: r.x,
+                    fun: r.fun,
+                    nfev: r.nfev as u64,
+                    nit: r.nit as u64,
+                    status: r.status.code(),
+                    message: r.message,
+                    direc: r.direc,
+                    phases: None,
+                })
+            }
+            Method::MultiStart(points) => {
+                run.set_progress(|p| p.phase = Phase::Powell);
+                let starts = run.starts(Phase::Powell, points.clone(), &mut replay).await?;
+                run.conclude(None, starts).await
+            }
+            Method::Global {
+                budget,
+                polish,
+                seed,
+            } => {
+                let screen = run
+                    .screen(*budget, *seed, replay.take_screen())
+                    .await?;
+                let best = screen.best(*polish);
+                if best.is_empty() {
+                    return Err(Error::Search(format!(
+                        "every one of the screen's {} layouts failed to simulate: nothing to \
+                         polish (see the evaluations' failures)",
+                        screen.asked()
+                    )));
+                }
+                let (x, fun) = (screen::layout_x(best[0].0, spec.dimension), best[0].1);
+                let summary = ScreenSummary {
+                    evaluations: screen.asked(),
+                    exhaustive: screen.is_exhaustive(),
+                    x,
+                    fun,
+                };
+                let points = best
+                    .iter()
+                    .map(|&(l, _)| screen::layout_x(l, spec.dimension))
+                    .collect();
+                run.set_progress(|p| p.phase = Phase::Polish);
+                let starts = run.starts(Phase::Polish, points, &mut replay).await?;
+                run.conclude(Some(summary), starts).await
+            }
         };
-        let result = tokio::task::spawn_blocking(move || {
-            let r = try_minimize_powell(&mut objective, &spec.x0, &spec.powell);
-            drop(permit);
-            r
-        })
-        .await
-        .map_err(|e| Error::Internal(format!("search thread: {e}")))?;
-        match result {
-            Ok(r) => Ok(JobResult {
-                x: r.x,
-                fun: r.fun,
-                nfev: r.nfev as u64,
-                nit: r.nit as u64,
-                status: r.status.code(),
-                message: r.message,
-                direc: r.direc,
-            }),
-            Err(TryPowellError::Objective { error, .. }) => Err(error),
-            Err(TryPowellError::Powell(e)) => Err(Error::Search(e.to_string())),
-        }
+        result
     }
 
     /// Records how the search ended.
@@ -476,7 +550,7 @@ impl Inner {
     async fn measure_baseline(&self, id: &str, spec: &JobSpec) -> Result<f64> {
         let what = "baseline (d = 1)";
         let densities = spec.homogeneous();
-        let (point, _flight) = self.point(spec, &densities, what).await?;
+        let (point, _flight) = self.point(id, spec, &densities, what).await?;
         let (b, source, sim) = match point {
             Point::Cached(s) => (s.energy(spec.band()), EvaluationSource::Cache, None),
             Point::Simulated(s) => (s.energy(spec.band()), EvaluationSource::Worker, Some(s)),
@@ -521,6 +595,7 @@ impl Inner {
     /// for the point between the answer and the cache.
     async fn point(
         &self,
+        job_id: &str,
         spec: &JobSpec,
         densities: &[f64],
         what: &str,
@@ -560,7 +635,7 @@ impl Inner {
             bands: spec.bands.clone(),
             spectrum: false,
         };
-        match self.pool.evaluate(&request).await {
+        match self.pool.evaluate(job_id, &request).await {
             Ok(Outcome::Simulated { response, worker }) => {
                 let sim = Simulation {
                     bands: spec
@@ -602,39 +677,360 @@ impl Inner {
     }
 }
 
-/// The objective of one job's search (runs on the search's blocking thread).
-struct Objective {
-    inner: Arc<Inner>,
-    handle: Handle,
-    job_id: String,
-    spec: Arc<JobSpec>,
-    replay: Vec<Replayed>,
-    seq: u64,
-    baseline: Option<f64>,
-    stop: watch::Receiver<Stop>,
+/// A job's stored rows, by the search that asked for them.
+struct Replays {
+    total: usize,
+    by_search: HashMap<(Phase, u64), Vec<Replayed>>,
 }
 
-impl Objective {
-    fn emit(&self, seq: u64, value: f64, served: Served, started: Instant, worker_elapsed: f64) {
-        self.inner.metrics.served(served);
-        let _ = self.inner.progress.send(Progress {
+impl Replays {
+    /// Groups rows (in `seq` order) by `(phase, start)`, each group in `step` order; a
+    /// Powell search's steps must run from 0 without gaps (it asks one point at a time).
+    fn new(rows: Vec<Replayed>) -> Result<Replays> {
+        let total = rows.len();
+        let mut by_search: HashMap<(Phase, u64), Vec<Replayed>> = HashMap::new();
+        for r in rows {
+            by_search.entry((r.phase, r.start)).or_default().push(r);
+        }
+        for ((phase, start), rows) in &mut by_search {
+            rows.sort_by_key(|r| r.step);
+            if *phase != Phase::Screen {
+                if let Some((i, r)) = rows.iter().enumerate().find(|(i, r)| r.step != *i as u64) {
+                    return Err(Error::Corrupt(format!(
+                        "evaluations: {phase} search {start} has no step {i} before step {}",
+                        r.step
+                    )));
+                }
+            }
+        }
+        Ok(Replays { total, by_search })
+    }
+
+    fn len(&self) -> usize {
+        self.total
+    }
+
+    /// The rows of one Powell search, in step order.
+    fn take(&mut self, phase: Phase, start: u64) -> Vec<Replayed> {
+        self.by_search.remove(&(phase, start)).unwrap_or_default()
+    }
+
+    /// The screen's rows by step.
+    fn take_screen(&mut self) -> HashMap<u64, Replayed> {
+        self.take(Phase::Screen, 0)
+            .into_iter()
+            .map(|r| (r.step, r))
+            .collect()
+    }
+}
+
+/// How one Powell search of a multi-start or global job ended.
+struct StartOutcome {
+    phase: Phase,
+    start: u64,
+    x0: Vec<f64>,
+    result: Result<PowellResult>,
+}
+
+/// Whether a Powell search's error ends only that search (the job goes on with the others)
+/// rather than the job: its evaluations could not be made, or Powell itself gave up.
+fn ends_only_the_search(e: &Error) -> bool {
+    matches!(
+        e,
+        Error::EvaluationFailed { .. } | Error::WorkerRejected { .. } | Error::Search(_)
+    )
+}
+
+/// One running job: what its searches share.
+struct Run {
+    inner: Arc<Inner>,
+    job_id: String,
+    spec: Arc<JobSpec>,
+    /// `None` only before a single Powell search's first evaluation (see `drive`).
+    baseline: Mutex<Option<f64>>,
+    stop: watch::Receiver<Stop>,
+    progress: Arc<Mutex<JobProgress>>,
+}
+
+impl Run {
+    fn set_progress(&self, f: impl FnOnce(&mut JobProgress)) {
+        f(&mut lock(&self.progress));
+    }
+
+    fn emit(&self, ev: Progress) {
+        self.inner.metrics.served(ev.served);
+        let _ = self.inner.progress.send(ev);
+    }
+
+    /// One Powell search from `x0` on a blocking thread, replaying `replay` first.
+    async fn powell(
+        self: &Arc<Self>,
+        phase: Phase,
+        start: u64,
+        x0: Vec<f64>,
+        replay: Vec<Replayed>,
+    ) -> Result<PowellResult> {
+        let mut objective = Objective {
+            run: Arc::clone(self),
+            handle: Handle::current(),
+            phase,
+            start,
+            replay,
+            step: 0,
+        };
+        let options = self.spec.powell.clone();
+        let result = tokio::task::spawn_blocking(move || {
+            try_minimize_powell(&mut objective, &x0, &options)
+        })
+        .await
+        .map_err(|e| Error::Internal(format!("search thread: {e}")))?;
+        match result {
+            Ok(r) => Ok(r),
+            Err(TryPowellError::Objective { error, .. }) => Err(error),
+            Err(TryPowellError::Powell(e)) => Err(Error::Search(e.to_string())),
+        }
+    }
+
+    /// Powell searches from every point at once (`start` = the point's index). An error
+    /// that ends only its search is kept in its outcome; any other ends the job.
+    async fn starts(
+        self: &Arc<Self>,
+        phase: Phase,
+        points: Vec<Vec<f64>>,
+        replay: &mut Replays,
+    ) -> Result<Vec<StartOutcome>> {
+        let total = points.len() as u64;
+        self.set_progress(|p| {
+            p.starts_total = total;
+            p.starts_running = total;
+            p.starts_done = 0;
+        });
+        let mut set = tokio::task::JoinSet::new();
+        for (k, x0) in points.into_iter().enumerate() {
+            let start = k as u64;
+            let rows = replay.take(phase, start);
+            let run = Arc::clone(self);
+            set.spawn(async move {
+                let result = run.powell(phase, start, x0.clone(), rows).await;
+                run.set_progress(|p| {
+                    p.starts_running -= 1;
+                    p.starts_done += 1;
+                });
+                StartOutcome {
+                    phase,
+                    start,
+                    x0,
+                    result,
+                }
+            });
+        }
+        let mut outcomes = Vec::new();
+        while let Some(done) = set.join_next().await {
+            outcomes.push(done.map_err(|e| Error::Internal(format!("search task: {e}")))?);
+        }
+        outcomes.sort_by_key(|o| o.start);
+        // The first error (in start order) that is not one search's own ends the job; a
+        // cancel or shutdown reaches every search, so any of them reports it.
+        if let Some(i) = outcomes
+            .iter()
+            .position(|o| o.result.as_ref().is_err_and(|e| !ends_only_the_search(e)))
+        {
+            if let Err(e) = outcomes.swap_remove(i).result {
+                return Err(e);
+            }
+        }
+        Ok(outcomes)
+    }
+
+    /// The screen of binary layouts: each batch goes to the pool at once, its values come
+    /// back in any order, and the next batch is chosen from them.
+    async fn screen(
+        self: &Arc<Self>,
+        budget: u64,
+        seed: u64,
+        replay: HashMap<u64, Replayed>,
+    ) -> Result<Screen> {
+        let nc = self.spec.dimension;
+        let mut screen = Screen::new(nc, budget, seed);
+        self.set_progress(|p| {
+            p.phase = Phase::Screen;
+            p.screen_total = screen.total();
+            p.screen_done = 0;
+        });
+        loop {
+            let batch = screen.next_batch();
+            if batch.is_empty() {
+                return Ok(screen);
+            }
+            let mut set = tokio::task::JoinSet::new();
+            for (step, layout) in batch {
+                let x = screen::layout_x(layout, nc);
+                if let Some(r) = replay.get(&step) {
+                    if !bits::same_bits(&r.x, &x) {
+                        return Err(Error::ReplayDiverged {
+                            seq: r.seq,
+                            detail: format!(
+                                "screen step {step}: stored x = {:?}, the screen asked for \
+                                 x = {x:?}",
+                                r.x
+                            ),
+                        });
+                    }
+                    self.emit(Progress {
+                        job_id: self.job_id.clone(),
+                        seq: r.seq,
+                        phase: Phase::Screen,
+                        value: r.value,
+                        served: Served::Replay,
+                        wall: Duration::ZERO,
+                        worker_elapsed: 0.0,
+                    });
+                    screen.record(layout, r.value);
+                    self.set_progress(|p| p.screen_done += 1);
+                    continue;
+                }
+                let run = Arc::clone(self);
+                set.spawn(async move {
+                    let v = run.evaluate(Phase::Screen, 0, step, &x).await;
+                    (layout, v)
+                });
+            }
+            // Dropping the set (an error, a stop) aborts the evaluations still out; the
+            // rows already stored are replayed at the next start.
+            while let Some(done) = set.join_next().await {
+                let (layout, value) =
+                    done.map_err(|e| Error::Internal(format!("screen task: {e}")))?;
+                screen.record(layout, value?);
+                self.set_progress(|p| p.screen_done += 1);
+            }
+        }
+    }
+
+    /// The result of a multi-start or global job: the best point evaluated (SPEC 7; ties
+    /// go to the earlier search and step, never to timing), the SciPy fields of the
+    /// best-ending search, every search's summary, and `nfev` = every evaluation of the job.
+    async fn conclude(
+        &self,
+        screen: Option<ScreenSummary>,
+        outcomes: Vec<StartOutcome>,
+    ) -> Result<JobResult> {
+        let summaries: Vec<StartSummary> = outcomes
+            .iter()
+            .map(|o| match &o.result {
+                Ok(r) => StartSummary {
+                    phase: o.phase,
+                    start: o.start,
+                    x0: o.x0.clone(),
+                    x: r.x.clone(),
+                    fun: r.fun.is_finite().then_some(r.fun),
+                    nfev: r.nfev as u64,
+                    nit: r.nit as u64,
+                    status: r.status.code(),
+                    message: r.message.clone(),
+                },
+                Err(e) => StartSummary {
+                    phase: o.phase,
+                    start: o.start,
+                    x0: o.x0.clone(),
+                    x: o.x0.clone(),
+                    fun: None,
+                    nfev: 0,
+                    nit: 0,
+                    status: -1,
+                    message: format!("failed: {e}"),
+                },
+            })
+            .collect();
+        let winner = outcomes
+            .iter()
+            .filter_map(|o| o.result.as_ref().ok().map(|r| (o, r)))
+            .filter(|(_, r)| !r.fun.is_nan())
+            .min_by(|a, b| a.1.fun.total_cmp(&b.1.fun).then(a.0.start.cmp(&b.0.start)));
+        let Some((_, won)) = winner else {
+            let why = outcomes
+                .iter()
+                .find_map(|o| o.result.as_ref().err())
+                .map_or_else(|| "every search ended on NaN".to_owned(), ToString::to_string);
+            return Err(Error::Search(format!(
+                "none of the {} Powell searches found a finite value; first failure: {why}",
+                outcomes.len()
+            )));
+        };
+        let rows = self.inner.store.replay(&self.job_id).await?;
+        let rank = |p: Phase| match p {
+            Phase::Screen => 0,
+            Phase::Polish | Phase::Powell => 1,
+        };
+        let best = rows
+            .iter()
+            .filter(|r| !r.value.is_nan())
+            .min_by(|a, b| {
+                a.value
+                    .total_cmp(&b.value)
+                    .then(rank(a.phase).cmp(&rank(b.phase)))
+                    .then(a.start.cmp(&b.start))
+                    .then(a.step.cmp(&b.step))
+            });
+        let (x, fun) = match best {
+            Some(r) if r.value <= won.fun => (r.x.clone(), r.value),
+            _ => (won.x.clone(), won.fun),
+        };
+        Ok(JobResult {
+            x,
+            fun,
+            nfev: rows.len() as u64,
+            nit: won.nit as u64,
+            status: won.status.code(),
+            message: won.message.clone(),
+            direc: won.direc.clone(),
+            phases: Some(Phases {
+                screen,
+                starts: summaries,
+            }),
+        })
+    }
+
+    /// A new evaluation of `x` for search `(phase, start)` at `step`: looked up or
+    /// simulated (module docs, steps 2 to 4), stored, then returned.
+    async fn evaluate(&self, phase: Phase, start: u64, step: u64, x: &[f64]) -> Result<f64> {
+        let started = Instant::now();
+        let mut stop = self.stop.clone();
+        let (value, seq, served, elapsed) = tokio::select! {
+            r = self.evaluate_new(phase, start, step, x) => r?,
+            e = stopped(&mut stop) => return Err(e),
+        };
+        self.emit(Progress {
             job_id: self.job_id.clone(),
             seq,
+            phase,
             value,
             served,
             wall: started.elapsed(),
-            worker_elapsed,
+            worker_elapsed: elapsed,
         });
+        Ok(value)
     }
 
-    /// Steps 2 and 3 of the module docs: a new evaluation, stored before it is returned.
-    async fn evaluate_new(&mut self, seq: u64, x: &[f64]) -> Result<(f64, Served, f64)> {
-        let spec = Arc::clone(&self.spec);
+    async fn evaluate_new(
+        &self,
+        phase: Phase,
+        start: u64,
+        step: u64,
+        x: &[f64],
+    ) -> Result<(f64, u64, Served, f64)> {
+        let spec = &self.spec;
         let densities = spec.map.densities(x);
-        let what = format!("seq {seq}");
+        // A single search's steps are its rows' seq: name them as before.
+        let what = if spec.method == Method::Powell {
+            format!("seq {step}")
+        } else {
+            format!("{phase} search {start} step {step}")
+        };
         let mut row = NewEvaluation {
             job_id: self.job_id.clone(),
-            seq,
+            phase,
+            start,
+            step,
             x: x.to_vec(),
             densities: densities.clone(),
             bands: Vec::new(),
@@ -653,11 +1049,10 @@ impl Objective {
         if densities.iter().any(|d| !d.is_finite()) {
             row.failure = Some("x is not finite: nothing was simulated".to_owned());
         } else {
-            let mut stop = self.stop.clone();
-            let (point, flight) = tokio::select! {
-                p = self.inner.point(&spec, &densities, &what) => p?,
-                e = stopped(&mut stop) => return Err(e),
-            };
+            let (point, flight) = self
+                .inner
+                .point(&self.job_id, spec, &densities, &what)
+                .await?;
             _flight = flight;
             match point {
                 Point::Cached(sim) => {
@@ -682,11 +1077,13 @@ impl Objective {
                 }
             }
         }
+        let known = *lock(&self.baseline);
         let mut new_baseline = None;
-        let baseline = match self.baseline {
+        let baseline = match known {
             Some(b) => b,
             None => {
-                // Only reached for seq 0 at the homogeneous column (see `drive`).
+                // Only reached for a single Powell search's step 0 at the homogeneous
+                // column (see `drive`).
                 if let Some(f) = &row.failure {
                     return Err(Error::Baseline(format!(
                         "the homogeneous column's simulation failed: {f}"
@@ -698,7 +1095,8 @@ impl Objective {
             }
         };
         row.value = row.band_energy / baseline;
-        self.inner
+        let seq = self
+            .inner
             .store
             .record(
                 &row,
@@ -707,37 +1105,60 @@ impl Objective {
             )
             .await?;
         if new_baseline.is_some() {
-            self.baseline = new_baseline;
+            *lock(&self.baseline) = new_baseline;
         }
-        Ok((row.value, Served::from(row.source), row.elapsed_s))
+        Ok((row.value, seq, Served::from(row.source), row.elapsed_s))
     }
+}
+
+/// The objective of one Powell search (runs on the search's blocking thread): stored rows
+/// first (checked bit for bit), then new evaluations.
+struct Objective {
+    run: Arc<Run>,
+    handle: Handle,
+    phase: Phase,
+    start: u64,
+    replay: Vec<Replayed>,
+    step: u64,
 }
 
 impl TryObjective for Objective {
     type Error = Error;
 
     fn try_evaluate(&mut self, x: &[f64]) -> Result<f64> {
-        let started = Instant::now();
-        if let Some(e) = self.stop.borrow().error() {
+        if let Some(e) = self.run.stop.borrow().error() {
             return Err(e);
         }
-        let seq = self.seq;
-        if let Some(r) = usize::try_from(seq).ok().and_then(|i| self.replay.get(i)) {
+        let step = self.step;
+        if let Some(r) = usize::try_from(step).ok().and_then(|i| self.replay.get(i)) {
             if !bits::same_bits(&r.x, x) {
                 return Err(Error::ReplayDiverged {
-                    seq,
-                    detail: format!("stored x = {:?}, the search asked for x = {x:?}", r.x),
+                    seq: r.seq,
+                    detail: format!(
+                        "{} search {} step {step}: stored x = {:?}, the search asked for \
+                         x = {x:?}",
+                        self.phase, self.start, r.x
+                    ),
                 });
             }
             let value = r.value;
-            self.seq += 1;
-            self.emit(seq, value, Served::Replay, started, 0.0);
+            self.run.emit(Progress {
+                job_id: self.run.job_id.clone(),
+                seq: r.seq,
+                phase: self.phase,
+                value,
+                served: Served::Replay,
+                wall: Duration::ZERO,
+                worker_elapsed: 0.0,
+            });
+            self.step += 1;
             return Ok(value);
         }
-        let handle = self.handle.clone();
-        let (value, served, elapsed) = handle.block_on(self.evaluate_new(seq, x))?;
-        self.seq += 1;
-        self.emit(seq, value, served, started, elapsed);
+        let run = Arc::clone(&self.run);
+        let value = self
+            .handle
+            .block_on(run.evaluate(self.phase, self.start, step, x))?;
+        self.step += 1;
         Ok(value)
     }
 }

@@ -45,6 +45,7 @@ pub mod metrics;
 pub mod pool;
 pub mod powell;
 pub mod report;
+pub mod search;
 pub mod spec;
 pub mod store;
 

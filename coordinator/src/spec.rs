@@ -10,6 +10,9 @@ use std::f64::consts::FRAC_PI_2;
 
 use crate::error::{Error, Result};
 use crate::powell::{PowellError, PowellOptions};
+use crate::search::{
+    screen, seeds, Method, DEFAULT_POLISH, DEFAULT_SCREEN_BUDGET, MAX_SCREEN_BUDGET, MAX_STARTS,
+};
 
 /// Longest accepted job name, in bytes.
 pub const MAX_NAME_LEN: usize = 200;
@@ -109,6 +112,134 @@ pub fn validate_experiment(experiment: &proto::Experiment) -> Result<worker::Exp
     Ok(domain)
 }
 
+/// Checks the options of multi-start and global searches, fills their defaults in (so the
+/// stored request says what ran) and resolves them. `"powell"` without `starts` leaves the
+/// request as it was, so jobs stored before these options existed keep their canonical form.
+fn resolve_method(
+    opt: &mut proto::OptimizerOptions,
+    dimension: usize,
+    x0: &[f64],
+) -> Result<Method> {
+    let bad = |field: &str, rule: String| Error::InvalidRequest(format!("optimizer.{field}: {rule}"));
+    let only_global = |field: &str| {
+        bad(
+            field,
+            "only for method \"global\"; omit it or set method = \"global\"".to_owned(),
+        )
+    };
+    match opt.method {
+        proto::OptimizerMethod::Powell => {
+            if opt.screen_budget.is_some() {
+                return Err(only_global("screen_budget"));
+            }
+            if opt.polish.is_some() {
+                return Err(only_global("polish"));
+            }
+            let Some(starts) = &opt.starts else {
+                if opt.seed.is_some() {
+                    return Err(bad(
+                        "seed",
+                        "only seeds `starts` (a count) or the global screen; omit it".to_owned(),
+                    ));
+                }
+                return Ok(Method::Powell);
+            };
+            let points = match starts {
+                proto::Starts::Count(m) => {
+                    if !(1..=MAX_STARTS).contains(m) {
+                        return Err(bad(
+                            "starts",
+                            format!("a count must be between 1 and {MAX_STARTS}, got {m}"),
+                        ));
+                    }
+                    let seed = *opt.seed.get_or_insert(0);
+                    let mut points = vec![x0.to_vec()];
+                    points.extend(seeds::seeded_points(seed, (*m - 1) as usize, dimension));
+                    points
+                }
+                proto::Starts::Points(points) => {
+                    if opt.x0.is_some() {
+                        return Err(bad(
+                            "x0",
+                            "cannot be given with a list of starts (the list is every start)"
+                                .to_owned(),
+                        ));
+                    }
+                    if opt.seed.is_some() {
+                        return Err(bad("seed", "a list of starts has nothing to seed".to_owned()));
+                    }
+                    if points.is_empty() || points.len() as u64 > MAX_STARTS {
+                        return Err(bad(
+                            "starts",
+                            format!(
+                                "a list must hold 1 to {MAX_STARTS} points, got {}",
+                                points.len()
+                            ),
+                        ));
+                    }
+                    for (k, p) in points.iter().enumerate() {
+                        if p.len() != dimension {
+                            return Err(bad(
+                                &format!("starts[{k}]"),
+                                format!(
+                                    "must have one value per crystal cell layer ({dimension}), \
+                                     got {}",
+                                    p.len()
+                                ),
+                            ));
+                        }
+                        if let Some(i) = p.iter().position(|v| !v.is_finite()) {
+                            return Err(bad(&format!("starts[{k}][{i}]"), "must be finite".to_owned()));
+                        }
+                    }
+                    points.clone()
+                }
+            };
+            Ok(Method::MultiStart(points))
+        }
+        proto::OptimizerMethod::Global => {
+            if opt.starts.is_some() {
+                return Err(bad(
+                    "starts",
+                    "only for method \"powell\" (a global search's polishes start from the \
+                     best screened layouts)"
+                        .to_owned(),
+                ));
+            }
+            if dimension > screen::MAX_LAYERS {
+                return Err(bad(
+                    "method",
+                    format!(
+                        "\"global\" screens at most {} crystal layers, column.crystal is \
+                         {dimension}",
+                        screen::MAX_LAYERS
+                    ),
+                ));
+            }
+            let budget = *opt.screen_budget.get_or_insert(DEFAULT_SCREEN_BUDGET);
+            if !(2..=MAX_SCREEN_BUDGET).contains(&budget) {
+                return Err(bad(
+                    "screen_budget",
+                    format!("must be between 2 and {MAX_SCREEN_BUDGET}, got {budget}"),
+                ));
+            }
+            let polish = *opt.polish.get_or_insert(DEFAULT_POLISH);
+            if !(1..=MAX_STARTS).contains(&polish) {
+                return Err(bad(
+                    "polish",
+                    format!("must be between 1 and {MAX_STARTS}, got {polish}"),
+                ));
+            }
+            let seed = *opt.seed.get_or_insert(0);
+            Ok(Method::Global {
+                budget,
+                polish: polish as usize,
+                seed,
+            })
+        }
+    }
+}
+
 /// A validated job.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JobSpec {
@@ -124,8 +255,10 @@ pub struct JobSpec {
     pub bands: Vec<proto::Band>,
     /// The mapping from unknowns to densities.
     pub map: DensityMap,
-    /// Powell's options.
+    /// Powell's options (of every Powell search of the job).
     pub powell: PowellOptions,
+    /// How the job searches.
+    pub method: Method,
 }
 
 impl JobSpec {
@@ -153,6 +286,14 @@ impl JobSpec {
         }
 
         let dimension = request.experiment.column.crystal as usize;
+        let global = request.optimizer.method == proto::OptimizerMethod::Global;
+        if global && request.optimizer.x0.is_some() {
+            return Err(Error::InvalidRequest(
+                "optimizer.x0: not used by method \"global\" (its polishes start from the \
+                 best screened layouts); omit it"
+                    .to_owned(),
+            ));
+        }
         let opt = &request.optimizer;
         let x0 = match &opt.x0 {
             None => vec![FRAC_PI_2; dimension],
@@ -197,7 +338,10 @@ impl JobSpec {
             other => Error::InvalidRequest(format!("optimizer: {other}")),
         })?;
 
-        request.optimizer.x0 = Some(x0.clone());
+        let method = resolve_method(&mut request.optimizer, dimension, &x0)?;
+        if !global {
+            request.optimizer.x0 = Some(x0.clone());
+        }
         let fingerprint = request.experiment.fingerprint();
         let bands = evaluation_bands(&request.band);
         let map = DensityMap::new(request.experiment.density_range);
@@ -209,6 +353,7 @@ impl JobSpec {
             bands,
             map,
             powell,
+            method,
         })
     }
 
@@ -281,6 +426,73 @@ mod tests {
         assert!(m.densities(&[f64::INFINITY])[0].is_nan());
     }
 
+    /// Bad options of multi-start and global searches, each with the field it must name.
+    fn search_cases() -> Vec<(serde_json::Value, &'static str, bool)> {
+        let job = |o: serde_json::Value| json!({"experiment": tiny(), "band": band(), "optimizer": o});
+        vec![
+            (job(json!({"method": "global", "polish": 0})), "optimizer.polish", false),
+            (job(json!({"method": "global", "screen_budget": 1})), "optimizer.screen_budget", false),
+            (job(json!({"method": "global", "screen_budget": 1u64 << 40})), "optimizer.screen_budget", false),
+            (job(json!({"method": "global", "starts": 2})), "optimizer.starts", false),
+            (job(json!({"method": "global", "x0": [0.0, 0.0]})), "optimizer.x0", false),
+            (job(json!({"polish": 2})), "optimizer.polish", false),
+            (job(json!({"screen_budget": 64})), "optimizer.screen_budget", false),
+            (job(json!({"seed": 3})), "optimizer.seed", false),
+            (job(json!({"starts": 0})), "optimizer.starts", false),
+            (job(json!({"starts": 65})), "optimizer.starts", false),
+            (job(json!({"starts": []})), "optimizer.starts", false),
+            (job(json!({"starts": [[0.0, 1.0], [1.0]]})), "optimizer.starts[1]", false),
+            (job(json!({"starts": [[0.0, 1.0]], "x0": [1.0, 1.0]})), "optimizer.x0", false),
+            (job(json!({"starts": [[0.0, 1.0]], "seed": 1})), "optimizer.seed", false),
+        ]
+    }
+
+    #[test]
+    fn search_methods_resolve_and_fill_their_defaults() {
+        let global = JobSpec::new(request(json!({
+            "experiment": tiny(), "band": band(), "optimizer": {"method": "global"}
+        })))
+        .expect("global");
+        assert_eq!(
+            global.method,
+            Method::Global {
+                budget: DEFAULT_SCREEN_BUDGET,
+                polish: DEFAULT_POLISH as usize,
+                seed: 0
+            }
+        );
+        let o = &global.request.optimizer;
+        assert_eq!((o.screen_budget, o.polish, o.seed, &o.x0), (Some(4096), Some(4), Some(0), &None));
+        let back = JobSpec::from_stored(&global.canonical_json().expect("json")).expect("back");
+        assert_eq!(back, global);
+
+        let multi = JobSpec::new(request(json!({
+            "experiment": tiny(), "band": band(), "optimizer": {"starts": 3, "seed": 5}
+        })))
+        .expect("multi");
+        let Method::MultiStart(points) = &multi.method else {
+            panic!("{:?}", multi.method)
+        };
+        assert_eq!(points.len(), 3);
+        assert_eq!(points[0], vec![FRAC_PI_2; 2], "the first start is x0");
+        assert_eq!(points[1..], seeds::seeded_points(5, 2, 2)[..]);
+        let back = JobSpec::from_stored(&multi.canonical_json().expect("json")).expect("back");
+        assert_eq!(back, multi);
+
+        // A non-finite start (TOML can spell one) is refused, naming the coordinate.
+        let mut r = request(json!({"experiment": tiny(), "band": band()}));
+        r.optimizer.starts = Some(proto::Starts::Points(vec![vec![0.0, f64::NAN]]));
+        let e = JobSpec::new(r).expect_err("nan");
+        assert!(e.to_string().starts_with("optimizer.starts[0][1]"), "{e}");
+
+        let plain = JobSpec::new(request(json!({"experiment": tiny(), "band": band()})))
+            .expect("plain");
+        assert_eq!(plain.method, Method::Powell);
+        let v: serde_json::Value =
+            serde_json::from_str(&plain.canonical_json().expect("json")).expect("json");
+        assert!(v["optimizer"].get("seed").is_none(), "{v}");
+    }
+
     #[test]
     fn rejections_name_their_field() {
         let cases = [
@@ -321,7 +533,7 @@ mod tests {
                 false,
             ),
         ];
-        for (v, field, experiment) in cases {
+        for (v, field, experiment) in cases.into_iter().chain(search_cases()) {
             let e = JobSpec::new(request(v.clone())).expect_err("invalid");
             let msg = e.to_string();
             assert!(msg.starts_with(field), "{v}: {msg}");

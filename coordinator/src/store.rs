@@ -14,7 +14,9 @@ use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use proto::{Best, EvaluationRow, EvaluationSource, FixedStatus, Job, JobResult, JobStatus};
+use proto::{
+    Best, EvaluationRow, EvaluationSource, FixedStatus, Job, JobResult, JobStatus, Phase,
+};
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
     SqliteSynchronous,
@@ -59,8 +61,14 @@ pub struct JobRecord {
 /// A stored evaluation as a replay needs it: the point asked for and the value given.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Replayed {
-    /// Position in the job.
+    /// Position in the job's rows.
     pub seq: u64,
+    /// The search that asked for it.
+    pub phase: Phase,
+    /// Which of the phase's searches.
+    pub start: u64,
+    /// Its position in that search's sequence.
+    pub step: u64,
     /// The unknowns, exact.
     pub x: Vec<f64>,
     /// The value the search was given, exact (NaN included).
@@ -212,10 +220,14 @@ pub struct FixedRecord {
 /// A new evaluation row.
 #[derive(Debug, Clone)]
 pub struct NewEvaluation {
-    /// The job.
+    /// The job (its `seq` is given by [`Store::record`]).
     pub job_id: String,
-    /// Its position: the number of rows the job already has.
-    pub seq: u64,
+    /// The search that asked for it.
+    pub phase: Phase,
+    /// Which of the phase's searches.
+    pub start: u64,
+    /// Its position in that search's sequence.
+    pub step: u64,
     /// Unknowns.
     pub x: Vec<f64>,
     /// `d(X)`.
@@ -288,6 +300,10 @@ fn source_of(s: &str) -> Result<EvaluationSource> {
         "cache" => Ok(EvaluationSource::Cache),
         other => Err(corrupt("evaluations.source", other)),
     }
+}
+
+fn phase_of(s: &str) -> Result<Phase> {
+    Phase::from_str(s).map_err(|e| corrupt("evaluations.phase", e))
 }
 
 fn json_floats(v: &[f64]) -> String {
@@ -398,6 +414,11 @@ impl Store {
                         .try_get::<Option<String>, _>("result_message")?
                         .unwrap_or_default(),
                     direc: direc_flat.chunks(n.max(1)).map(<[f64]>::to_vec).collect(),
+                    phases: row
+                        .try_get::<Option<String>, _>("result_phases")?
+                        .map(|p| serde_json::from_str(&p))
+                        .transpose()
+                        .map_err(|e| corrupt("jobs.result_phases", e))?,
                     x,
                 })
             }
@@ -490,12 +511,14 @@ impl Store {
             "UPDATE jobs SET status = ?, error = ?, updated_at = ?,
                 result_x = CASE WHEN ? THEN NULL ELSE result_x END,
                 result_fun = CASE WHEN ? THEN NULL ELSE result_fun END,
-                result_direc = CASE WHEN ? THEN NULL ELSE result_direc END
+                result_direc = CASE WHEN ? THEN NULL ELSE result_direc END,
+                result_phases = CASE WHEN ? THEN NULL ELSE result_phases END
              WHERE id = ?",
         )
         .bind(to.as_str())
         .bind(error)
         .bind(proto::timestamp::now())
+        .bind(clear_result)
         .bind(clear_result)
         .bind(clear_result)
         .bind(clear_result)
@@ -510,10 +533,16 @@ impl Store {
     pub async fn finish(&self, id: &str, r: &JobResult) -> Result<bool> {
         let _w = self.write.lock().await;
         let direc: Vec<f64> = r.direc.iter().flatten().copied().collect();
+        let phases = r
+            .phases
+            .as_ref()
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(|e| Error::Internal(format!("result.phases: {e}")))?;
         let done = sqlx::query(
             "UPDATE jobs SET status = 'succeeded', updated_at = ?, error = NULL,
                 result_x = ?, result_fun = ?, result_nfev = ?, result_nit = ?,
-                result_status = ?, result_message = ?, result_direc = ?
+                result_status = ?, result_message = ?, result_direc = ?, result_phases = ?
              WHERE id = ? AND status = 'running'",
         )
         .bind(proto::timestamp::now())
@@ -524,6 +553,7 @@ impl Store {
         .bind(i64::from(r.status))
         .bind(&r.message)
         .bind(bits::encode(&direc))
+        .bind(phases)
         .bind(id)
         .execute(&self.pool)
         .await?;
@@ -575,6 +605,7 @@ impl Store {
             best,
             result: job.result.clone(),
             error: job.error.clone(),
+            progress: None,
         })
     }
 
@@ -598,11 +629,13 @@ impl Store {
 
     /// The job's stored evaluations in order, for a replay.
     pub async fn replay(&self, job_id: &str) -> Result<Vec<Replayed>> {
-        let rows =
-            sqlx::query("SELECT seq, x, value_bits FROM evaluations WHERE job_id = ? ORDER BY seq")
-                .bind(job_id)
-                .fetch_all(&self.pool)
-                .await?;
+        let rows = sqlx::query(
+            "SELECT seq, phase, start, step, x, value_bits FROM evaluations
+             WHERE job_id = ? ORDER BY seq",
+        )
+        .bind(job_id)
+        .fetch_all(&self.pool)
+        .await?;
         let mut out = Vec::with_capacity(rows.len());
         for (i, r) in rows.iter().enumerate() {
             let seq = u64_of(r.try_get("seq")?, "evaluations.seq")?;
@@ -614,6 +647,9 @@ impl Store {
             }
             out.push(Replayed {
                 seq,
+                phase: phase_of(&r.try_get::<String, _>("phase")?)?,
+                start: u64_of(r.try_get("start")?, "evaluations.start")?,
+                step: u64_of(r.try_get("step")?, "evaluations.step")?,
                 x: bits::decode(&r.try_get::<Vec<u8>, _>("x")?, "evaluations.x")?,
                 value: bits::decode_one(&r.try_get::<Vec<u8>, _>("value_bits")?, "value_bits")?,
             });
@@ -623,16 +659,23 @@ impl Store {
 
     /// Stores one evaluation, the simulation it came from (merged into the shared cache when
     /// `simulation` is given) and, when `baseline` is given, the job's baseline: all in one
-    /// transaction, committed before this returns.
+    /// transaction, committed before this returns. Returns the row's `seq`: the job's next,
+    /// taken under the write lock, so rows are numbered in commit order without gaps and a
+    /// reader paging with `after` never skips one committed later.
     pub async fn record(
         &self,
         e: &NewEvaluation,
         simulation: Option<(&str, &Simulation)>,
         baseline: Option<f64>,
-    ) -> Result<()> {
+    ) -> Result<u64> {
         let _w = self.write.lock().await;
         let now = proto::timestamp::now();
         let mut tx = self.pool.begin().await?;
+        let seq: i64 =
+            sqlx::query_scalar("SELECT COALESCE(MAX(seq) + 1, 0) FROM evaluations WHERE job_id = ?")
+                .bind(&e.job_id)
+                .fetch_one(&mut *tx)
+                .await?;
         if let Some((fingerprint, sim)) = simulation {
             Self::upsert_simulation(&mut tx, fingerprint, &e.densities, sim, &now).await?;
         }
@@ -650,13 +693,16 @@ impl Store {
             .await?;
         }
         sqlx::query(
-            "INSERT INTO evaluations (job_id, seq, x, x_json, densities, densities_json,
-                 band_energy, band_energies, value_bits, value, source, worker, elapsed_s,
-                 time_step, steps, failure, created_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO evaluations (job_id, seq, phase, start, step, x, x_json, densities,
+                 densities_json, band_energy, band_energies, value_bits, value, source, worker,
+                 elapsed_s, time_step, steps, failure, created_at)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&e.job_id)
-        .bind(i64_of(e.seq, "seq")?)
+        .bind(seq)
+        .bind(e.phase.as_str())
+        .bind(i64_of(e.start, "start")?)
+        .bind(i64_of(e.step, "step")?)
         .bind(bits::encode(&e.x))
         .bind(json_floats(&e.x))
         .bind(bits::encode(&e.densities))
@@ -678,7 +724,7 @@ impl Store {
         if let Some((fingerprint, _)) = simulation {
             self.remember(fingerprint, &e.densities);
         }
-        Ok(())
+        u64_of(seq, "evaluations.seq")
     }
 
     /// Merges `sim` into the shared cache entry of `(fingerprint, densities)`.
@@ -842,7 +888,7 @@ impl Store {
         };
         let rows = sqlx::query(
             "SELECT seq, x, densities, band_energy, value_bits, source, worker, elapsed_s,
-                 created_at
+                 created_at, phase, start, step
              FROM evaluations WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?",
         )
         .bind(job_id)
@@ -870,6 +916,9 @@ impl Store {
                     worker: r.try_get("worker")?,
                     elapsed_s: r.try_get("elapsed_s")?,
                     created_at: r.try_get("created_at")?,
+                    phase: phase_of(&r.try_get::<String, _>("phase")?)?,
+                    start: u64_of(r.try_get("start")?, "evaluations.start")?,
+                    step: u64_of(r.try_get("step")?, "evaluations.step")?,
                 })
             })
             .collect()

@@ -40,14 +40,28 @@ struct JobRequestDe {
 
 map_only!(JobRequest, JobRequestDe);
 
-/// The search method. Only Powell exists; it is spelled `"powell"` (`"Powell"`, SciPy's
-/// spelling, is accepted too).
+/// The search method (SPEC section 7): `"powell"` (`"Powell"`, SciPy's spelling, is
+/// accepted too) or `"global"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub enum OptimizerMethod {
     /// Powell's conjugate-direction method with Brent line searches, as SciPy's.
     #[default]
     #[serde(rename = "powell", alias = "Powell")]
     Powell,
+    /// A screen of binary layouts, then Powell polishes from the best of them.
+    #[serde(rename = "global")]
+    Global,
+}
+
+/// `optimizer.starts` of a Powell job: the starting points themselves, or how many (`x0`
+/// and `M - 1` points seeded by `seed`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Starts {
+    /// `M`: `x0` and `M - 1` seeded points.
+    Count(u64),
+    /// The starting points, each of length `column.crystal`.
+    Points(Vec<Vec<f64>>),
 }
 
 /// Options of the search, named and defaulted as SciPy's
@@ -71,6 +85,20 @@ pub struct OptimizerOptions {
     pub x0: Option<Vec<f64>>,
     /// Initial set of direction vectors, `Nc` rows of length `Nc`; `null` means the identity.
     pub direc: Option<Vec<Vec<f64>>>,
+    /// `"powell"` only: several concurrent searches, the best wins. Omitted: one search
+    /// from `x0`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub starts: Option<Starts>,
+    /// `"global"` only: most binary layouts screened (default 4096); exhaustive when
+    /// `2^Nc` is within it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub screen_budget: Option<u64>,
+    /// `"global"` only: Powell polishes from the best distinct layouts (default 4).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polish: Option<u64>,
+    /// Seed of the seeded screen (`"global"`) and of seeded starts (default 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
 }
 
 #[derive(Deserialize)]
@@ -87,6 +115,10 @@ struct OptimizerOptionsDe {
     maxfev: Option<u64>,
     x0: Option<Vec<f64>>,
     direc: Option<Vec<Vec<f64>>>,
+    starts: Option<Starts>,
+    screen_budget: Option<u64>,
+    polish: Option<u64>,
+    seed: Option<u64>,
 }
 
 map_only!(OptimizerOptions, OptimizerOptionsDe);
@@ -101,6 +133,10 @@ impl Default for OptimizerOptions {
             maxfev: None,
             x0: None,
             direc: None,
+            starts: None,
+            screen_budget: None,
+            polish: None,
+            seed: None,
         }
     }
 }
@@ -182,6 +218,103 @@ pub struct JobResult {
     pub message: String,
     /// Final direction set, `Nc` rows of length `Nc`.
     pub direc: Vec<Vec<f64>>,
+    /// A global or multi-start job's phases; absent for a single Powell search.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phases: Option<Phases>,
+}
+
+/// Which part of a search an evaluation belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Phase {
+    /// A single Powell search, or one of a multi-start job's.
+    #[default]
+    Powell,
+    /// The global search's screen of binary layouts.
+    Screen,
+    /// A Powell polish of the global search from one of the best layouts.
+    Polish,
+}
+
+impl Phase {
+    /// Every phase.
+    pub const ALL: [Phase; 3] = [Phase::Powell, Phase::Screen, Phase::Polish];
+
+    /// The wire name, e.g. `"screen"` (also for storage).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Phase::Powell => "powell",
+            Phase::Screen => "screen",
+            Phase::Polish => "polish",
+        }
+    }
+}
+
+crate::names::wire_names!(Phase, "evaluation phase");
+
+/// `result.phases` of a global or multi-start job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Phases {
+    /// The global search's screen; absent for a multi-start Powell job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub screen: Option<ScreenSummary>,
+    /// Every Powell search (the polishes of a global job, the starts of a multi-start one),
+    /// in start order.
+    pub starts: Vec<StartSummary>,
+}
+
+/// What the screen of binary layouts did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScreenSummary {
+    /// Layouts evaluated.
+    pub evaluations: u64,
+    /// Whether that was every layout (`2^Nc <= screen_budget`).
+    pub exhaustive: bool,
+    /// The best layout's unknowns (each `0` or `pi`).
+    pub x: Vec<f64>,
+    /// Its value.
+    pub fun: f64,
+}
+
+/// One Powell search of a global or multi-start job: its start and SciPy's fields.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartSummary {
+    /// `"polish"` or `"powell"`.
+    pub phase: Phase,
+    /// Its index (the `start` of its evaluations).
+    pub start: u64,
+    /// Where it started.
+    pub x0: Vec<f64>,
+    /// Where it ended.
+    pub x: Vec<f64>,
+    /// Its `fun`; `null` when it failed or ended on NaN.
+    #[serde(default)]
+    pub fun: Option<f64>,
+    /// Its evaluations.
+    pub nfev: u64,
+    /// Its iterations.
+    pub nit: u64,
+    /// SciPy's status; `-1` when the search failed (see `message`).
+    pub status: i32,
+    /// SciPy's message, or why the search failed.
+    pub message: String,
+}
+
+/// Where a running search is: `GET /v1/jobs/{id}`'s `progress`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct JobProgress {
+    /// The phase running now: `"screen"`, `"polish"` or `"powell"`.
+    pub phase: Phase,
+    /// Screen layouts evaluated so far (0 without a screen).
+    pub screen_done: u64,
+    /// Layouts the screen will evaluate at most (0 without a screen).
+    pub screen_total: u64,
+    /// Powell searches running now.
+    pub starts_running: u64,
+    /// Powell searches finished.
+    pub starts_done: u64,
+    /// Powell searches in all.
+    pub starts_total: u64,
 }
 
 /// A job as `GET /v1/jobs` and `GET /v1/jobs/{id}` show it (`POST /v1/jobs` answers 201 with
@@ -216,6 +349,9 @@ pub struct Job {
     /// API.md's fields so a failed job explains itself without the coordinator's log.
     #[serde(default)]
     pub error: Option<String>,
+    /// Where the search is, while it runs here; else `null`.
+    #[serde(default)]
+    pub progress: Option<JobProgress>,
 }
 
 /// Where an evaluated value came from.
@@ -252,6 +388,18 @@ pub struct EvaluationRow {
     pub elapsed_s: f64,
     /// RFC 3339 UTC time the value was recorded.
     pub created_at: String,
+    /// The part of the search that asked for it.
+    #[serde(default)]
+    pub phase: Phase,
+    /// Which of the phase's searches asked (0 for the screen and a single search).
+    #[serde(default)]
+    pub start: u64,
+    /// Its position in that search's own sequence (in the screen: the layout's rank in
+    /// the screen's deterministic order). `seq` is the order rows were stored, which
+    /// concurrent searches interleave by timing; `(phase, start, step)` does not depend on
+    /// it.
+    #[serde(default)]
+    pub step: u64,
 }
 
 /// Query of `GET /v1/jobs/{id}/evaluations?after=SEQ&limit=N`.
@@ -399,6 +547,7 @@ mod tests {
                 status: 0,
                 message: "Optimization terminated successfully.".into(),
                 direc: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+                phases: None,
             }),
             ..j
         };
@@ -408,6 +557,51 @@ mod tests {
             assert!(v["result"].get(k).is_some(), "result.{k}");
         }
         assert_eq!(serde_json::from_value::<Job>(v).expect("parse"), finished);
+    }
+
+    #[test]
+    fn global_and_multi_start_options() {
+        let o: OptimizerOptions = serde_json::from_value(json!({
+            "method": "global", "screen_budget": 512, "polish": 2, "seed": 9
+        }))
+        .expect("parse");
+        assert_eq!(o.method, OptimizerMethod::Global);
+        assert_eq!((o.screen_budget, o.polish, o.seed), (Some(512), Some(2), Some(9)));
+        let count: OptimizerOptions =
+            serde_json::from_value(json!({"starts": 3})).expect("count");
+        assert_eq!(count.starts, Some(Starts::Count(3)));
+        let list: OptimizerOptions =
+            serde_json::from_value(json!({"starts": [[0.0, 1.0], [2.0, 3.0]]})).expect("list");
+        assert_eq!(
+            list.starts,
+            Some(Starts::Points(vec![vec![0.0, 1.0], vec![2.0, 3.0]]))
+        );
+        for bad in [
+            json!({"starts": -1}),
+            json!({"starts": "many"}),
+            json!({"starts": [1.0, 2.0]}),
+            json!({"method": "cma-es"}),
+            json!({"polish": -2}),
+            json!({"screen": 4}),
+        ] {
+            assert!(
+                serde_json::from_value::<OptimizerOptions>(bad.clone()).is_err(),
+                "{bad}"
+            );
+        }
+        // A plain Powell request serialises as before these options existed (stored
+        // canonical requests keep matching).
+        let v = serde_json::to_value(OptimizerOptions::default()).expect("json");
+        for k in ["starts", "screen_budget", "polish", "seed"] {
+            assert!(v.get(k).is_none(), "{k}");
+        }
+        assert_eq!(
+            serde_json::to_value(OptimizerMethod::Global).expect("json"),
+            json!("global")
+        );
+        for p in Phase::ALL {
+            assert_eq!(p.as_str().parse::<Phase>().expect("parse"), p);
+        }
     }
 
     #[test]
@@ -439,6 +633,9 @@ mod tests {
                 worker: Some("http://127.0.0.1:7001".into()),
                 elapsed_s: 0.08,
                 created_at: "2024-05-01T12:00:00Z".into(),
+                phase: Phase::Powell,
+                start: 0,
+                step: 0,
             },
             EvaluationRow {
                 seq: 1,
@@ -450,6 +647,9 @@ mod tests {
                 worker: None,
                 elapsed_s: 0.0,
                 created_at: "2024-05-01T12:00:01.250Z".into(),
+                phase: Phase::Screen,
+                start: 0,
+                step: 5,
             },
         ];
         let v = serde_json::to_value(&rows).expect("serialize");

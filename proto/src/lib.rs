@@ -44,7 +44,8 @@ pub use experiment::{
 };
 pub use fingerprint::FINGERPRINT_VERSION;
 pub use job::{
-    Best, EvaluationRow, EvaluationSource, EvaluationsQuery, Job, JobRequest, JobResult, JobStatus,
-    OptimizerMethod, OptimizerOptions,
+    Best, EvaluationRow, EvaluationSource, EvaluationsQuery, Job, JobProgress, JobRequest,
+    JobResult, JobStatus, OptimizerMethod, OptimizerOptions, Phase, Phases, ScreenSummary,
+    StartSummary, Starts,
 };
 pub use workers::{WorkerInfo, WorkerRegistration, WorkerView};

@@ -107,10 +107,11 @@ pub struct Band {
     mu_over_pi: [f64; 2],
 }
 
-/// Powell options, named and defaulted as SciPy's.
+/// Search options: Powell's named and defaulted as SciPy's, and those of multi-start and
+/// global searches.
 #[derive(ToSchema)]
 pub struct OptimizerOptions {
-    /// `"powell"` (the only method).
+    /// `"powell"` (default) or `"global"`.
     #[schema(example = "powell")]
     method: Option<String>,
     /// Line-search tolerance (default 1e-4).
@@ -125,6 +126,77 @@ pub struct OptimizerOptions {
     x0: Option<Vec<f64>>,
     /// Initial directions, Nc rows of Nc (default identity).
     direc: Option<Vec<Vec<f64>>>,
+    /// `"powell"` only: a list of starting points, or a count M (x0 and M - 1 seeded).
+    #[schema(value_type = Option<Object>)]
+    starts: Option<serde_json::Value>,
+    /// `"global"` only: most binary layouts screened (default 4096).
+    screen_budget: Option<u64>,
+    /// `"global"` only: Powell polishes from the best layouts (default 4).
+    polish: Option<u64>,
+    /// Seed of the seeded screen and seeded starts (default 0).
+    seed: Option<u64>,
+}
+
+/// Where a running search is.
+#[derive(ToSchema)]
+pub struct JobProgress {
+    /// `screen`, `polish` or `powell`.
+    phase: String,
+    /// Screen layouts evaluated.
+    screen_done: u64,
+    /// Screen layouts at most.
+    screen_total: u64,
+    /// Powell searches running.
+    starts_running: u64,
+    /// Powell searches finished.
+    starts_done: u64,
+    /// Powell searches in all.
+    starts_total: u64,
+}
+
+/// The phases of a global or multi-start job.
+#[derive(ToSchema)]
+pub struct Phases {
+    /// The screen (global only).
+    screen: Option<ScreenSummary>,
+    /// Every Powell search, in start order.
+    starts: Vec<StartSummary>,
+}
+
+/// The screen of binary layouts.
+#[derive(ToSchema)]
+pub struct ScreenSummary {
+    /// Layouts evaluated.
+    evaluations: u64,
+    /// Every layout was.
+    exhaustive: bool,
+    /// Best layout (each X 0 or pi).
+    x: Vec<f64>,
+    /// Its value.
+    fun: f64,
+}
+
+/// One Powell search of a global or multi-start job.
+#[derive(ToSchema)]
+pub struct StartSummary {
+    /// `polish` or `powell`.
+    phase: String,
+    /// Its index.
+    start: u64,
+    /// Start point.
+    x0: Vec<f64>,
+    /// End point.
+    x: Vec<f64>,
+    /// Its fun (null if it failed).
+    fun: Option<f64>,
+    /// Its evaluations.
+    nfev: u64,
+    /// Its iterations.
+    nit: u64,
+    /// SciPy status, -1 if it failed.
+    status: i32,
+    /// SciPy message or the failure.
+    message: String,
 }
 
 /// A job.
@@ -153,6 +225,8 @@ pub struct Job {
     result: Option<JobResult>,
     /// Why the job failed, else null.
     error: Option<String>,
+    /// Where the search is while it runs, else null.
+    progress: Option<JobProgress>,
 }
 
 /// The best point so far.
@@ -183,6 +257,8 @@ pub struct JobResult {
     message: String,
     /// Final directions.
     direc: Vec<Vec<f64>>,
+    /// Global and multi-start jobs only.
+    phases: Option<Phases>,
 }
 
 /// One evaluated point.
@@ -207,6 +283,12 @@ pub struct EvaluationRow {
     elapsed_s: f64,
     /// RFC 3339 UTC.
     created_at: String,
+    /// `screen`, `polish` or `powell`.
+    phase: String,
+    /// Which search of the phase (0 for the screen).
+    start: u64,
+    /// Position in that search's own sequence.
+    step: u64,
 }
 
 /// A worker's registration (and heartbeat).
@@ -349,8 +431,37 @@ mod tests {
                 status: 0,
                 message: String::new(),
                 direc: vec![],
+                phases: Some(proto::Phases {
+                    screen: Some(proto::ScreenSummary {
+                        evaluations: 0,
+                        exhaustive: true,
+                        x: vec![],
+                        fun: 0.0,
+                    }),
+                    starts: vec![proto::StartSummary {
+                        phase: proto::Phase::Polish,
+                        start: 0,
+                        x0: vec![],
+                        x: vec![],
+                        fun: Some(0.0),
+                        nfev: 0,
+                        nit: 0,
+                        status: 0,
+                        message: String::new(),
+                    }],
+                }),
             }),
             error: Some(String::new()),
+            progress: Some(proto::JobProgress::default()),
+        };
+        let phases = job.result.as_ref().and_then(|r| r.phases.clone());
+        // Every option set (as no valid request would: the schema lists them all).
+        let options = proto::OptimizerOptions {
+            starts: Some(proto::Starts::Count(2)),
+            screen_budget: Some(1),
+            polish: Some(1),
+            seed: Some(1),
+            ..proto::OptimizerOptions::default()
         };
         let experiment = serde_json::to_value(proto::Experiment::default()).expect("json");
         let cases: Vec<(&str, serde_json::Value)> = vec![
@@ -371,7 +482,22 @@ mod tests {
             ("Band", serde_json::to_value(band).expect("json")),
             (
                 "OptimizerOptions",
-                serde_json::to_value(proto::OptimizerOptions::default()).expect("json"),
+                serde_json::to_value(&options).expect("json"),
+            ),
+            (
+                "JobProgress",
+                serde_json::to_value(proto::JobProgress::default()).expect("json"),
+            ),
+            ("Phases", serde_json::to_value(&phases).expect("json")),
+            (
+                "ScreenSummary",
+                serde_json::to_value(phases.as_ref().and_then(|p| p.screen.clone()))
+                    .expect("json"),
+            ),
+            (
+                "StartSummary",
+                serde_json::to_value(phases.as_ref().map(|p| p.starts[0].clone()))
+                    .expect("json"),
             ),
             ("Job", serde_json::to_value(&job).expect("json")),
             (
@@ -394,6 +520,9 @@ mod tests {
                     worker: None,
                     elapsed_s: 0.0,
                     created_at: String::new(),
+                    phase: proto::Phase::Screen,
+                    start: 0,
+                    step: 0,
                 })
                 .expect("json"),
             ),

@@ -95,6 +95,19 @@ fn bar(quiet: bool, maxfev: Option<u64>) -> ProgressBar {
     pb
 }
 
+/// The progress bar's account of a multi-phase search: the screen's count while it runs,
+/// then the Powell searches running and done.
+fn phase_text(p: &proto::JobProgress) -> String {
+    match p.phase {
+        proto::Phase::Screen => format!(" | screen {}/{}", p.screen_done, p.screen_total),
+        _ if p.starts_total > 1 || p.screen_total > 0 => format!(
+            " | {}: {} running, {}/{} done",
+            p.phase, p.starts_running, p.starts_done, p.starts_total
+        ),
+        _ => String::new(),
+    }
+}
+
 /// Runs `coordinator run`.
 pub async fn run(args: Args) -> ExitCode {
     super::init_logging("warn");
@@ -176,7 +189,13 @@ async fn drive(
         },
     };
 
-    let pb = bar(args.quiet, spec.request.optimizer.maxfev);
+    // A single search's evaluations are bounded by maxfev; a multi-start or global job's are
+    // not known ahead, so it gets a spinner with its phase in the message.
+    let single = spec.method == coordinator::search::Method::Powell;
+    let pb = bar(
+        args.quiet,
+        spec.request.optimizer.maxfev.filter(|_| single),
+    );
     let mut best = f64::INFINITY;
     let mut replayed = 0u64;
     let signal = super::shutdown_signal();
@@ -202,7 +221,12 @@ async fn drive(
                         best = value;
                     }
                     pb.inc(1);
-                    pb.set_message(format!("{best:.6e}"));
+                    let phase = app
+                        .jobs()
+                        .progress(&id)
+                        .map(|p| phase_text(&p))
+                        .unwrap_or_default();
+                    pb.set_message(format!("{best:.6e}{phase}"));
                 }
                 Ok(_) | Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
                 Err(_) => break,

@@ -229,3 +229,136 @@ pub fn result_bits(v: &Value) -> (Vec<u64>, u64, Vec<u64>, u64, u64, i64) {
         v["status"].as_i64().expect("status"),
     )
 }
+
+/// What a [`StandIn`] worker answers for a density vector.
+pub enum Answer {
+    /// 200 with this band energy for every band.
+    Energy(f64),
+    /// 500 `simulation_failed`.
+    Unstable,
+    /// 422: the request refused.
+    Reject,
+}
+
+/// A stand-in worker: `/healthz`, and `/v1/evaluate` answered by a function of the
+/// densities after a delay. It counts requests per density vector and the most it had in
+/// flight at once.
+pub struct StandIn {
+    pub url: String,
+    pub seen: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<String, u64>>>,
+    pub max_in_flight: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl StandIn {
+    /// Requests received in all.
+    pub fn requests(&self) -> u64 {
+        self.seen.lock().expect("lock").values().sum()
+    }
+
+    /// The largest number of requests received for one density vector.
+    pub fn most_for_one_point(&self) -> u64 {
+        self.seen
+            .lock()
+            .expect("lock")
+            .values()
+            .copied()
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+pub async fn stand_in(
+    delay: Duration,
+    answer: impl Fn(&[f64]) -> Answer + Send + Sync + 'static,
+) -> StandIn {
+    use axum::http::StatusCode;
+    use axum::response::IntoResponse;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::{Arc, Mutex};
+    let seen: Arc<Mutex<std::collections::HashMap<String, u64>>> = Arc::default();
+    let max_in_flight = Arc::new(AtomicU64::new(0));
+    let in_flight = Arc::new(AtomicU64::new(0));
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let url = format!("http://{}", listener.local_addr().expect("addr"));
+    let answer = Arc::new(answer);
+    let (counter, max, now) = (Arc::clone(&seen), Arc::clone(&max_in_flight), in_flight);
+    let router = axum::Router::new()
+        .route("/healthz", axum::routing::get(|| async { "ok" }))
+        .route(
+            "/v1/evaluate",
+            axum::routing::post(
+                move |axum::Json(req): axum::Json<proto::EvaluationRequest>| {
+                    let (counter, max, now, answer) = (
+                        Arc::clone(&counter),
+                        Arc::clone(&max),
+                        Arc::clone(&now),
+                        Arc::clone(&answer),
+                    );
+                    async move {
+                        *counter
+                            .lock()
+                            .expect("lock")
+                            .entry(format!("{:?}", req.densities))
+                            .or_default() += 1;
+                        let n = now.fetch_add(1, Ordering::SeqCst) + 1;
+                        max.fetch_max(n, Ordering::SeqCst);
+                        tokio::time::sleep(delay).await;
+                        now.fetch_sub(1, Ordering::SeqCst);
+                        match answer(&req.densities) {
+                            Answer::Energy(l) => {
+                                let r = proto::EvaluationResponse {
+                                    band_energy: vec![l; req.bands.len()],
+                                    group_velocity: None,
+                                    time_step: 1e-7,
+                                    steps: 10,
+                                    particles: 32,
+                                    simulated_particles: 16,
+                                    w_ref: 1.0,
+                                    equilibrium_overlap: 1e-7,
+                                    fingerprint: req.experiment.fingerprint(),
+                                    elapsed_s: delay.as_secs_f64(),
+                                    spectrum: None,
+                                };
+                                axum::Json(serde_json::to_value(r).expect("json")).into_response()
+                            }
+                            Answer::Unstable => (
+                                StatusCode::INTERNAL_SERVER_ERROR,
+                                axum::Json(json!({"error": {"code": "simulation_failed",
+                                    "message": "stand-in: unstable"}})),
+                            )
+                                .into_response(),
+                            Answer::Reject => (
+                                StatusCode::UNPROCESSABLE_ENTITY,
+                                axum::Json(json!({"error": {"code": "invalid_request",
+                                    "message": "stand-in: refused"}})),
+                            )
+                                .into_response(),
+                        }
+                    }
+                },
+            ),
+        );
+    tokio::spawn(async move {
+        let _ = axum::serve(listener, router).await;
+    });
+    StandIn {
+        url,
+        seen,
+        max_in_flight,
+    }
+}
+
+/// Waits until job `id`'s screen has at least `n` layouts evaluated.
+pub async fn wait_for_screen(api: &Api, id: &str, n: u64, timeout: Duration) {
+    let t0 = std::time::Instant::now();
+    loop {
+        let v = api.job(id).await;
+        if v["progress"]["screen_done"].as_u64().unwrap_or(0) >= n {
+            return;
+        }
+        assert!(t0.elapsed() < timeout, "screen of {id} stuck: {v}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}

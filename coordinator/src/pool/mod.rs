@@ -5,9 +5,10 @@
 //!   workers (`POST /v1/workers`, repeated as a heartbeat) leave the pool once no
 //!   heartbeat came for `worker_expiry`.
 //! - Capacity: a worker never has more than its `slots` evaluations in flight.
-//! - Fairness: one FIFO queue of evaluations across all jobs. A Powell search has at most
-//!   one evaluation outstanding, so FIFO is round-robin between jobs: no job can take a
-//!   second slot while another waits.
+//! - Fairness: the queue ([`queue::FairQueue`]) has one lane per tenant (a job, a
+//!   campaign's fixed evaluations); lanes take turns, FIFO within each, so a job with
+//!   thousands of screen layouts queued delays another job's next point by at most one
+//!   evaluation per other lane. A job alone may use every slot.
 //! - Placement: the queue's head goes to the healthy worker with the most free slots that
 //!   it has not failed on yet (another worker when retrying), ties broken round-robin.
 //! - With no usable worker an evaluation waits in the queue, as long as it takes: a job
@@ -21,7 +22,8 @@
 //! - Cancellation: dropping the future of [`Pool::evaluate`] abandons the evaluation: a
 //!   queued one is never sent, an in-flight one finishes on its worker and is discarded.
 
-use std::collections::VecDeque;
+mod queue;
+
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -29,6 +31,7 @@ use axum::body::Bytes;
 use tokio::sync::{oneshot, watch};
 
 use crate::metrics::Metrics;
+use queue::FairQueue;
 
 /// How the pool talks to workers.
 #[derive(Debug, Clone)]
@@ -131,7 +134,7 @@ struct Member {
 #[derive(Default)]
 struct State {
     members: Vec<Member>,
-    queue: VecDeque<Task>,
+    queue: FairQueue<Task>,
     next: usize,
 }
 
@@ -253,7 +256,7 @@ impl Pool {
 
     /// Evaluates `request` on some worker (see the module docs for placement, retries and
     /// waiting). Cancel by dropping the future.
-    pub async fn evaluate(&self, request: &proto::EvaluationRequest) -> Reply {
+    pub async fn evaluate(&self, tenant: &str, request: &proto::EvaluationRequest) -> Reply {
         let body = match serde_json::to_vec(request) {
             Ok(b) => Bytes::from(b),
             Err(e) => {
@@ -266,7 +269,7 @@ impl Pool {
         let (tx, rx) = oneshot::channel();
         {
             let mut st = lock(&self.inner.state);
-            st.queue.push_back(Task {
+            st.queue.push_back(tenant, Task {
                 body,
                 bands: request.bands.len(),
                 fingerprint: request.experiment.fingerprint(),
@@ -349,8 +352,8 @@ impl Inner {
     /// Sends queued evaluations to free slots, in queue order.
     fn pump(self: &Arc<Self>, st: &mut State) {
         loop {
-            while st.queue.front().is_some_and(|t| t.reply.is_closed()) {
-                st.queue.pop_front();
+            if st.queue.front().is_some_and(|t| t.reply.is_closed()) {
+                st.queue.retain(|t| !t.reply.is_closed());
             }
             let Some(task) = st.queue.front() else {
                 return;
@@ -358,7 +361,7 @@ impl Inner {
             let Some(i) = choose(st, &task.tried) else {
                 return;
             };
-            let Some(task) = st.queue.pop_front() else {
+            let Some((tenant, task)) = st.queue.pop_front() else {
                 return;
             };
             let m = &mut st.members[i];
@@ -368,7 +371,7 @@ impl Inner {
             let inner = Arc::clone(self);
             tokio::spawn(async move {
                 let attempt = inner.attempt(&url, &task).await;
-                inner.complete(&url, task, attempt);
+                inner.complete(&url, &tenant, task, attempt);
             });
         }
     }
@@ -430,7 +433,7 @@ impl Inner {
     }
 
     /// Books an attempt's end and answers, requeues or fails the task.
-    fn complete(self: &Arc<Self>, url: &str, mut task: Task, attempt: Attempt) {
+    fn complete(self: &Arc<Self>, url: &str, tenant: &str, mut task: Task, attempt: Attempt) {
         let mut st = lock(&self.state);
         let member = st.members.iter_mut().find(|m| m.url == url);
         let reply = match attempt {
@@ -469,7 +472,7 @@ impl Inner {
                     if !task.tried.iter().any(|t| t == url) {
                         task.tried.push(url.to_owned());
                     }
-                    st.queue.push_front(task);
+                    st.queue.push_front(tenant, task);
                     self.pump(&mut st);
                     return;
                 }
@@ -565,7 +568,7 @@ mod tests {
                 member("c", 8, 0, false),
                 member("d", 1, 1, true),
             ],
-            queue: VecDeque::new(),
+            queue: FairQueue::default(),
             next: 0,
         };
         assert_eq!(choose(&st, &[]), Some(1));
@@ -573,7 +576,7 @@ mod tests {
         assert_eq!(choose(&st, &["a".into(), "b".into()]), Some(1));
         let full = State {
             members: vec![member("a", 1, 1, true), member("c", 8, 0, false)],
-            queue: VecDeque::new(),
+            queue: FairQueue::default(),
             next: 0,
         };
         assert_eq!(choose(&full, &[]), None);
@@ -583,7 +586,7 @@ mod tests {
     fn round_robin_between_equals() {
         let mut st = State {
             members: vec![member("a", 1, 0, true), member("b", 1, 0, true)],
-            queue: VecDeque::new(),
+            queue: FairQueue::default(),
             next: 0,
         };
         assert_eq!(choose(&st, &[]), Some(0));

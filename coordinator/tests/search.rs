@@ -1,0 +1,250 @@
+//! Global and multi-start searches end to end (issue 14): a real coordinator in-process,
+//! real workers or stand-ins on loopback. What must hold: the same points and the same
+//! result whatever the pool; every screen layout evaluated once; many evaluations in
+//! flight for one job; a fair queue; a polish that fails does not fail the job.
+
+mod support;
+
+use std::collections::BTreeSet;
+use std::time::Duration;
+
+use serde_json::{json, Value};
+use support::{result_bits, stand_in, stripe, Answer, TestApp};
+
+const LONG: Duration = Duration::from_secs(120);
+
+/// The tiny column with four crystal layers: 16 binary layouts.
+fn column4() -> Value {
+    json!({"column": {"k": 2, "n": 10, "buffer": 1, "crystal": 4, "detector": 3}})
+}
+
+fn global(name: &str, extra: Value) -> Value {
+    let mut optimizer = json!({"method": "global", "polish": 2, "maxfev": 30,
+                               "xtol": 1e-3, "ftol": 1e-3});
+    if let (Some(o), Some(e)) = (optimizer.as_object_mut(), extra.as_object()) {
+        o.extend(e.clone());
+    }
+    json!({"name": name, "experiment": column4(), "band": stripe(2), "optimizer": optimizer})
+}
+
+/// Every row's identity and value, exactly, without `seq` (the commit order, which
+/// concurrent searches interleave by timing).
+fn points(rows: &[Value]) -> BTreeSet<(String, u64, u64, String, String)> {
+    rows.iter()
+        .map(|r| {
+            (
+                r["phase"].as_str().unwrap_or("?").to_owned(),
+                r["start"].as_u64().unwrap_or(u64::MAX),
+                r["step"].as_u64().unwrap_or(u64::MAX),
+                r["x"].to_string(),
+                r["value"].to_string(),
+            )
+        })
+        .collect()
+}
+
+/// Runs `spec` on a fresh coordinator over `workers` and returns (job, rows).
+async fn run(workers: &[String], spec: &Value) -> (Value, Vec<Value>) {
+    let t = TestApp::spawn(workers, |_| {}).await;
+    let id = t.api.create_job(spec).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    let rows = t.api.evaluations(&id).await;
+    t.stop().await;
+    (done, rows)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_global_search_gives_the_same_points_and_result_on_one_worker_or_three() {
+    let one = support::worker().await;
+    let three = [
+        support::worker().await,
+        support::worker().await,
+        support::worker().await,
+    ];
+    let urls: Vec<String> = three.iter().map(|w| w.url.clone()).collect();
+    // Exhaustive (16 <= 4096) and seeded (budget 10 < 16).
+    for (name, extra) in [("exhaustive", json!({})), ("seeded", json!({"screen_budget": 10, "seed": 3}))] {
+        let spec = global(name, extra);
+        let (a, rows_a) = run(std::slice::from_ref(&one.url), &spec).await;
+        let (b, rows_b) = run(&urls, &spec).await;
+        assert_eq!(a["status"], "succeeded", "{a}");
+        assert_eq!(b["status"], "succeeded", "{b}");
+        assert_eq!(result_bits(&a["result"]), result_bits(&b["result"]), "{name}");
+        assert_eq!(a["result"]["phases"], b["result"]["phases"], "{name}");
+        assert_eq!(points(&rows_a), points(&rows_b), "{name}: the same points");
+
+        let screen: Vec<&Value> = rows_a.iter().filter(|r| r["phase"] == "screen").collect();
+        let phases = &a["result"]["phases"];
+        let expected = if name == "exhaustive" { 16 } else { 10 };
+        assert_eq!(screen.len(), expected, "{name}");
+        assert_eq!(phases["screen"]["evaluations"], expected as u64);
+        assert_eq!(phases["screen"]["exhaustive"], name == "exhaustive");
+        // Every screened point is a binary layout, each once.
+        let layouts: BTreeSet<String> = screen.iter().map(|r| r["x"].to_string()).collect();
+        assert_eq!(layouts.len(), expected);
+        for r in &screen {
+            for x in r["x"].as_array().expect("x") {
+                let x = x.as_f64().expect("f64");
+                assert!(x == 0.0 || x == std::f64::consts::PI, "{r}");
+            }
+        }
+        // The result is the best point evaluated, no worse than the best layout.
+        let best = rows_a
+            .iter()
+            .filter_map(|r| r["value"].as_f64())
+            .fold(f64::INFINITY, f64::min);
+        let fun = a["result"]["fun"].as_f64().expect("fun");
+        assert_eq!(fun, best);
+        assert!(fun <= phases["screen"]["fun"].as_f64().expect("screen fun"));
+        // Two polishes from two distinct layouts, each starting on its layout.
+        let starts = phases["starts"].as_array().expect("starts");
+        assert_eq!(starts.len(), 2);
+        assert_ne!(starts[0]["x0"], starts[1]["x0"]);
+        assert_eq!(starts[0]["x0"], phases["screen"]["x"]);
+        let nfev: u64 = starts.iter().map(|s| s["nfev"].as_u64().expect("nfev")).sum();
+        assert_eq!(a["result"]["nfev"].as_u64(), Some(rows_a.len() as u64));
+        assert_eq!(nfev + expected as u64, rows_a.len() as u64);
+        // seq is the rows' order without gaps.
+        for (i, r) in rows_b.iter().enumerate() {
+            assert_eq!(r["seq"].as_u64(), Some(i as u64));
+        }
+    }
+    one.stop().await;
+    for w in three {
+        w.stop().await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn multi_start_powell_runs_each_start_as_its_own_search_would() {
+    let w = support::worker().await;
+    let workers = std::slice::from_ref(&w.url);
+    let options = json!({"maxfev": 25, "xtol": 1e-3, "ftol": 1e-3});
+    let mut multi = json!({"name": "multi", "experiment": column4(), "band": stripe(2),
+                           "optimizer": options.clone()});
+    multi["optimizer"]["starts"] = json!(3);
+    multi["optimizer"]["seed"] = json!(11);
+    let (m, rows) = run(workers, &multi).await;
+    assert_eq!(m["status"], "succeeded", "{m}");
+    let starts = m["result"]["phases"]["starts"].as_array().expect("starts").clone();
+    assert_eq!(starts.len(), 3);
+    assert!(m["result"]["phases"].get("screen").is_none());
+    assert_eq!(rows.len() as u64, m["result"]["nfev"].as_u64().expect("nfev"));
+    for (k, s) in starts.iter().enumerate() {
+        assert_eq!(s["phase"], "powell");
+        assert_eq!(s["start"], k as u64);
+        // The same start as a job of its own: the same search, bit for bit.
+        let mut single = json!({"name": format!("single-{k}"), "experiment": column4(),
+                                "band": stripe(2), "optimizer": options.clone()});
+        single["optimizer"]["x0"] = s["x0"].clone();
+        let (one, _) = run(workers, &single).await;
+        assert_eq!(one["status"], "succeeded", "{one}");
+        assert_eq!(one["result"]["x"], s["x"], "start {k}");
+        assert_eq!(one["result"]["fun"], s["fun"], "start {k}");
+        assert_eq!(one["result"]["nfev"], s["nfev"], "start {k}");
+        assert_eq!(one["result"]["status"], s["status"], "start {k}");
+    }
+    let best = starts
+        .iter()
+        .filter_map(|s| s["fun"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    assert!(m["result"]["fun"].as_f64().expect("fun") <= best);
+    w.stop().await;
+}
+
+/// L = 1e-9 (1 + sum (d - t)^2) with t = (1.2, 1.2, 1.2, 1.0): the layouts with the first
+/// three layers dense tie on the last one, and the screen's order (masks) puts last-light
+/// (mask 7) first, last-dense (15) second.
+fn bowl(d: &[f64]) -> f64 {
+    let t = [1.2, 1.2, 1.2, 1.0];
+    1e-9 * (1.0 + d.iter().zip(t).map(|(d, t)| (d - t) * (d - t)).sum::<f64>())
+}
+
+fn binary(d: &[f64]) -> bool {
+    d.iter().all(|&v| v == 0.4 || v == 1.6)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_failed_polish_does_not_fail_the_job_and_the_screen_fills_the_pool() {
+    // Refuses every non-binary point whose last layer is dense: the polish from mask 15
+    // fails at its first line search, the one from mask 7 goes on.
+    let w = stand_in(Duration::from_millis(20), |d| {
+        if !binary(d) && d[3] == 1.6 {
+            Answer::Reject
+        } else {
+            Answer::Energy(bowl(d))
+        }
+    })
+    .await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |c| c.static_slots = 8).await;
+    let id = t.api.create_job(&global("one-fails", json!({}))).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let starts = done["result"]["phases"]["starts"].as_array().expect("starts");
+    let pi = std::f64::consts::PI;
+    assert_eq!(starts[0]["x0"], json!([pi, pi, pi, 0.0]));
+    assert_eq!(starts[1]["x0"], json!([pi, pi, pi, pi]));
+    assert!(starts[0]["status"].as_i64().expect("status") >= 0, "{}", starts[0]);
+    assert_eq!(starts[1]["status"], -1, "{}", starts[1]);
+    assert!(
+        starts[1]["message"].as_str().unwrap_or("").contains("refused"),
+        "{}",
+        starts[1]
+    );
+    assert_eq!(done["result"]["fun"], starts[0]["fun"]);
+    // The screen's 16 layouts went out together: the stand-in saw 8 at once (its slots).
+    assert_eq!(
+        w.max_in_flight.load(std::sync::atomic::Ordering::SeqCst),
+        8
+    );
+    // Nothing was simulated twice (the homogeneous baseline, the layouts, the polishes).
+    assert_eq!(w.most_for_one_point(), 1);
+    t.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_global_job_whose_every_layout_fails_ends_failed_with_the_reason() {
+    let w = stand_in(Duration::from_millis(1), |d| {
+        if binary(d) {
+            Answer::Unstable
+        } else {
+            Answer::Energy(bowl(d))
+        }
+    })
+    .await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let id = t.api.create_job(&global("all-fail", json!({}))).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "failed", "{done}");
+    let error = done["error"].as_str().unwrap_or("");
+    assert!(error.contains("every one of the screen's 16 layouts failed"), "{error}");
+    t.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_large_screen_does_not_starve_a_powell_job_submitted_after_it() {
+    // One slot, 10 ms per point: the global job's 64 layouts take 0.64 s at least.
+    let w = stand_in(Duration::from_millis(10), |d| Answer::Energy(bowl(&d[..4.min(d.len())])))
+        .await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let mut big = global("big", json!({}));
+    big["experiment"] =
+        json!({"column": {"k": 2, "n": 12, "buffer": 1, "crystal": 6, "detector": 3}});
+    let big_id = t.api.create_job(&big).await;
+    support::wait_for_screen(&t.api, &big_id, 1, LONG).await;
+    let small = json!({"name": "small", "experiment": column4(), "band": stripe(2),
+                       "optimizer": {"maxfev": 3}});
+    let small_id = t.api.create_job(&small).await;
+    let done = t.api.wait_done(&small_id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    // When the Powell job is done, the screen is still under way: the queue took turns.
+    let big_view = t.api.job(&big_id).await;
+    let progress = &big_view["progress"];
+    assert_eq!(progress["phase"], "screen", "{big_view}");
+    assert!(
+        progress["screen_done"].as_u64().expect("done") < 64,
+        "{big_view}"
+    );
+    assert_eq!(progress["screen_total"], 64);
+    t.stop().await;
+}
