@@ -248,3 +248,65 @@ async fn a_large_screen_does_not_starve_a_powell_job_submitted_after_it() {
     assert_eq!(progress["screen_total"], 64);
     t.stop().await;
 }
+
+fn counter(metrics: &str, source: &str) -> u64 {
+    let prefix = format!("coordinator_evaluations_total{{source=\"{source}\"}} ");
+    metrics
+        .lines()
+        .find_map(|l| l.strip_prefix(prefix.as_str()))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no {source} counter in {metrics}"))
+}
+
+/// SIGKILL in the middle of a global search (two workers, so several evaluations are in
+/// flight when it dies): the restarted coordinator ends with the uninterrupted run's result
+/// and points, bit for bit, and simulates none of the points it had stored.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_global_search_resumes_bit_identically() {
+    let workers = [support::worker().await, support::worker().await];
+    let urls: Vec<String> = workers.iter().map(|w| w.url.clone()).collect();
+    let spec = global("killed", json!({"polish": 3}));
+    let (reference, reference_rows) = run(&urls, &spec).await;
+    assert_eq!(reference["status"], "succeeded", "{reference}");
+    let total = reference_rows.len() as u64;
+    assert!(total > 40, "long enough to interrupt: {total}");
+
+    for kill_at in [6, 30] {
+        let dir = tempfile::tempdir().expect("dir");
+        let db = support::file(&dir, "killed.db");
+        let mut first = support::Process::serve(&db, &urls, &[]);
+        let id = first.api.create_job(&spec).await;
+        first.api.wait_evaluations(&id, kill_at, LONG).await;
+        first.kill();
+        // Let the evaluations that were in flight finish on the workers before counting.
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let mut sims_at_kill = 0;
+        for u in &urls {
+            sims_at_kill += support::simulations(u).await;
+        }
+
+        let second = support::Process::serve(&db, &urls, &[]);
+        let done = second.api.wait_done(&id, LONG).await;
+        assert_eq!(done["status"], "succeeded", "{done}");
+        assert_eq!(result_bits(&done["result"]), result_bits(&reference["result"]));
+        assert_eq!(done["result"]["phases"], reference["result"]["phases"]);
+        let rows = second.api.evaluations(&id).await;
+        assert_eq!(points(&rows), points(&reference_rows), "kill at {kill_at}");
+        let metrics = second.api.get_text("/metrics").await;
+        let (replayed, fresh, cached) = (
+            counter(&metrics, "replay"),
+            counter(&metrics, "worker"),
+            counter(&metrics, "cache"),
+        );
+        assert!(replayed >= kill_at, "{metrics}");
+        assert_eq!(replayed + fresh + cached, total, "{metrics}");
+        let mut sims = 0;
+        for u in &urls {
+            sims += support::simulations(u).await;
+        }
+        assert_eq!(sims - sims_at_kill, fresh, "kill at {kill_at}: a stored point simulated again");
+    }
+    for w in workers {
+        w.stop().await;
+    }
+}

@@ -84,6 +84,48 @@ async fn bad_jobs_get_4xx_and_leave_the_database_unchanged() {
         ),
         (huge_x0, 413, "too_large", ""),
         (
+            format!("{{{e}, {b}, \"optimizer\": {{\"method\": \"annealing\"}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.method",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"method\": \"global\", \"polish\": 0}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.polish",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"method\": \"global\", \"screen_budget\": 1}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.screen_budget",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"method\": \"global\", \"sceen_budget\": 64}}}}"),
+            400,
+            "invalid_request",
+            "unknown field `sceen_budget`",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"starts\": [[1.0, 2.0], [1.0]]}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.starts[1]",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"starts\": [[1.0, 1e999]]}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.starts",
+        ),
+        (
+            format!("{{{e}, {b}, \"optimizer\": {{\"starts\": 0}}}}"),
+            400,
+            "invalid_request",
+            "optimizer.starts",
+        ),
+        (
             format!("{{{e}, {b}, \"typo\": 1}}"),
             400,
             "invalid_request",
