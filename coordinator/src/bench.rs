@@ -8,6 +8,12 @@
 //! wall time of the objective call (the search asking for the point to the value returned:
 //! cache lookup, queueing, HTTP both ways, JSON, the committed SQLite transaction, the
 //! thread hand-offs) minus the worker's own `elapsed_s`.
+//!
+//! With `in_flight > 1` ([`run_concurrent`]) the worker is a stand-in that answers at once
+//! (its energy a smooth function of the densities), so the coordinator is the bottleneck:
+//! a global job's exhaustive screen keeps `in_flight` evaluations out, and the overhead per
+//! evaluation is the screen's wall time over its layouts (the reciprocal of the
+//! coordinator's throughput), each row committed as durably as `serve` commits it.
 
 use std::time::{Duration, Instant};
 
@@ -55,6 +61,138 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     }
     let i = ((sorted.len() - 1) as f64 * q).round() as usize;
     sorted[i.min(sorted.len() - 1)]
+}
+
+/// What [`run_concurrent`] measured.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ConcurrentReport {
+    /// Evaluations kept in flight (the stand-in's slots).
+    pub in_flight: usize,
+    /// Screen layouts evaluated (all from the stand-in).
+    pub evaluations: usize,
+    /// Screen wall time over its evaluations: the coordinator's cost per evaluation.
+    pub overhead_ms: f64,
+    /// Evaluations per second through the coordinator.
+    pub per_second: f64,
+    /// Median wall time of one evaluation, ask to value (queueing included).
+    pub median_wall_ms: f64,
+    /// Screen wall time.
+    pub screen_s: f64,
+}
+
+/// A stand-in worker on loopback: answers every evaluation at once with
+/// `L = 1e-9 (1 + sum (d - 1.1)^2)` for each band.
+async fn stand_in() -> Result<(String, tokio::task::JoinHandle<()>)> {
+    use axum::routing::{get, post};
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let url = format!("http://{}", listener.local_addr()?);
+    let router = axum::Router::new()
+        .route("/healthz", get(|| async { "ok" }))
+        .route(
+            "/v1/evaluate",
+            post(|axum::Json(req): axum::Json<proto::EvaluationRequest>| async move {
+                let l = 1e-9
+                    * (1.0 + req.densities.iter().map(|d| (d - 1.1) * (d - 1.1)).sum::<f64>());
+                axum::Json(proto::EvaluationResponse {
+                    band_energy: vec![l; req.bands.len()],
+                    group_velocity: None,
+                    time_step: 1e-7,
+                    steps: 1,
+                    particles: 0,
+                    simulated_particles: 0,
+                    w_ref: 1.0,
+                    equilibrium_overlap: 0.0,
+                    fingerprint: req.experiment.fingerprint(),
+                    elapsed_s: 0.0,
+                    spectrum: None,
+                })
+            }),
+        );
+    let task = tokio::spawn(async move {
+        let _ = axum::serve(listener, router).await;
+    });
+    Ok((url, task))
+}
+
+/// Runs a global job's exhaustive screen of `2^crystal` layouts with `in_flight`
+/// evaluations out at once against a stand-in worker, and measures the coordinator.
+pub async fn run_concurrent(
+    crystal: u32,
+    in_flight: usize,
+    synchronous_full: bool,
+) -> Result<ConcurrentReport> {
+    let dir = tempfile::tempdir()?;
+    let (url, stand_in) = stand_in().await?;
+    let app = App::start(Config {
+        db: dir.path().join("bench.db"),
+        synchronous_full,
+        workers: vec![url],
+        static_slots: u32::try_from(in_flight.max(1)).unwrap_or(u32::MAX),
+        ..Config::default()
+    })
+    .await?;
+    let mut events = app.jobs().subscribe();
+    let request = proto::JobRequest {
+        name: Some("bench-concurrent".into()),
+        experiment: proto::Experiment {
+            column: proto::Column {
+                k: 2,
+                n: crystal + 6,
+                buffer: 1,
+                crystal,
+                detector: 3,
+            },
+            ..proto::Experiment::default()
+        },
+        band: crate::spec::stripes()[1],
+        optimizer: proto::OptimizerOptions {
+            method: proto::OptimizerMethod::Global,
+            screen_budget: Some(1u64 << crystal),
+            polish: Some(1),
+            maxfev: Some(1),
+            ..proto::OptimizerOptions::default()
+        },
+    };
+    let id = app.create_job(request).await?;
+    let mut wall = Vec::new();
+    let (mut first, mut last) = (None, None);
+    loop {
+        match tokio::time::timeout(Duration::from_millis(200), events.recv()).await {
+            Ok(Ok(p)) if p.job_id == id && p.phase == proto::Phase::Screen => {
+                let now = Instant::now();
+                // The first value's own wall time is when the screen's batch went out.
+                first.get_or_insert(now - p.wall);
+                last = Some(now);
+                wall.push(p.wall.as_secs_f64() * 1e3);
+            }
+            Ok(Ok(_)) => {}
+            Ok(Err(tokio::sync::broadcast::error::RecvError::Lagged(n))) => {
+                return Err(Error::Internal(format!("bench: lost {n} progress events")))
+            }
+            Ok(Err(_)) => break,
+            Err(_) => {
+                if !app.jobs().is_active(&id) {
+                    break;
+                }
+            }
+        }
+    }
+    app.shutdown().await;
+    stand_in.abort();
+    let screen_s = match (first, last) {
+        (Some(a), Some(b)) => (b - a).as_secs_f64(),
+        _ => return Err(Error::Internal("bench: the screen evaluated nothing".into())),
+    };
+    wall.sort_by(f64::total_cmp);
+    let n = wall.len();
+    Ok(ConcurrentReport {
+        in_flight,
+        evaluations: n,
+        overhead_ms: screen_s * 1e3 / n as f64,
+        per_second: n as f64 / screen_s,
+        median_wall_ms: quantile(&wall, 0.5),
+        screen_s,
+    })
 }
 
 /// Runs a search of `evaluations` evaluations and measures it.

@@ -265,11 +265,26 @@ pub struct StoredWorker {
     pub last_seen: String,
 }
 
+/// An evaluation row waiting for the next group commit ([`Store::record`]).
+#[derive(Debug)]
+struct PendingRow {
+    row: NewEvaluation,
+    simulation: Option<(String, Simulation)>,
+    baseline: Option<f64>,
+    reply: tokio::sync::oneshot::Sender<Result<u64>>,
+}
+
+fn lock_vec<T>(m: &std::sync::Mutex<Vec<T>>) -> std::sync::MutexGuard<'_, Vec<T>> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The store: a pool of SQLite connections.
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
     write: Arc<tokio::sync::Mutex<()>>,
+    /// Rows waiting for the write lock, committed together by whoever gets it first.
+    pending: Arc<std::sync::Mutex<Vec<PendingRow>>>,
     /// Per experiment fingerprint (loaded on first use), the density keys the simulation
     /// cache holds: a miss, the common case of a search, costs no query.
     known: Arc<std::sync::Mutex<HashMap<String, HashSet<Vec<u8>>>>>,
@@ -336,6 +351,7 @@ impl Store {
         Ok(Store {
             pool,
             write: Arc::new(tokio::sync::Mutex::new(())),
+            pending: Arc::default(),
             known: Arc::default(),
         })
     }
@@ -658,26 +674,101 @@ impl Store {
     }
 
     /// Stores one evaluation, the simulation it came from (merged into the shared cache when
-    /// `simulation` is given) and, when `baseline` is given, the job's baseline: all in one
-    /// transaction, committed before this returns. Returns the row's `seq`: the job's next,
-    /// taken under the write lock, so rows are numbered in commit order without gaps and a
-    /// reader paging with `after` never skips one committed later.
+    /// `simulation` is given) and, when `baseline` is given, the job's baseline, committed
+    /// before this returns. Returns the row's `seq`: the job's next, taken inside the
+    /// transaction under the write lock, so rows are numbered in commit order without gaps
+    /// and a reader paging with `after` never skips one committed later.
+    ///
+    /// Group commit: rows recorded while another commit runs wait for the write lock
+    /// together, and the first of them to get it commits them all in one transaction (one
+    /// fsync); each caller returns once the transaction holding its row has committed.
+    /// A failed transaction fails every row of it (none is stored).
     pub async fn record(
         &self,
         e: &NewEvaluation,
         simulation: Option<(&str, &Simulation)>,
         baseline: Option<f64>,
     ) -> Result<u64> {
-        let _w = self.write.lock().await;
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        lock_vec(&self.pending).push(PendingRow {
+            row: e.clone(),
+            simulation: simulation.map(|(f, s)| (f.to_owned(), s.clone())),
+            baseline,
+            reply: tx,
+        });
+        // The commit runs in a task of its own: a caller that goes away (a cancelled
+        // search) must not abort a transaction holding other callers' rows. Its own row
+        // may then still be committed, which a resumed search replays like any other.
+        let store = self.clone();
+        tokio::spawn(async move {
+            let _w = store.write.lock().await;
+            let batch = std::mem::take(&mut *lock_vec(&store.pending));
+            if !batch.is_empty() {
+                store.commit_rows(batch).await;
+            }
+        });
+        rx.await
+            .unwrap_or_else(|_| Err(Error::Internal("store: the commit went away".into())))
+    }
+
+    /// Commits `batch` in one transaction and answers every row (under the write lock).
+    async fn commit_rows(&self, batch: Vec<PendingRow>) {
+        let (rows, replies): (Vec<_>, Vec<_>) = batch
+            .into_iter()
+            .map(|p| ((p.row, p.simulation, p.baseline), p.reply))
+            .unzip();
+        match self.insert_rows(&rows).await {
+            Ok(seqs) => {
+                for ((row, sim, _), _) in rows.iter().zip(&seqs) {
+                    if let Some((fingerprint, _)) = sim {
+                        self.remember(fingerprint, &row.densities);
+                    }
+                }
+                for (reply, seq) in replies.into_iter().zip(seqs) {
+                    let _ = reply.send(Ok(seq));
+                }
+            }
+            Err(e) => {
+                let why = e.to_string();
+                for reply in replies {
+                    let _ = reply.send(Err(Error::Internal(format!(
+                        "store: the commit of a batch of {} rows failed: {why}",
+                        rows.len()
+                    ))));
+                }
+            }
+        }
+    }
+
+    async fn insert_rows(
+        &self,
+        rows: &[(NewEvaluation, Option<(String, Simulation)>, Option<f64>)],
+    ) -> Result<Vec<u64>> {
         let now = proto::timestamp::now();
         let mut tx = self.pool.begin().await?;
-        let seq: i64 =
-            sqlx::query_scalar("SELECT COALESCE(MAX(seq) + 1, 0) FROM evaluations WHERE job_id = ?")
-                .bind(&e.job_id)
-                .fetch_one(&mut *tx)
-                .await?;
+        let mut seqs = Vec::with_capacity(rows.len());
+        for (e, simulation, baseline) in rows {
+            seqs.push(Self::insert_row(&mut tx, e, simulation.as_ref(), *baseline, &now).await?);
+        }
+        tx.commit().await?;
+        Ok(seqs)
+    }
+
+    async fn insert_row(
+        tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+        e: &NewEvaluation,
+        simulation: Option<&(String, Simulation)>,
+        baseline: Option<f64>,
+        now: &str,
+    ) -> Result<u64> {
+        let seq: i64 = sqlx::query_scalar(
+            "SELECT COALESCE(MAX(seq) + 1, 0) FROM evaluations WHERE job_id = ?",
+        )
+        .bind(&e.job_id)
+        .fetch_one(&mut **tx)
+        .await?;
         if let Some((fingerprint, sim)) = simulation {
-            Self::upsert_simulation(&mut tx, fingerprint, &e.densities, sim, &now).await?;
+            Self::upsert_simulation(tx, fingerprint, &e.densities, sim, now).await?;
         }
         if let Some(b) = baseline {
             sqlx::query(
@@ -687,9 +778,9 @@ impl Store {
             .bind(bits::encode(&[b]))
             .bind(bits::readable(b))
             .bind(source_name(e.source))
-            .bind(&now)
+            .bind(now)
             .bind(&e.job_id)
-            .execute(&mut *tx)
+            .execute(&mut **tx)
             .await?;
         }
         sqlx::query(
@@ -717,13 +808,9 @@ impl Store {
         .bind(e.time_step)
         .bind(e.steps.map(|s| i64_of(s, "steps")).transpose()?)
         .bind(&e.failure)
-        .bind(&now)
-        .execute(&mut *tx)
+        .bind(now)
+        .execute(&mut **tx)
         .await?;
-        tx.commit().await?;
-        if let Some((fingerprint, _)) = simulation {
-            self.remember(fingerprint, &e.densities);
-        }
         u64_of(seq, "evaluations.seq")
     }
 

@@ -1,4 +1,6 @@
-//! `coordinator bench [--evaluations N]`: prints the overhead report as JSON.
+//! `coordinator bench [--evaluations N] [--in-flight M]`: prints the overhead report as
+//! JSON (one Powell search on a real worker; or, with `--in-flight`, a global screen of
+//! `2^--crystal` layouts against a stand-in worker keeping M evaluations out).
 
 use std::process::ExitCode;
 
@@ -11,22 +13,35 @@ pub struct Args {
     /// Measure without an fsync per commit (as `serve --no-fsync`).
     #[arg(long)]
     no_fsync: bool,
+    /// Keep this many evaluations in flight (a global screen against a stand-in worker).
+    #[arg(long)]
+    in_flight: Option<usize>,
+    /// Crystal layers of the `--in-flight` screen: `2^crystal` evaluations.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(2..=16))]
+    crystal: u32,
+}
+
+fn to_json<T: serde::Serialize>(r: &T) -> coordinator::error::Result<String> {
+    serde_json::to_string_pretty(r)
+        .map_err(|e| coordinator::error::Error::Internal(format!("report: {e}")))
 }
 
 /// Runs `coordinator bench`.
 pub async fn run(args: Args) -> ExitCode {
     super::init_logging("warn");
-    match coordinator::bench::run(args.evaluations, !args.no_fsync).await {
-        Ok(r) => match serde_json::to_string_pretty(&r) {
-            Ok(s) => {
-                println!("{s}");
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(1)
-            }
-        },
+    let report = match args.in_flight {
+        Some(m) => coordinator::bench::run_concurrent(args.crystal, m.max(1), !args.no_fsync)
+            .await
+            .and_then(|r| to_json(&r)),
+        None => coordinator::bench::run(args.evaluations, !args.no_fsync)
+            .await
+            .and_then(|r| to_json(&r)),
+    };
+    match report {
+        Ok(s) => {
+            println!("{s}");
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::from(1)
