@@ -310,3 +310,62 @@ async fn a_killed_global_search_resumes_bit_identically() {
         w.stop().await;
     }
 }
+
+/// Group commit: rows recorded at once are numbered 0, 1, 2, ... in commit order without
+/// gaps, every caller gets its own row's seq, and callers that go away mid-commit (a
+/// cancelled search) lose nobody else's row.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_rows_are_committed_together_and_numbered_without_gaps() {
+    use coordinator::store::{NewEvaluation, Store};
+    let dir = tempfile::tempdir().expect("dir");
+    let store = Store::open(&dir.path().join("s.db"), true).await.expect("open");
+    store.insert_job("j", "j", "{}", "fp").await.expect("job");
+    let row = |step: u64| NewEvaluation {
+        job_id: "j".into(),
+        phase: proto::Phase::Screen,
+        start: 0,
+        step,
+        x: vec![step as f64],
+        densities: vec![1.0],
+        bands: Vec::new(),
+        band_energy: 1.0,
+        value: step as f64,
+        source: proto::EvaluationSource::Worker,
+        worker: None,
+        elapsed_s: 0.0,
+        time_step: None,
+        steps: None,
+        failure: None,
+    };
+    let mut kept = tokio::task::JoinSet::new();
+    let mut dropped = Vec::new();
+    for step in 0..200u64 {
+        let (s, r) = (store.clone(), row(step));
+        let task = tokio::spawn(async move { s.record(&r, None, None).await.map(|seq| (step, seq)) });
+        if step % 7 == 3 {
+            task.abort();
+            dropped.push(step);
+        } else {
+            kept.spawn(async move { task.await.expect("task") });
+        }
+    }
+    let mut got = Vec::new();
+    while let Some(r) = kept.join_next().await {
+        got.push(r.expect("join").expect("recorded"));
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let rows = store.replay("j").await.expect("rows");
+    // Every kept row is stored with the seq its caller was given; an aborted caller's row
+    // may or may not be (its commit may already have been under way).
+    for (step, seq) in &got {
+        let r = rows.iter().find(|r| r.step == *step).expect("kept row stored");
+        assert_eq!(r.seq, *seq);
+    }
+    assert!(rows.len() >= got.len() && rows.len() <= 200);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r.seq, i as u64, "gap before seq {}", r.seq);
+        assert_eq!(r.value, r.step as f64);
+    }
+    assert!(!dropped.is_empty());
+    store.close().await;
+}
