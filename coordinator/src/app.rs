@@ -142,7 +142,10 @@ impl App {
 
     /// The API view of a job: its stored state and, while its search runs here, where the
     /// search is.
-    pub async fn job_view(&self, job: &crate::store::JobRecord) -> crate::error::Result<proto::Job> {
+    pub async fn job_view(
+        &self,
+        job: &crate::store::JobRecord,
+    ) -> crate::error::Result<proto::Job> {
         let mut view = self.store().job_view(job).await?;
         view.progress = self.jobs().progress(&job.id);
         Ok(view)

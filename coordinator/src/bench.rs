@@ -90,23 +90,30 @@ async fn stand_in() -> Result<(String, tokio::task::JoinHandle<()>)> {
         .route("/healthz", get(|| async { "ok" }))
         .route(
             "/v1/evaluate",
-            post(|axum::Json(req): axum::Json<proto::EvaluationRequest>| async move {
-                let l = 1e-9
-                    * (1.0 + req.densities.iter().map(|d| (d - 1.1) * (d - 1.1)).sum::<f64>());
-                axum::Json(proto::EvaluationResponse {
-                    band_energy: vec![l; req.bands.len()],
-                    group_velocity: None,
-                    time_step: 1e-7,
-                    steps: 1,
-                    particles: 0,
-                    simulated_particles: 0,
-                    w_ref: 1.0,
-                    equilibrium_overlap: 0.0,
-                    fingerprint: req.experiment.fingerprint(),
-                    elapsed_s: 0.0,
-                    spectrum: None,
-                })
-            }),
+            post(
+                |axum::Json(req): axum::Json<proto::EvaluationRequest>| async move {
+                    let l = 1e-9
+                        * (1.0
+                            + req
+                                .densities
+                                .iter()
+                                .map(|d| (d - 1.1) * (d - 1.1))
+                                .sum::<f64>());
+                    axum::Json(proto::EvaluationResponse {
+                        band_energy: vec![l; req.bands.len()],
+                        group_velocity: None,
+                        time_step: 1e-7,
+                        steps: 1,
+                        particles: 0,
+                        simulated_particles: 0,
+                        w_ref: 1.0,
+                        equilibrium_overlap: 0.0,
+                        fingerprint: req.experiment.fingerprint(),
+                        elapsed_s: 0.0,
+                        spectrum: None,
+                    })
+                },
+            ),
         );
     let task = tokio::spawn(async move {
         let _ = axum::serve(listener, router).await;
@@ -181,7 +188,11 @@ pub async fn run_concurrent(
     stand_in.abort();
     let screen_s = match (first, last) {
         (Some(a), Some(b)) => (b - a).as_secs_f64(),
-        _ => return Err(Error::Internal("bench: the screen evaluated nothing".into())),
+        _ => {
+            return Err(Error::Internal(
+                "bench: the screen evaluated nothing".into(),
+            ))
+        }
     };
     wall.sort_by(f64::total_cmp);
     let n = wall.len();

@@ -55,8 +55,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use proto::{
-    EvaluationSource, JobProgress, JobResult, JobStatus, Phase, Phases, ScreenSummary,
-    StartSummary,
+    EvaluationSource, JobProgress, JobResult, JobStatus, Phase, Phases, ScreenSummary, StartSummary,
 };
 use tokio::runtime::Handle;
 use tokio::sync::{broadcast, watch, Semaphore};
@@ -465,7 +464,12 @@ impl Inner {
                     p.starts_running = 1;
                 });
                 let r = run
-                    .powell(Phase::Powell, 0, spec.x0.clone(), replay.take(Phase::Powell, 0))
+                    .powell(
+                        Phase::Powell,
+                        0,
+                        spec.x0.clone(),
+                        replay.take(Phase::Powell, 0),
+                    )
                     .await?;
                 Ok(JobResult {
                     x: r.x,
@@ -480,7 +484,9 @@ impl Inner {
             }
             Method::MultiStart(points) => {
                 run.set_progress(|p| p.phase = Phase::Powell);
-                let starts = run.starts(Phase::Powell, points.clone(), &mut replay).await?;
+                let starts = run
+                    .starts(Phase::Powell, points.clone(), &mut replay)
+                    .await?;
                 run.conclude(None, starts).await
             }
             Method::Global {
@@ -488,9 +494,7 @@ impl Inner {
                 polish,
                 seed,
             } => {
-                let screen = run
-                    .screen(*budget, *seed, replay.take_screen())
-                    .await?;
+                let screen = run.screen(*budget, *seed, replay.take_screen()).await?;
                 let best = screen.best(*polish);
                 if best.is_empty() {
                     return Err(Error::Search(format!(
@@ -779,11 +783,10 @@ impl Run {
             step: 0,
         };
         let options = self.spec.powell.clone();
-        let result = tokio::task::spawn_blocking(move || {
-            try_minimize_powell(&mut objective, &x0, &options)
-        })
-        .await
-        .map_err(|e| Error::Internal(format!("search thread: {e}")))?;
+        let result =
+            tokio::task::spawn_blocking(move || try_minimize_powell(&mut objective, &x0, &options))
+                .await
+                .map_err(|e| Error::Internal(format!("search thread: {e}")))?;
         match result {
             Ok(r) => Ok(r),
             Err(TryPowellError::Objective { error, .. }) => Err(error),
@@ -835,9 +838,7 @@ impl Run {
             .iter()
             .position(|o| o.result.as_ref().is_err_and(|e| !ends_only_the_search(e)))
         {
-            if let Err(e) = outcomes.swap_remove(i).result {
-                return Err(e);
-            }
+            outcomes.swap_remove(i).result?;
         }
         Ok(outcomes)
     }
@@ -950,7 +951,10 @@ impl Run {
             let why = outcomes
                 .iter()
                 .find_map(|o| o.result.as_ref().err())
-                .map_or_else(|| "every search ended on NaN".to_owned(), ToString::to_string);
+                .map_or_else(
+                    || "every search ended on NaN".to_owned(),
+                    ToString::to_string,
+                );
             return Err(Error::Search(format!(
                 "none of the {} Powell searches found a finite value; first failure: {why}",
                 outcomes.len()
@@ -961,16 +965,13 @@ impl Run {
             Phase::Screen => 0,
             Phase::Polish | Phase::Powell => 1,
         };
-        let best = rows
-            .iter()
-            .filter(|r| !r.value.is_nan())
-            .min_by(|a, b| {
-                a.value
-                    .total_cmp(&b.value)
-                    .then(rank(a.phase).cmp(&rank(b.phase)))
-                    .then(a.start.cmp(&b.start))
-                    .then(a.step.cmp(&b.step))
-            });
+        let best = rows.iter().filter(|r| !r.value.is_nan()).min_by(|a, b| {
+            a.value
+                .total_cmp(&b.value)
+                .then(rank(a.phase).cmp(&rank(b.phase)))
+                .then(a.start.cmp(&b.start))
+                .then(a.step.cmp(&b.step))
+        });
         let (x, fun) = match best {
             Some(r) if r.value <= won.fun => (r.x.clone(), r.value),
             _ => (won.x.clone(), won.fun),

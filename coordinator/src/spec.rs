@@ -120,7 +120,8 @@ fn resolve_method(
     dimension: usize,
     x0: &[f64],
 ) -> Result<Method> {
-    let bad = |field: &str, rule: String| Error::InvalidRequest(format!("optimizer.{field}: {rule}"));
+    let bad =
+        |field: &str, rule: String| Error::InvalidRequest(format!("optimizer.{field}: {rule}"));
     let only_global = |field: &str| {
         bad(
             field,
@@ -166,7 +167,10 @@ fn resolve_method(
                         ));
                     }
                     if opt.seed.is_some() {
-                        return Err(bad("seed", "a list of starts has nothing to seed".to_owned()));
+                        return Err(bad(
+                            "seed",
+                            "a list of starts has nothing to seed".to_owned(),
+                        ));
                     }
                     if points.is_empty() || points.len() as u64 > MAX_STARTS {
                         return Err(bad(
@@ -189,7 +193,10 @@ fn resolve_method(
                             ));
                         }
                         if let Some(i) = p.iter().position(|v| !v.is_finite()) {
-                            return Err(bad(&format!("starts[{k}][{i}]"), "must be finite".to_owned()));
+                            return Err(bad(
+                                &format!("starts[{k}][{i}]"),
+                                "must be finite".to_owned(),
+                            ));
                         }
                     }
                     points.clone()
@@ -428,22 +435,59 @@ mod tests {
 
     /// Bad options of multi-start and global searches, each with the field it must name.
     fn search_cases() -> Vec<(serde_json::Value, &'static str, bool)> {
-        let job = |o: serde_json::Value| json!({"experiment": tiny(), "band": band(), "optimizer": o});
+        let job =
+            |o: serde_json::Value| json!({"experiment": tiny(), "band": band(), "optimizer": o});
         vec![
-            (job(json!({"method": "global", "polish": 0})), "optimizer.polish", false),
-            (job(json!({"method": "global", "screen_budget": 1})), "optimizer.screen_budget", false),
-            (job(json!({"method": "global", "screen_budget": 1u64 << 40})), "optimizer.screen_budget", false),
-            (job(json!({"method": "global", "starts": 2})), "optimizer.starts", false),
-            (job(json!({"method": "global", "x0": [0.0, 0.0]})), "optimizer.x0", false),
+            (
+                job(json!({"method": "global", "polish": 0})),
+                "optimizer.polish",
+                false,
+            ),
+            (
+                job(json!({"method": "global", "screen_budget": 1})),
+                "optimizer.screen_budget",
+                false,
+            ),
+            (
+                job(json!({"method": "global", "screen_budget": 1u64 << 40})),
+                "optimizer.screen_budget",
+                false,
+            ),
+            (
+                job(json!({"method": "global", "starts": 2})),
+                "optimizer.starts",
+                false,
+            ),
+            (
+                job(json!({"method": "global", "x0": [0.0, 0.0]})),
+                "optimizer.x0",
+                false,
+            ),
             (job(json!({"polish": 2})), "optimizer.polish", false),
-            (job(json!({"screen_budget": 64})), "optimizer.screen_budget", false),
+            (
+                job(json!({"screen_budget": 64})),
+                "optimizer.screen_budget",
+                false,
+            ),
             (job(json!({"seed": 3})), "optimizer.seed", false),
             (job(json!({"starts": 0})), "optimizer.starts", false),
             (job(json!({"starts": 65})), "optimizer.starts", false),
             (job(json!({"starts": []})), "optimizer.starts", false),
-            (job(json!({"starts": [[0.0, 1.0], [1.0]]})), "optimizer.starts[1]", false),
-            (job(json!({"starts": [[0.0, 1.0]], "x0": [1.0, 1.0]})), "optimizer.x0", false),
-            (job(json!({"starts": [[0.0, 1.0]], "seed": 1})), "optimizer.seed", false),
+            (
+                job(json!({"starts": [[0.0, 1.0], [1.0]]})),
+                "optimizer.starts[1]",
+                false,
+            ),
+            (
+                job(json!({"starts": [[0.0, 1.0]], "x0": [1.0, 1.0]})),
+                "optimizer.x0",
+                false,
+            ),
+            (
+                job(json!({"starts": [[0.0, 1.0]], "seed": 1})),
+                "optimizer.seed",
+                false,
+            ),
         ]
     }
 
@@ -462,7 +506,10 @@ mod tests {
             }
         );
         let o = &global.request.optimizer;
-        assert_eq!((o.screen_budget, o.polish, o.seed, &o.x0), (Some(4096), Some(4), Some(0), &None));
+        assert_eq!(
+            (o.screen_budget, o.polish, o.seed, &o.x0),
+            (Some(4096), Some(4), Some(0), &None)
+        );
         let back = JobSpec::from_stored(&global.canonical_json().expect("json")).expect("back");
         assert_eq!(back, global);
 
@@ -485,8 +532,8 @@ mod tests {
         let e = JobSpec::new(r).expect_err("nan");
         assert!(e.to_string().starts_with("optimizer.starts[0][1]"), "{e}");
 
-        let plain = JobSpec::new(request(json!({"experiment": tiny(), "band": band()})))
-            .expect("plain");
+        let plain =
+            JobSpec::new(request(json!({"experiment": tiny(), "band": band()}))).expect("plain");
         assert_eq!(plain.method, Method::Powell);
         let v: serde_json::Value =
             serde_json::from_str(&plain.canonical_json().expect("json")).expect("json");

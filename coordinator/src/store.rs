@@ -14,9 +14,7 @@ use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use proto::{
-    Best, EvaluationRow, EvaluationSource, FixedStatus, Job, JobResult, JobStatus, Phase,
-};
+use proto::{Best, EvaluationRow, EvaluationSource, FixedStatus, Job, JobResult, JobStatus, Phase};
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
     SqliteSynchronous,
@@ -713,42 +711,34 @@ impl Store {
 
     /// Commits `batch` in one transaction and answers every row (under the write lock).
     async fn commit_rows(&self, batch: Vec<PendingRow>) {
-        let (rows, replies): (Vec<_>, Vec<_>) = batch
-            .into_iter()
-            .map(|p| ((p.row, p.simulation, p.baseline), p.reply))
-            .unzip();
-        match self.insert_rows(&rows).await {
+        match self.insert_rows(&batch).await {
             Ok(seqs) => {
-                for ((row, sim, _), _) in rows.iter().zip(&seqs) {
-                    if let Some((fingerprint, _)) = sim {
-                        self.remember(fingerprint, &row.densities);
+                for (p, seq) in batch.into_iter().zip(seqs) {
+                    if let Some((fingerprint, _)) = &p.simulation {
+                        self.remember(fingerprint, &p.row.densities);
                     }
-                }
-                for (reply, seq) in replies.into_iter().zip(seqs) {
-                    let _ = reply.send(Ok(seq));
+                    let _ = p.reply.send(Ok(seq));
                 }
             }
             Err(e) => {
-                let why = e.to_string();
-                for reply in replies {
-                    let _ = reply.send(Err(Error::Internal(format!(
-                        "store: the commit of a batch of {} rows failed: {why}",
-                        rows.len()
+                let n = batch.len();
+                for p in batch {
+                    let _ = p.reply.send(Err(Error::Internal(format!(
+                        "store: the commit of a batch of {n} rows failed: {e}"
                     ))));
                 }
             }
         }
     }
 
-    async fn insert_rows(
-        &self,
-        rows: &[(NewEvaluation, Option<(String, Simulation)>, Option<f64>)],
-    ) -> Result<Vec<u64>> {
+    async fn insert_rows(&self, batch: &[PendingRow]) -> Result<Vec<u64>> {
         let now = proto::timestamp::now();
         let mut tx = self.pool.begin().await?;
-        let mut seqs = Vec::with_capacity(rows.len());
-        for (e, simulation, baseline) in rows {
-            seqs.push(Self::insert_row(&mut tx, e, simulation.as_ref(), *baseline, &now).await?);
+        let mut seqs = Vec::with_capacity(batch.len());
+        for p in batch {
+            seqs.push(
+                Self::insert_row(&mut tx, &p.row, p.simulation.as_ref(), p.baseline, &now).await?,
+            );
         }
         tx.commit().await?;
         Ok(seqs)

@@ -63,13 +63,20 @@ async fn a_global_search_gives_the_same_points_and_result_on_one_worker_or_three
     ];
     let urls: Vec<String> = three.iter().map(|w| w.url.clone()).collect();
     // Exhaustive (16 <= 4096) and seeded (budget 10 < 16).
-    for (name, extra) in [("exhaustive", json!({})), ("seeded", json!({"screen_budget": 10, "seed": 3}))] {
+    for (name, extra) in [
+        ("exhaustive", json!({})),
+        ("seeded", json!({"screen_budget": 10, "seed": 3})),
+    ] {
         let spec = global(name, extra);
         let (a, rows_a) = run(std::slice::from_ref(&one.url), &spec).await;
         let (b, rows_b) = run(&urls, &spec).await;
         assert_eq!(a["status"], "succeeded", "{a}");
         assert_eq!(b["status"], "succeeded", "{b}");
-        assert_eq!(result_bits(&a["result"]), result_bits(&b["result"]), "{name}");
+        assert_eq!(
+            result_bits(&a["result"]),
+            result_bits(&b["result"]),
+            "{name}"
+        );
         assert_eq!(a["result"]["phases"], b["result"]["phases"], "{name}");
         assert_eq!(points(&rows_a), points(&rows_b), "{name}: the same points");
 
@@ -101,7 +108,10 @@ async fn a_global_search_gives_the_same_points_and_result_on_one_worker_or_three
         assert_eq!(starts.len(), 2);
         assert_ne!(starts[0]["x0"], starts[1]["x0"]);
         assert_eq!(starts[0]["x0"], phases["screen"]["x"]);
-        let nfev: u64 = starts.iter().map(|s| s["nfev"].as_u64().expect("nfev")).sum();
+        let nfev: u64 = starts
+            .iter()
+            .map(|s| s["nfev"].as_u64().expect("nfev"))
+            .sum();
         assert_eq!(a["result"]["nfev"].as_u64(), Some(rows_a.len() as u64));
         assert_eq!(nfev + expected as u64, rows_a.len() as u64);
         // seq is the rows' order without gaps.
@@ -126,10 +136,16 @@ async fn multi_start_powell_runs_each_start_as_its_own_search_would() {
     multi["optimizer"]["seed"] = json!(11);
     let (m, rows) = run(workers, &multi).await;
     assert_eq!(m["status"], "succeeded", "{m}");
-    let starts = m["result"]["phases"]["starts"].as_array().expect("starts").clone();
+    let starts = m["result"]["phases"]["starts"]
+        .as_array()
+        .expect("starts")
+        .clone();
     assert_eq!(starts.len(), 3);
     assert!(m["result"]["phases"].get("screen").is_none());
-    assert_eq!(rows.len() as u64, m["result"]["nfev"].as_u64().expect("nfev"));
+    assert_eq!(
+        rows.len() as u64,
+        m["result"]["nfev"].as_u64().expect("nfev")
+    );
     for (k, s) in starts.iter().enumerate() {
         assert_eq!(s["phase"], "powell");
         assert_eq!(s["start"], k as u64);
@@ -180,23 +196,29 @@ async fn one_failed_polish_does_not_fail_the_job_and_the_screen_fills_the_pool()
     let id = t.api.create_job(&global("one-fails", json!({}))).await;
     let done = t.api.wait_done(&id, LONG).await;
     assert_eq!(done["status"], "succeeded", "{done}");
-    let starts = done["result"]["phases"]["starts"].as_array().expect("starts");
+    let starts = done["result"]["phases"]["starts"]
+        .as_array()
+        .expect("starts");
     let pi = std::f64::consts::PI;
     assert_eq!(starts[0]["x0"], json!([pi, pi, pi, 0.0]));
     assert_eq!(starts[1]["x0"], json!([pi, pi, pi, pi]));
-    assert!(starts[0]["status"].as_i64().expect("status") >= 0, "{}", starts[0]);
+    assert!(
+        starts[0]["status"].as_i64().expect("status") >= 0,
+        "{}",
+        starts[0]
+    );
     assert_eq!(starts[1]["status"], -1, "{}", starts[1]);
     assert!(
-        starts[1]["message"].as_str().unwrap_or("").contains("refused"),
+        starts[1]["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("refused"),
         "{}",
         starts[1]
     );
     assert_eq!(done["result"]["fun"], starts[0]["fun"]);
     // The screen's 16 layouts went out together: the stand-in saw 8 at once (its slots).
-    assert_eq!(
-        w.max_in_flight.load(std::sync::atomic::Ordering::SeqCst),
-        8
-    );
+    assert_eq!(w.max_in_flight.load(std::sync::atomic::Ordering::SeqCst), 8);
     // Nothing was simulated twice (the homogeneous baseline, the layouts, the polishes).
     assert_eq!(w.most_for_one_point(), 1);
     t.stop().await;
@@ -217,15 +239,20 @@ async fn a_global_job_whose_every_layout_fails_ends_failed_with_the_reason() {
     let done = t.api.wait_done(&id, LONG).await;
     assert_eq!(done["status"], "failed", "{done}");
     let error = done["error"].as_str().unwrap_or("");
-    assert!(error.contains("every one of the screen's 16 layouts failed"), "{error}");
+    assert!(
+        error.contains("every one of the screen's 16 layouts failed"),
+        "{error}"
+    );
     t.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_large_screen_does_not_starve_a_powell_job_submitted_after_it() {
     // One slot, 10 ms per point: the global job's 64 layouts take 0.64 s at least.
-    let w = stand_in(Duration::from_millis(10), |d| Answer::Energy(bowl(&d[..4.min(d.len())])))
-        .await;
+    let w = stand_in(Duration::from_millis(10), |d| {
+        Answer::Energy(bowl(&d[..4.min(d.len())]))
+    })
+    .await;
     let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
     let mut big = global("big", json!({}));
     big["experiment"] =
@@ -288,7 +315,10 @@ async fn a_killed_global_search_resumes_bit_identically() {
         let second = support::Process::serve(&db, &urls, &[]);
         let done = second.api.wait_done(&id, LONG).await;
         assert_eq!(done["status"], "succeeded", "{done}");
-        assert_eq!(result_bits(&done["result"]), result_bits(&reference["result"]));
+        assert_eq!(
+            result_bits(&done["result"]),
+            result_bits(&reference["result"])
+        );
         assert_eq!(done["result"]["phases"], reference["result"]["phases"]);
         let rows = second.api.evaluations(&id).await;
         assert_eq!(points(&rows), points(&reference_rows), "kill at {kill_at}");
@@ -304,7 +334,11 @@ async fn a_killed_global_search_resumes_bit_identically() {
         for u in &urls {
             sims += support::simulations(u).await;
         }
-        assert_eq!(sims - sims_at_kill, fresh, "kill at {kill_at}: a stored point simulated again");
+        assert_eq!(
+            sims - sims_at_kill,
+            fresh,
+            "kill at {kill_at}: a stored point simulated again"
+        );
     }
     for w in workers {
         w.stop().await;
@@ -318,7 +352,9 @@ async fn a_killed_global_search_resumes_bit_identically() {
 async fn concurrent_rows_are_committed_together_and_numbered_without_gaps() {
     use coordinator::store::{NewEvaluation, Store};
     let dir = tempfile::tempdir().expect("dir");
-    let store = Store::open(&dir.path().join("s.db"), true).await.expect("open");
+    let store = Store::open(&dir.path().join("s.db"), true)
+        .await
+        .expect("open");
     store.insert_job("j", "j", "{}", "fp").await.expect("job");
     let row = |step: u64| NewEvaluation {
         job_id: "j".into(),
@@ -341,7 +377,8 @@ async fn concurrent_rows_are_committed_together_and_numbered_without_gaps() {
     let mut dropped = Vec::new();
     for step in 0..200u64 {
         let (s, r) = (store.clone(), row(step));
-        let task = tokio::spawn(async move { s.record(&r, None, None).await.map(|seq| (step, seq)) });
+        let task =
+            tokio::spawn(async move { s.record(&r, None, None).await.map(|seq| (step, seq)) });
         if step % 7 == 3 {
             task.abort();
             dropped.push(step);
@@ -358,7 +395,10 @@ async fn concurrent_rows_are_committed_together_and_numbered_without_gaps() {
     // Every kept row is stored with the seq its caller was given; an aborted caller's row
     // may or may not be (its commit may already have been under way).
     for (step, seq) in &got {
-        let r = rows.iter().find(|r| r.step == *step).expect("kept row stored");
+        let r = rows
+            .iter()
+            .find(|r| r.step == *step)
+            .expect("kept row stored");
         assert_eq!(r.seq, *seq);
     }
     assert!(rows.len() >= got.len() && rows.len() <= 200);

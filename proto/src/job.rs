@@ -566,9 +566,11 @@ mod tests {
         }))
         .expect("parse");
         assert_eq!(o.method, OptimizerMethod::Global);
-        assert_eq!((o.screen_budget, o.polish, o.seed), (Some(512), Some(2), Some(9)));
-        let count: OptimizerOptions =
-            serde_json::from_value(json!({"starts": 3})).expect("count");
+        assert_eq!(
+            (o.screen_budget, o.polish, o.seed),
+            (Some(512), Some(2), Some(9))
+        );
+        let count: OptimizerOptions = serde_json::from_value(json!({"starts": 3})).expect("count");
         assert_eq!(count.starts, Some(Starts::Count(3)));
         let list: OptimizerOptions =
             serde_json::from_value(json!({"starts": [[0.0, 1.0], [2.0, 3.0]]})).expect("list");

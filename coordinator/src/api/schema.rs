@@ -491,13 +491,11 @@ mod tests {
             ("Phases", serde_json::to_value(&phases).expect("json")),
             (
                 "ScreenSummary",
-                serde_json::to_value(phases.as_ref().and_then(|p| p.screen.clone()))
-                    .expect("json"),
+                serde_json::to_value(phases.as_ref().and_then(|p| p.screen.clone())).expect("json"),
             ),
             (
                 "StartSummary",
-                serde_json::to_value(phases.as_ref().map(|p| p.starts[0].clone()))
-                    .expect("json"),
+                serde_json::to_value(phases.as_ref().map(|p| p.starts[0].clone())).expect("json"),
             ),
             ("Job", serde_json::to_value(&job).expect("json")),
             (

@@ -192,10 +192,7 @@ async fn drive(
     // A single search's evaluations are bounded by maxfev; a multi-start or global job's are
     // not known ahead, so it gets a spinner with its phase in the message.
     let single = spec.method == coordinator::search::Method::Powell;
-    let pb = bar(
-        args.quiet,
-        spec.request.optimizer.maxfev.filter(|_| single),
-    );
+    let pb = bar(args.quiet, spec.request.optimizer.maxfev.filter(|_| single));
     let mut best = f64::INFINITY;
     let mut replayed = 0u64;
     let signal = super::shutdown_signal();

@@ -269,15 +269,18 @@ impl Pool {
         let (tx, rx) = oneshot::channel();
         {
             let mut st = lock(&self.inner.state);
-            st.queue.push_back(tenant, Task {
-                body,
-                bands: request.bands.len(),
-                fingerprint: request.experiment.fingerprint(),
-                attempts: 0,
-                tried: Vec::new(),
-                enqueued: Instant::now(),
-                reply: tx,
-            });
+            st.queue.push_back(
+                tenant,
+                Task {
+                    body,
+                    bands: request.bands.len(),
+                    fingerprint: request.experiment.fingerprint(),
+                    attempts: 0,
+                    tried: Vec::new(),
+                    enqueued: Instant::now(),
+                    reply: tx,
+                },
+            );
             self.inner.pump(&mut st);
         }
         rx.await.unwrap_or(Err(DispatchError::Closed))

@@ -285,7 +285,10 @@ mod tests {
         let asked = run(&mut s, |l| l as f64);
         assert_eq!(asked, (0..256).collect::<Vec<_>>());
         assert_eq!(s.best(3), vec![(0, 0.0), (1, 1.0), (2, 2.0)]);
-        assert_eq!(layout_x(0b101, 3), vec![std::f64::consts::PI, 0.0, std::f64::consts::PI]);
+        assert_eq!(
+            layout_x(0b101, 3),
+            vec![std::f64::consts::PI, 0.0, std::f64::consts::PI]
+        );
     }
 
     #[test]
