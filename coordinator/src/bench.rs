@@ -63,6 +63,30 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
+/// Hands every progress event of job `id` to `seen` until its search stops.
+async fn watch(
+    app: &App,
+    id: &str,
+    events: &mut tokio::sync::broadcast::Receiver<crate::jobs::Progress>,
+    mut seen: impl FnMut(&crate::jobs::Progress),
+) -> Result<()> {
+    loop {
+        match tokio::time::timeout(Duration::from_millis(200), events.recv()).await {
+            Ok(Ok(p)) if p.job_id == id => seen(&p),
+            Ok(Ok(_)) => {}
+            Ok(Err(tokio::sync::broadcast::error::RecvError::Lagged(n))) => {
+                return Err(Error::Internal(format!("bench: lost {n} progress events")))
+            }
+            Ok(Err(_)) => return Ok(()),
+            Err(_) => {
+                if !app.jobs().is_active(id) {
+                    return Ok(());
+                }
+            }
+        }
+    }
+}
+
 /// What [`run_concurrent`] measured.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ConcurrentReport {
@@ -163,27 +187,16 @@ pub async fn run_concurrent(
     let id = app.create_job(request).await?;
     let mut wall = Vec::new();
     let (mut first, mut last) = (None, None);
-    loop {
-        match tokio::time::timeout(Duration::from_millis(200), events.recv()).await {
-            Ok(Ok(p)) if p.job_id == id && p.phase == proto::Phase::Screen => {
-                let now = Instant::now();
-                // The first value's own wall time is when the screen's batch went out.
-                first.get_or_insert(now - p.wall);
-                last = Some(now);
-                wall.push(p.wall.as_secs_f64() * 1e3);
-            }
-            Ok(Ok(_)) => {}
-            Ok(Err(tokio::sync::broadcast::error::RecvError::Lagged(n))) => {
-                return Err(Error::Internal(format!("bench: lost {n} progress events")))
-            }
-            Ok(Err(_)) => break,
-            Err(_) => {
-                if !app.jobs().is_active(&id) {
-                    break;
-                }
-            }
+    watch(&app, &id, &mut events, |p| {
+        if p.phase == proto::Phase::Screen {
+            let now = Instant::now();
+            // The first value's own wall time is when the screen's batch went out.
+            first.get_or_insert(now - p.wall);
+            last = Some(now);
+            wall.push(p.wall.as_secs_f64() * 1e3);
         }
-    }
+    })
+    .await?;
     app.shutdown().await;
     stand_in.abort();
     let screen_s = match (first, last) {
@@ -233,26 +246,15 @@ pub async fn run(evaluations: usize, synchronous_full: bool) -> Result<BenchRepo
     let mut overhead = Vec::new();
     let mut wall = Vec::new();
     let mut worker = Vec::new();
-    loop {
-        match tokio::time::timeout(Duration::from_millis(200), events.recv()).await {
-            Ok(Ok(p)) if p.job_id == id && p.served == Served::Worker => {
-                let w = p.wall.as_secs_f64() * 1e3;
-                overhead.push(w - p.worker_elapsed * 1e3);
-                wall.push(w);
-                worker.push(p.worker_elapsed * 1e3);
-            }
-            Ok(Ok(_)) => {}
-            Ok(Err(tokio::sync::broadcast::error::RecvError::Lagged(n))) => {
-                return Err(Error::Internal(format!("bench: lost {n} progress events")))
-            }
-            Ok(Err(_)) => break,
-            Err(_) => {
-                if !app.jobs().is_active(&id) {
-                    break;
-                }
-            }
+    watch(&app, &id, &mut events, |p| {
+        if p.served == Served::Worker {
+            let w = p.wall.as_secs_f64() * 1e3;
+            overhead.push(w - p.worker_elapsed * 1e3);
+            wall.push(w);
+            worker.push(p.worker_elapsed * 1e3);
         }
-    }
+    })
+    .await?;
     let total_s = started.elapsed().as_secs_f64();
     let job = app.store().job(&id).await?;
     if let Some(j) = &job {

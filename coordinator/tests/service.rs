@@ -830,54 +830,12 @@ async fn jobs_share_one_slot_fairly() {
 /// overlap whatever the scheduling; it counts the requests it gets per density vector.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_point_in_flight_for_one_job_is_not_simulated_again_for_another() {
-    use std::collections::HashMap;
-    use std::sync::{Arc, Mutex};
-    let seen: Arc<Mutex<HashMap<String, u64>>> = Arc::default();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let url = format!("http://{}", listener.local_addr().expect("addr"));
-    let counter = Arc::clone(&seen);
-    let router = axum::Router::new()
-        .route("/healthz", get(|| async { "ok" }))
-        .route(
-            "/v1/evaluate",
-            post(
-                move |axum::Json(req): axum::Json<proto::EvaluationRequest>| async move {
-                    *counter
-                        .lock()
-                        .expect("lock")
-                        .entry(format!("{:?}", req.densities))
-                        .or_default() += 1;
-                    tokio::time::sleep(Duration::from_millis(300)).await;
-                    // A smooth bowl, so the searches move: L = 1e-9 (1 + sum (d - 1.2)^2).
-                    let l = 1e-9
-                        * (1.0
-                            + req
-                                .densities
-                                .iter()
-                                .map(|d| (d - 1.2) * (d - 1.2))
-                                .sum::<f64>());
-                    let r = proto::EvaluationResponse {
-                        band_energy: vec![l; req.bands.len()],
-                        group_velocity: None,
-                        time_step: 1e-7,
-                        steps: 10,
-                        particles: 32,
-                        simulated_particles: 16,
-                        w_ref: 1.0,
-                        equilibrium_overlap: 1e-7,
-                        fingerprint: req.experiment.fingerprint(),
-                        elapsed_s: 0.3,
-                        spectrum: None,
-                    };
-                    axum::Json(serde_json::to_value(r).expect("json"))
-                },
-            ),
-        );
-    tokio::spawn(async move {
-        let _ = axum::serve(listener, router).await;
-    });
+    // A smooth bowl, so the searches move: L = 1e-9 (1 + sum (d - 1.2)^2).
+    let w = support::stand_in(Duration::from_millis(300), |d| {
+        support::Answer::Energy(1e-9 * (1.0 + d.iter().map(|d| (d - 1.2) * (d - 1.2)).sum::<f64>()))
+    })
+    .await;
+    let (url, seen) = (w.url.clone(), std::sync::Arc::clone(&w.seen));
     // Two slots, so without de-duplication both requests would run at once.
     let t = TestApp::spawn(std::slice::from_ref(&url), |c| c.static_slots = 2).await;
     let first = t.api.create_job(&job("flight-g1", stripe(1), 3)).await;
