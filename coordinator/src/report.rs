@@ -1,7 +1,7 @@
 //! The report folder `coordinator run` writes for a finished job:
 //! - `result.json`: the job as `GET /v1/jobs/{id}` shows it (result included);
 //! - `evaluations.csv`: every evaluation, header
-//!   `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},created_at`
+//!   `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},created_at,phase,start,step`
 //!   (floats written shortest-round-trip, so they parse back to the stored bits; a
 //!   non-finite value is written as `NaN`/`inf`);
 //! - `spectrum.png`: the forward spectrum of the best point found (`best.densities`),
@@ -43,7 +43,7 @@ pub async fn evaluations_csv(store: &Store, job_id: &str, dimension: usize) -> R
     for i in 0..dimension {
         let _ = write!(out, ",d{i}");
     }
-    out.push_str(",created_at\n");
+    out.push_str(",created_at,phase,start,step\n");
     let mut after = None;
     loop {
         let page = store.evaluations(job_id, after, MAX_PAGE).await?;
@@ -66,7 +66,7 @@ pub async fn evaluations_csv(store: &Store, job_id: &str, dimension: usize) -> R
             for v in r.x.iter().chain(&r.densities) {
                 let _ = write!(out, ",{v:?}");
             }
-            let _ = writeln!(out, ",{}", r.created_at);
+            let _ = writeln!(out, ",{},{},{},{}", r.created_at, r.phase, r.start, r.step);
         }
     }
     Ok(out)

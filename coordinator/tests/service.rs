@@ -705,7 +705,9 @@ ftol = 1e-9
     let csv = std::fs::read_to_string(report.join("evaluations.csv")).expect("csv");
     let nfev = printed["result"]["nfev"].as_u64().expect("nfev") as usize;
     assert_eq!(csv.lines().count(), nfev + 1);
-    assert!(csv.starts_with("seq,source,worker,elapsed_s,band_energy,value,x0,x1,d0,d1,created_at"));
+    assert!(csv.starts_with(
+        "seq,source,worker,elapsed_s,band_energy,value,x0,x1,d0,d1,created_at,phase,start,step\n"
+    ));
     let png = std::fs::read(report.join("spectrum.png")).expect("spectrum.png");
     assert_eq!(&png[..4], b"\x89PNG");
 }
