@@ -409,3 +409,46 @@ async fn concurrent_rows_are_committed_together_and_numbered_without_gaps() {
     assert!(!dropped.is_empty());
     store.close().await;
 }
+
+/// Cancel in the middle of the screen, then resume: the same points and result as an
+/// uninterrupted run, and no stored point asked of the worker again (the evaluations in
+/// flight at the cancel, at most the worker's two slots, are abandoned and asked again).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancelled_global_search_resumes_to_the_same_result() {
+    let w = stand_in(Duration::from_millis(5), |d| Answer::Energy(bowl(d))).await;
+    let spec = global("cancel", json!({"polish": 3}));
+    let reference = {
+        let w = stand_in(Duration::ZERO, |d| Answer::Energy(bowl(d))).await;
+        run(std::slice::from_ref(&w.url), &spec).await
+    };
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |c| c.static_slots = 2).await;
+    let id = t.api.create_job(&spec).await;
+    support::wait_for_screen(&t.api, &id, 4, LONG).await;
+    let (s, v) = t.api.post(&format!("/v1/jobs/{id}/cancel"), &json!({})).await;
+    assert_eq!(s, 200, "{v}");
+    let cancelled = t.api.job(&id).await;
+    assert_eq!(cancelled["status"], "cancelled", "{cancelled}");
+    let at_cancel = t.api.evaluations(&id).await;
+    assert!(at_cancel.len() < reference.1.len(), "cancelled before the end");
+    let (s, v) = t.api.post(&format!("/v1/jobs/{id}/resume"), &json!({})).await;
+    assert_eq!(s, 200, "{v}");
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(result_bits(&done["result"]), result_bits(&reference.0["result"]));
+    assert_eq!(points(&t.api.evaluations(&id).await), points(&reference.1));
+    let twice: Vec<String> = w
+        .seen
+        .lock()
+        .expect("lock")
+        .iter()
+        .filter(|(_, &n)| n > 1)
+        .map(|(d, _)| d.clone())
+        .collect();
+    assert!(twice.len() <= 2, "{twice:?}");
+    assert_eq!(w.most_for_one_point().min(2), w.most_for_one_point());
+    for r in &at_cancel {
+        let d: Vec<f64> = serde_json::from_value(r["densities"].clone()).expect("densities");
+        assert!(!twice.contains(&format!("{d:?}")), "stored point {d:?} simulated again");
+    }
+    t.stop().await;
+}
