@@ -70,6 +70,9 @@ use crate::search::Method;
 use crate::spec::JobSpec;
 use crate::store::{NewEvaluation, Replayed, Simulation, Store};
 
+/// Screen evaluations a job keeps out at once, at least (twice the pool's slots if more).
+const SCREEN_WINDOW: usize = 1024;
+
 /// How long `cancel` and `resume` wait for a stopping search to let go of its job.
 pub const STOP_WAIT: Duration = Duration::from_secs(30);
 
@@ -863,42 +866,57 @@ impl Run {
             if batch.is_empty() {
                 return Ok(screen);
             }
-            let mut set = tokio::task::JoinSet::new();
+            // New layouts go out at most `window` at a time (enough to fill the pool; a
+            // bounded memory whatever the budget); which ones are out never changes the
+            // screen, which takes the batch's values in any order.
+            let window = SCREEN_WINDOW.max(2 * self.inner.pool.capacity());
+            let mut fresh = Vec::new();
             for (step, layout) in batch {
                 let x = screen::layout_x(layout, nc);
-                if let Some(r) = replay.get(&step) {
-                    if !bits::same_bits(&r.x, &x) {
-                        return Err(Error::ReplayDiverged {
-                            seq: r.seq,
-                            detail: format!(
-                                "screen step {step}: stored x = {:?}, the screen asked for \
-                                 x = {x:?}",
-                                r.x
-                            ),
-                        });
-                    }
-                    self.emit(Progress {
-                        job_id: self.job_id.clone(),
-                        seq: r.seq,
-                        phase: Phase::Screen,
-                        value: r.value,
-                        served: Served::Replay,
-                        wall: Duration::ZERO,
-                        worker_elapsed: 0.0,
-                    });
-                    screen.record(layout, r.value);
-                    self.set_progress(|p| p.screen_done += 1);
+                let Some(r) = replay.get(&step) else {
+                    fresh.push((step, layout, x));
                     continue;
+                };
+                if !bits::same_bits(&r.x, &x) {
+                    return Err(Error::ReplayDiverged {
+                        seq: r.seq,
+                        detail: format!(
+                            "screen step {step}: stored x = {:?}, the screen asked for \
+                             x = {x:?}",
+                            r.x
+                        ),
+                    });
                 }
-                let run = Arc::clone(self);
-                set.spawn(async move {
-                    let v = run.evaluate(Phase::Screen, 0, step, &x).await;
-                    (layout, v)
+                self.emit(Progress {
+                    job_id: self.job_id.clone(),
+                    seq: r.seq,
+                    phase: Phase::Screen,
+                    value: r.value,
+                    served: Served::Replay,
+                    wall: Duration::ZERO,
+                    worker_elapsed: 0.0,
                 });
+                screen.record(layout, r.value);
+                self.set_progress(|p| p.screen_done += 1);
             }
             // Dropping the set (an error, a stop) aborts the evaluations still out; the
             // rows already stored are replayed at the next start.
-            while let Some(done) = set.join_next().await {
+            let mut set = tokio::task::JoinSet::new();
+            let mut fresh = fresh.into_iter();
+            loop {
+                while set.len() < window {
+                    let Some((step, layout, x)) = fresh.next() else {
+                        break;
+                    };
+                    let run = Arc::clone(self);
+                    set.spawn(async move {
+                        let v = run.evaluate(Phase::Screen, 0, step, &x).await;
+                        (layout, v)
+                    });
+                }
+                let Some(done) = set.join_next().await else {
+                    break;
+                };
                 let (layout, value) =
                     done.map_err(|e| Error::Internal(format!("screen task: {e}")))?;
                 screen.record(layout, value?);

@@ -424,17 +424,29 @@ async fn a_cancelled_global_search_resumes_to_the_same_result() {
     let t = TestApp::spawn(std::slice::from_ref(&w.url), |c| c.static_slots = 2).await;
     let id = t.api.create_job(&spec).await;
     support::wait_for_screen(&t.api, &id, 4, LONG).await;
-    let (s, v) = t.api.post(&format!("/v1/jobs/{id}/cancel"), &json!({})).await;
+    let (s, v) = t
+        .api
+        .post(&format!("/v1/jobs/{id}/cancel"), &json!({}))
+        .await;
     assert_eq!(s, 200, "{v}");
     let cancelled = t.api.job(&id).await;
     assert_eq!(cancelled["status"], "cancelled", "{cancelled}");
     let at_cancel = t.api.evaluations(&id).await;
-    assert!(at_cancel.len() < reference.1.len(), "cancelled before the end");
-    let (s, v) = t.api.post(&format!("/v1/jobs/{id}/resume"), &json!({})).await;
+    assert!(
+        at_cancel.len() < reference.1.len(),
+        "cancelled before the end"
+    );
+    let (s, v) = t
+        .api
+        .post(&format!("/v1/jobs/{id}/resume"), &json!({}))
+        .await;
     assert_eq!(s, 200, "{v}");
     let done = t.api.wait_done(&id, LONG).await;
     assert_eq!(done["status"], "succeeded", "{done}");
-    assert_eq!(result_bits(&done["result"]), result_bits(&reference.0["result"]));
+    assert_eq!(
+        result_bits(&done["result"]),
+        result_bits(&reference.0["result"])
+    );
     assert_eq!(points(&t.api.evaluations(&id).await), points(&reference.1));
     let twice: Vec<String> = w
         .seen
@@ -448,7 +460,46 @@ async fn a_cancelled_global_search_resumes_to_the_same_result() {
     assert_eq!(w.most_for_one_point().min(2), w.most_for_one_point());
     for r in &at_cancel {
         let d: Vec<f64> = serde_json::from_value(r["densities"].clone()).expect("densities");
-        assert!(!twice.contains(&format!("{d:?}")), "stored point {d:?} simulated again");
+        assert!(
+            !twice.contains(&format!("{d:?}")),
+            "stored point {d:?} simulated again"
+        );
     }
+    t.stop().await;
+}
+
+/// A screen larger than its window (1,024 layouts out at once) keeps at most that many
+/// waiting in the pool's queue, and still evaluates every layout once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_large_screen_keeps_a_bounded_number_of_evaluations_queued() {
+    let w = stand_in(Duration::ZERO, |d| Answer::Energy(bowl(&d[..4]))).await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let mut spec = global("window", json!({"polish": 1, "maxfev": 1}));
+    spec["experiment"] =
+        json!({"column": {"k": 2, "n": 17, "buffer": 1, "crystal": 11, "detector": 3}});
+    let id = t.api.create_job(&spec).await;
+    let mut most = 0u64;
+    loop {
+        let queued = t
+            .api
+            .metric("coordinator_dispatch_queue")
+            .await
+            .unwrap_or(0.0) as u64;
+        most = most.max(queued);
+        let v = t.api.job(&id).await;
+        if v["status"] != "queued" && v["status"] != "running" {
+            assert_eq!(v["status"], "succeeded", "{v}");
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    assert!(most > 100, "the screen should queue many: {most}");
+    assert!(most <= 1024, "queued {most}");
+    assert_eq!(w.most_for_one_point(), 1);
+    assert_eq!(
+        w.requests(),
+        2048 + 1,
+        "every layout and the baseline, once"
+    );
     t.stop().await;
 }

@@ -247,6 +247,12 @@ impl Pool {
             .collect()
     }
 
+    /// Slots of every worker in the pool (healthy or not).
+    pub fn capacity(&self) -> usize {
+        let st = lock(&self.inner.state);
+        st.members.iter().map(|m| m.slots as usize).sum()
+    }
+
     /// Evaluations waiting for a slot (abandoned ones are dropped first).
     pub fn queued(&self) -> usize {
         let mut st = lock(&self.inner.state);
