@@ -503,3 +503,30 @@ async fn a_large_screen_keeps_a_bounded_number_of_evaluations_queued() {
     );
     t.stop().await;
 }
+
+/// A multi-start job whose every search fails ends failed, saying why; the job does not
+/// fail while one search still stands.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_multi_start_job_whose_every_search_fails_ends_failed_with_the_reason() {
+    // Only the homogeneous column (the baseline, and start 0's first point) is answered.
+    let w = stand_in(Duration::from_millis(1), |d| {
+        if d.iter().all(|&v| v == 1.0) {
+            Answer::Energy(bowl(d))
+        } else {
+            Answer::Reject
+        }
+    })
+    .await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let spec = json!({"name": "all-fail", "experiment": column4(), "band": stripe(2),
+                      "optimizer": {"starts": 3, "maxfev": 20}});
+    let id = t.api.create_job(&spec).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "failed", "{done}");
+    let error = done["error"].as_str().unwrap_or("");
+    assert!(
+        error.contains("none of the 3 Powell searches") && error.contains("refused"),
+        "{error}"
+    );
+    t.stop().await;
+}
