@@ -11,9 +11,12 @@
 //!   the bands every evaluation asks for.
 //! - [`store::Store`]: SQLite (sqlx): jobs, evaluation rows, the shared simulation cache,
 //!   workers. Only this module speaks SQL; exact numbers are kept as bits ([`bits`]).
-//! - [`pool::Pool`]: the workers, their slots, the FIFO queue, retries and health.
-//! - [`jobs::Jobs`]: one search per job on a blocking thread; its objective replays stored
-//!   rows, then serves the cache, then asks the pool, storing every row before use.
+//! - [`pool::Pool`]: the workers, their slots, the queue fair across jobs, retries and
+//!   health.
+//! - [`search`]: what a job searches with (Powell, multi-start, the global screen), pure.
+//! - [`jobs::Jobs`]: a job's searches (the screen's batches, each Powell search on a
+//!   blocking thread); their evaluations replay stored rows, then serve the cache or a
+//!   simulation in flight, then ask the pool, storing every row before use.
 //! - [`api`]: the axum router, strict JSON extraction, bearer auth, `/openapi.json`.
 //! - [`app`]: the assembled service and [`app::serve`].
 //! - [`report`]: the report folder of `coordinator run`, and report archives for REST.

@@ -5,7 +5,7 @@
 //!   workers (`POST /v1/workers`, repeated as a heartbeat) leave the pool once no
 //!   heartbeat came for `worker_expiry`.
 //! - Capacity: a worker never has more than its `slots` evaluations in flight.
-//! - Fairness: the queue ([`queue::FairQueue`]) has one lane per tenant (a job, a
+//! - Fairness: the queue (`queue::FairQueue`) has one lane per tenant (a job, a
 //!   campaign's fixed evaluations); lanes take turns, FIFO within each, so a job with
 //!   thousands of screen layouts queued delays another job's next point by at most one
 //!   evaluation per other lane. A job alone may use every slot.

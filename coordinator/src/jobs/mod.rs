@@ -1,0 +1,539 @@
+//! Running jobs: each job's searches (SPEC section 7), their objective backed by the store
+//! and the pool, and the job life cycle around them.
+//!
+//! A job runs one of three [`Method`]s: a single Powell search; several Powell searches at
+//! once (`starts`); or the global search, a screen of binary layouts (every batch of
+//! [`Screen`](crate::search::screen::Screen) sent to the pool at once) and then Powell polishes from the best distinct
+//! layouts, all at once. Each Powell search runs on a blocking thread of its own. Every
+//! evaluation row carries the search that asked for it, `(phase, start)`, and its `step` in
+//! that search's own sequence; the row's `seq` is only the order rows were committed.
+//!
+//! A new evaluation of a point:
+//! 1. if the search has a stored row at this step (a resumed or replayed search), its `x`
+//!    must equal the requested point bit for bit (else the job fails: "replay diverged"),
+//!    and its stored value is returned: no network, no simulation;
+//! 2. else, if the simulation cache holds the point's densities (exact bits) for the
+//!    experiment with the job's band, a row with source `cache` is stored;
+//! 3. else, if another search (of this job or another) is simulating the same point right
+//!    now (same fingerprint, same density bits), it waits for that simulation and stores it
+//!    as `cache` too: one simulation serves every band it was asked for, and the bits are
+//!    those its own would have (a `Flight` is held until the leader's row is stored, so no
+//!    third search asks the pool in between);
+//! 4. else the point is evaluated by the pool (in the job's lane of the fair queue), and
+//!    the row (with the simulation, merged into the cache) is stored.
+//!
+//! Rows are committed before the value is returned to the search. Every search's sequence
+//! of points is a pure function of the job and the values it was given (Powell's, and the
+//! screen's, which takes a batch's values in any order), so re-running the job from its
+//! start against its stored rows reproduces it bit for bit, whatever the pool and the
+//! order replies arrived in, and then continues it: that is the whole of resume, after a
+//! crash as after a cancel.
+//!
+//! A multi-start or global job's result is the best point evaluated (ties: the screen
+//! first, then the lower start and step), with the SciPy fields of the Powell search that
+//! ended lowest, `nfev` counting every evaluation, and `phases`. A Powell search whose
+//! evaluations fail (a worker error after retries, a 4xx) or that Powell gives up ends on
+//! its own; the job fails only when none ends with a finite value, or when the screen
+//! cannot be completed.
+//!
+//! Normalisation: `value = L(d(X), band) / baseline` with `baseline = L(d = 1, band)`, the
+//! homogeneous column. A single Powell search whose `d(x0)` is exactly the homogeneous
+//! column (the default `x0 = pi/2` over a range centred on 1) measures it as its first
+//! evaluation, whose value is 1; every other job measures it first (through the same cache
+//! and pool) and keeps it with the job only (it is not one of the search's evaluations, so
+//! `nfev == rows`). A baseline that is 0 or not finite fails the job.
+//!
+//! Unstable simulations: a worker's 500 `simulation_failed` is recorded as a row with value
+//! NaN (band energy NULL, the message in `failure`) and NaN goes to the search, which
+//! handles it as SciPy does (the screen ranks it last). Such failures are not put into the
+//! shared cache. A non-finite `X` (which Powell can only reach through NaN values) is not
+//! simulated: its value is NaN.
+
+mod point;
+mod run;
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use proto::{EvaluationSource, JobProgress, JobResult, JobStatus, Phase, ScreenSummary};
+use tokio::sync::{broadcast, watch, Semaphore};
+
+use crate::bits;
+use crate::error::{Error, Result};
+use crate::metrics::{Metrics, Served};
+use crate::pool::Pool;
+use crate::search::screen;
+use crate::search::Method;
+use crate::spec::JobSpec;
+use crate::store::Store;
+use point::{FlightTable, Point};
+use run::{Replays, Run};
+
+/// Screen evaluations a job keeps out at once, at least (twice the pool's slots if more).
+const SCREEN_WINDOW: usize = 1024;
+
+/// How long `cancel` and `resume` wait for a stopping search to let go of its job.
+pub const STOP_WAIT: Duration = Duration::from_secs(30);
+
+/// Why a running search should stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stop {
+    Run,
+    Cancel,
+    Shutdown,
+}
+
+impl Stop {
+    fn error(self) -> Option<Error> {
+        match self {
+            Stop::Run => None,
+            Stop::Cancel => Some(Error::Cancelled),
+            Stop::Shutdown => Some(Error::ShuttingDown),
+        }
+    }
+}
+
+/// One objective value handed to a search, as broadcast by [`Jobs::subscribe`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    /// The job.
+    pub job_id: String,
+    /// The evaluation's row (`seq`).
+    pub seq: u64,
+    /// The search that asked for it.
+    pub phase: Phase,
+    /// The value given to the search.
+    pub value: f64,
+    /// Where it came from.
+    pub served: Served,
+    /// Wall time of the objective call, from the search asking to the value returned.
+    pub wall: Duration,
+    /// The worker's own `elapsed_s` for a worker evaluation, else 0.
+    pub worker_elapsed: f64,
+}
+
+struct Active {
+    stop: watch::Sender<Stop>,
+    done: watch::Receiver<bool>,
+    progress: Arc<Mutex<JobProgress>>,
+}
+
+struct Inner {
+    store: Store,
+    pool: Pool,
+    metrics: Arc<Metrics>,
+    active: Mutex<HashMap<String, Active>>,
+    permits: Arc<Semaphore>,
+    progress: broadcast::Sender<Progress>,
+    closing: AtomicBool,
+    /// Simulations in flight (`point::Flight`), by experiment fingerprint and density bits.
+    in_flight: FlightTable,
+}
+
+/// The job runner; cheap to clone.
+#[derive(Clone)]
+pub struct Jobs {
+    inner: Arc<Inner>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Jobs {
+    /// A runner that runs at most `max_running` searches at once (more stay `queued`).
+    pub fn new(store: Store, pool: Pool, metrics: Arc<Metrics>, max_running: usize) -> Jobs {
+        let (progress, _) = broadcast::channel(1024);
+        Jobs {
+            inner: Arc::new(Inner {
+                store,
+                pool,
+                metrics,
+                active: Mutex::new(HashMap::new()),
+                permits: Arc::new(Semaphore::new(max_running.max(1))),
+                progress,
+                closing: AtomicBool::new(false),
+                in_flight: Mutex::new(HashMap::new()),
+            }),
+        }
+    }
+
+    /// Every objective value handed to any search from now on.
+    pub fn subscribe(&self) -> broadcast::Receiver<Progress> {
+        self.inner.progress.subscribe()
+    }
+
+    /// Whether [`Jobs::shutdown`] has begun (no new searches start).
+    pub fn is_closing(&self) -> bool {
+        self.inner.closing.load(Ordering::SeqCst)
+    }
+
+    /// Where the search of job `id` is, if it runs in this process.
+    pub fn progress(&self, id: &str) -> Option<JobProgress> {
+        lock(&self.inner.active)
+            .get(id)
+            .map(|a| lock(&a.progress).clone())
+    }
+
+    /// Whether a search of job `id` is running in this process.
+    pub fn is_active(&self, id: &str) -> bool {
+        lock(&self.inner.active).contains_key(id)
+    }
+
+    /// Starts the search of a `queued` or `running` job.
+    pub fn start(&self, id: &str) -> Result<()> {
+        if self.inner.closing.load(Ordering::SeqCst) {
+            return Err(Error::ShuttingDown);
+        }
+        let mut active = lock(&self.inner.active);
+        if active.contains_key(id) {
+            return Err(Error::Conflict(format!("job {id} is already running")));
+        }
+        let (stop_tx, stop_rx) = watch::channel(Stop::Run);
+        let (done_tx, done_rx) = watch::channel(false);
+        let progress = Arc::new(Mutex::new(JobProgress::default()));
+        active.insert(
+            id.to_owned(),
+            Active {
+                stop: stop_tx,
+                done: done_rx,
+                progress: Arc::clone(&progress),
+            },
+        );
+        let inner = Arc::clone(&self.inner);
+        let id = id.to_owned();
+        tokio::spawn(async move {
+            let outcome = Inner::drive(&inner, &id, stop_rx, progress).await;
+            if let Err(e) = inner.conclude(&id, outcome).await {
+                tracing::error!(job = %id, error = %e, "cannot record the job's end");
+            }
+            lock(&inner.active).remove(&id);
+            let _ = done_tx.send(true);
+        });
+        Ok(())
+    }
+
+    /// Starts every job left `queued` or `running` (after a restart). Returns their ids.
+    pub async fn resume_all(&self) -> Result<Vec<String>> {
+        let ids = self
+            .inner
+            .store
+            .job_ids_with_status(&[JobStatus::Queued, JobStatus::Running])
+            .await?;
+        for id in &ids {
+            tracing::info!(job = %id, "resuming");
+            self.start(id)?;
+        }
+        Ok(ids)
+    }
+
+    /// Signals the search of `id` (if any) and waits up to `wait` for it to stop.
+    async fn stop(&self, id: &str, why: Stop, wait: Duration) -> bool {
+        let done = {
+            let active = lock(&self.inner.active);
+            match active.get(id) {
+                None => return true,
+                Some(a) => {
+                    let _ = a.stop.send(why);
+                    a.done.clone()
+                }
+            }
+        };
+        wait_done(done, wait).await
+    }
+
+    /// Cancels a queued or running job and waits (up to [`STOP_WAIT`]) for its search to
+    /// stop. The in-flight evaluation, if any, is abandoned (not stored).
+    pub async fn cancel(&self, id: &str) -> Result<()> {
+        let job = self.inner.store.existing_job(id).await?;
+        if job.status.is_terminal() {
+            return Err(Error::Conflict(format!(
+                "job {id} is {}; only queued or running jobs can be cancelled",
+                job.status
+            )));
+        }
+        if !self.stop(id, Stop::Cancel, STOP_WAIT).await {
+            tracing::warn!(job = %id, "search still stopping after {STOP_WAIT:?}");
+        }
+        // No search (or it ended without seeing the signal): cancel in the store.
+        if !self.is_active(id) {
+            self.inner
+                .store
+                .transition(
+                    id,
+                    &[JobStatus::Queued, JobStatus::Running],
+                    JobStatus::Cancelled,
+                    None,
+                )
+                .await?;
+        }
+        Ok(())
+    }
+
+    /// Resumes a failed or cancelled job: back to `queued`, then searched again from its
+    /// start against its stored evaluations.
+    pub async fn resume(&self, id: &str) -> Result<()> {
+        let job = self.inner.store.existing_job(id).await?;
+        if !matches!(job.status, JobStatus::Failed | JobStatus::Cancelled) {
+            return Err(Error::Conflict(format!(
+                "job {id} is {}; only failed or cancelled jobs can be resumed",
+                job.status
+            )));
+        }
+        let stopping = lock(&self.inner.active).get(id).map(|a| a.done.clone());
+        if let Some(done) = stopping {
+            if !wait_done(done, STOP_WAIT).await {
+                return Err(Error::Conflict(format!(
+                    "job {id} is still stopping; try again"
+                )));
+            }
+        }
+        if !self
+            .inner
+            .store
+            .transition(
+                id,
+                &[JobStatus::Failed, JobStatus::Cancelled],
+                JobStatus::Queued,
+                None,
+            )
+            .await?
+        {
+            return Err(Error::Conflict(format!(
+                "job {id} changed state; try again"
+            )));
+        }
+        self.start(id)
+    }
+
+    /// Stops every search without changing its job's status (they resume at the next
+    /// start) and waits up to `wait` for them.
+    pub async fn shutdown(&self, wait: Duration) {
+        self.inner.closing.store(true, Ordering::SeqCst);
+        let dones: Vec<watch::Receiver<bool>> = {
+            let active = lock(&self.inner.active);
+            active
+                .values()
+                .map(|a| {
+                    let _ = a.stop.send(Stop::Shutdown);
+                    a.done.clone()
+                })
+                .collect()
+        };
+        let deadline = Instant::now() + wait;
+        for d in dones {
+            let left = deadline.saturating_duration_since(Instant::now());
+            wait_done(d, left).await;
+        }
+    }
+
+    /// Waits until job `id` has no running search here (or `wait` passed).
+    pub async fn wait_idle(&self, id: &str, wait: Duration) -> bool {
+        let done = lock(&self.inner.active).get(id).map(|a| a.done.clone());
+        match done {
+            None => true,
+            Some(d) => wait_done(d, wait).await,
+        }
+    }
+}
+
+async fn wait_done(mut done: watch::Receiver<bool>, wait: Duration) -> bool {
+    matches!(
+        tokio::time::timeout(wait, done.wait_for(|d| *d)).await,
+        Ok(Ok(_)) | Ok(Err(_))
+    )
+}
+
+/// Waits for a stop signal; never returns while the search should run.
+async fn stopped(stop: &mut watch::Receiver<Stop>) -> Error {
+    match stop.wait_for(|s| *s != Stop::Run).await {
+        Ok(s) => s.error().unwrap_or(Error::Cancelled),
+        // The job's entry is gone: nobody can signal any more; treat as shutdown.
+        Err(_) => Error::ShuttingDown,
+    }
+}
+
+fn check_baseline(b: f64) -> Result<f64> {
+    if b.is_finite() && b > 0.0 {
+        Ok(b)
+    } else {
+        Err(Error::Baseline(format!(
+            "L(d = 1, band) = {b}: the homogeneous column has no finite, positive energy in \
+             the band, so the objective cannot be normalised"
+        )))
+    }
+}
+
+impl Inner {
+    /// The search of job `id`, from permit to result.
+    async fn drive(
+        self: &Arc<Self>,
+        id: &str,
+        mut stop: watch::Receiver<Stop>,
+        progress: Arc<Mutex<JobProgress>>,
+    ) -> Result<JobResult> {
+        let _permit = tokio::select! {
+            p = Arc::clone(&self.permits).acquire_owned() => {
+                p.map_err(|_| Error::ShuttingDown)?
+            }
+            e = stopped(&mut stop) => return Err(e),
+        };
+        let job = self.store.existing_job(id).await?;
+        let spec = Arc::new(JobSpec::from_stored(&job.spec)?);
+        if !self
+            .store
+            .transition(
+                id,
+                &[JobStatus::Queued, JobStatus::Running],
+                JobStatus::Running,
+                None,
+            )
+            .await?
+        {
+            return Err(Error::Cancelled);
+        }
+        let mut replay = Replays::new(self.store.replay(id).await?)?;
+        let mut baseline = job.baseline;
+        // A single Powell search from the homogeneous column measures the baseline as its
+        // first evaluation; every other search needs it before its first value.
+        let first_is_baseline = spec.method == Method::Powell
+            && bits::same_bits(&spec.map.densities(&spec.x0), &spec.homogeneous());
+        if baseline.is_none() && !first_is_baseline {
+            let b = tokio::select! {
+                b = self.measure_baseline(id, &spec) => b?,
+                e = stopped(&mut stop) => return Err(e),
+            };
+            baseline = Some(b);
+        }
+        tracing::info!(job = %id, replay = replay.len(), method = ?spec.method, "search starts");
+        let run = Arc::new(Run {
+            inner: Arc::clone(self),
+            job_id: id.to_owned(),
+            spec: Arc::clone(&spec),
+            baseline: Mutex::new(baseline),
+            stop,
+            progress,
+        });
+        let result = match &spec.method {
+            Method::Powell => {
+                run.set_progress(|p| {
+                    p.phase = Phase::Powell;
+                    p.starts_total = 1;
+                    p.starts_running = 1;
+                });
+                let r = run
+                    .powell(
+                        Phase::Powell,
+                        0,
+                        spec.x0.clone(),
+                        replay.take(Phase::Powell, 0),
+                    )
+                    .await?;
+                Ok(JobResult {
+                    x: r.x,
+                    fun: r.fun,
+                    nfev: r.nfev as u64,
+                    nit: r.nit as u64,
+                    status: r.status.code(),
+                    message: r.message,
+                    direc: r.direc,
+                    phases: None,
+                })
+            }
+            Method::MultiStart(points) => {
+                run.set_progress(|p| p.phase = Phase::Powell);
+                let starts = run
+                    .starts(Phase::Powell, points.clone(), &mut replay)
+                    .await?;
+                run.conclude(None, starts).await
+            }
+            Method::Global {
+                budget,
+                polish,
+                seed,
+            } => {
+                let screen = run.screen(*budget, *seed, replay.take_screen()).await?;
+                let best = screen.best(*polish);
+                if best.is_empty() {
+                    return Err(Error::Search(format!(
+                        "every one of the screen's {} layouts failed to simulate: nothing to \
+                         polish (see the evaluations' failures)",
+                        screen.asked()
+                    )));
+                }
+                let (x, fun) = (screen::layout_x(best[0].0, spec.dimension), best[0].1);
+                let summary = ScreenSummary {
+                    evaluations: screen.asked(),
+                    exhaustive: screen.is_exhaustive(),
+                    x,
+                    fun,
+                };
+                let points = best
+                    .iter()
+                    .map(|&(l, _)| screen::layout_x(l, spec.dimension))
+                    .collect();
+                run.set_progress(|p| p.phase = Phase::Polish);
+                let starts = run.starts(Phase::Polish, points, &mut replay).await?;
+                run.conclude(Some(summary), starts).await
+            }
+        };
+        result
+    }
+
+    /// Records how the search ended.
+    async fn conclude(&self, id: &str, outcome: Result<JobResult>) -> Result<()> {
+        let live = [JobStatus::Queued, JobStatus::Running];
+        match outcome {
+            Ok(r) => {
+                tracing::info!(job = %id, fun = r.fun, nfev = r.nfev, "search finished");
+                self.store.finish(id, &r).await?;
+            }
+            Err(Error::Cancelled) => {
+                tracing::info!(job = %id, "cancelled");
+                self.store
+                    .transition(id, &live, JobStatus::Cancelled, None)
+                    .await?;
+            }
+            Err(Error::ShuttingDown) => {
+                tracing::info!(job = %id, "stopped for shutdown; resumes at the next start");
+            }
+            Err(e) => {
+                tracing::warn!(job = %id, error = %e, "job failed");
+                self.store
+                    .transition(id, &live, JobStatus::Failed, Some(&e.to_string()))
+                    .await?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Measures and stores `L(d = 1, band)` for a job whose search does not start at the
+    /// homogeneous column.
+    async fn measure_baseline(&self, id: &str, spec: &JobSpec) -> Result<f64> {
+        let what = "baseline (d = 1)";
+        let densities = spec.homogeneous();
+        let (point, _flight) = self.point(id, spec, &densities, what).await?;
+        let (b, source, sim) = match point {
+            Point::Cached(s) => (s.energy(spec.band()), EvaluationSource::Cache, None),
+            Point::Simulated(s) => (s.energy(spec.band()), EvaluationSource::Worker, Some(s)),
+            Point::Unstable { message, worker } => {
+                return Err(Error::Baseline(format!(
+                    "the homogeneous column's simulation failed on {worker}: {message}"
+                )))
+            }
+        };
+        let b = check_baseline(b.unwrap_or(f64::NAN))?;
+        self.store
+            .record_baseline(
+                id,
+                b,
+                source,
+                sim.as_ref()
+                    .map(|s| (spec.fingerprint.as_str(), &densities[..], s)),
+            )
+            .await?;
+        Ok(b)
+    }
+}

@@ -1,0 +1,520 @@
+//! One running job: its searches (the screen, Powell searches), their shared state
+//! ([`Run`]), the replay of stored rows by search ([`Replays`]) and the objective a Powell
+//! search calls ([`Objective`]).
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use proto::{EvaluationSource, JobProgress, JobResult, Phase, Phases, ScreenSummary, StartSummary};
+use tokio::runtime::Handle;
+use tokio::sync::watch;
+
+use super::point::Point;
+use super::{check_baseline, lock, stopped, Inner, Progress, Stop, SCREEN_WINDOW};
+use crate::bits;
+use crate::error::{Error, Result};
+use crate::metrics::Served;
+use crate::powell::{try_minimize_powell, PowellResult, TryObjective, TryPowellError};
+use crate::search::screen::{self, Screen};
+use crate::search::Method;
+use crate::spec::JobSpec;
+use crate::store::{NewEvaluation, Replayed};
+
+/// A job's stored rows, by the search that asked for them.
+pub(super) struct Replays {
+    total: usize,
+    by_search: HashMap<(Phase, u64), Vec<Replayed>>,
+}
+
+impl Replays {
+    /// Groups rows (in `seq` order) by `(phase, start)`, each group in `step` order; a
+    /// Powell search's steps must run from 0 without gaps (it asks one point at a time).
+    pub(super) fn new(rows: Vec<Replayed>) -> Result<Replays> {
+        let total = rows.len();
+        let mut by_search: HashMap<(Phase, u64), Vec<Replayed>> = HashMap::new();
+        for r in rows {
+            by_search.entry((r.phase, r.start)).or_default().push(r);
+        }
+        for ((phase, start), rows) in &mut by_search {
+            rows.sort_by_key(|r| r.step);
+            if *phase != Phase::Screen {
+                if let Some((i, r)) = rows.iter().enumerate().find(|(i, r)| r.step != *i as u64) {
+                    return Err(Error::Corrupt(format!(
+                        "evaluations: {phase} search {start} has no step {i} before step {}",
+                        r.step
+                    )));
+                }
+            }
+        }
+        Ok(Replays { total, by_search })
+    }
+
+    pub(super) fn len(&self) -> usize {
+        self.total
+    }
+
+    /// The rows of one Powell search, in step order.
+    pub(super) fn take(&mut self, phase: Phase, start: u64) -> Vec<Replayed> {
+        self.by_search.remove(&(phase, start)).unwrap_or_default()
+    }
+
+    /// The screen's rows by step.
+    pub(super) fn take_screen(&mut self) -> HashMap<u64, Replayed> {
+        self.take(Phase::Screen, 0)
+            .into_iter()
+            .map(|r| (r.step, r))
+            .collect()
+    }
+}
+
+/// How one Powell search of a multi-start or global job ended.
+pub(super) struct StartOutcome {
+    phase: Phase,
+    start: u64,
+    x0: Vec<f64>,
+    result: Result<PowellResult>,
+}
+
+/// Whether a Powell search's error ends only that search (the job goes on with the others)
+/// rather than the job: its evaluations could not be made, or Powell itself gave up.
+fn ends_only_the_search(e: &Error) -> bool {
+    matches!(
+        e,
+        Error::EvaluationFailed { .. } | Error::WorkerRejected { .. } | Error::Search(_)
+    )
+}
+
+/// One running job: what its searches share.
+pub(super) struct Run {
+    pub(super) inner: Arc<Inner>,
+    pub(super) job_id: String,
+    pub(super) spec: Arc<JobSpec>,
+    /// `None` only before a single Powell search's first evaluation (see `drive`).
+    pub(super) baseline: Mutex<Option<f64>>,
+    pub(super) stop: watch::Receiver<Stop>,
+    pub(super) progress: Arc<Mutex<JobProgress>>,
+}
+
+impl Run {
+    pub(super) fn set_progress(&self, f: impl FnOnce(&mut JobProgress)) {
+        f(&mut lock(&self.progress));
+    }
+
+    fn emit(&self, ev: Progress) {
+        self.inner.metrics.served(ev.served);
+        let _ = self.inner.progress.send(ev);
+    }
+
+    /// One Powell search from `x0` on a blocking thread, replaying `replay` first.
+    pub(super) async fn powell(
+        self: &Arc<Self>,
+        phase: Phase,
+        start: u64,
+        x0: Vec<f64>,
+        replay: Vec<Replayed>,
+    ) -> Result<PowellResult> {
+        let mut objective = Objective {
+            run: Arc::clone(self),
+            handle: Handle::current(),
+            phase,
+            start,
+            replay,
+            step: 0,
+        };
+        let options = self.spec.powell.clone();
+        let result =
+            tokio::task::spawn_blocking(move || try_minimize_powell(&mut objective, &x0, &options))
+                .await
+                .map_err(|e| Error::Internal(format!("search thread: {e}")))?;
+        match result {
+            Ok(r) => Ok(r),
+            Err(TryPowellError::Objective { error, .. }) => Err(error),
+            Err(TryPowellError::Powell(e)) => Err(Error::Search(e.to_string())),
+        }
+    }
+
+    /// Powell searches from every point at once (`start` = the point's index). An error
+    /// that ends only its search is kept in its outcome; any other ends the job.
+    pub(super) async fn starts(
+        self: &Arc<Self>,
+        phase: Phase,
+        points: Vec<Vec<f64>>,
+        replay: &mut Replays,
+    ) -> Result<Vec<StartOutcome>> {
+        let total = points.len() as u64;
+        self.set_progress(|p| {
+            p.starts_total = total;
+            p.starts_running = total;
+            p.starts_done = 0;
+        });
+        let mut set = tokio::task::JoinSet::new();
+        for (k, x0) in points.into_iter().enumerate() {
+            let start = k as u64;
+            let rows = replay.take(phase, start);
+            let run = Arc::clone(self);
+            set.spawn(async move {
+                let result = run.powell(phase, start, x0.clone(), rows).await;
+                run.set_progress(|p| {
+                    p.starts_running -= 1;
+                    p.starts_done += 1;
+                });
+                StartOutcome {
+                    phase,
+                    start,
+                    x0,
+                    result,
+                }
+            });
+        }
+        let mut outcomes = Vec::new();
+        while let Some(done) = set.join_next().await {
+            outcomes.push(done.map_err(|e| Error::Internal(format!("search task: {e}")))?);
+        }
+        outcomes.sort_by_key(|o| o.start);
+        // The first error (in start order) that is not one search's own ends the job; a
+        // cancel or shutdown reaches every search, so any of them reports it.
+        if let Some(i) = outcomes
+            .iter()
+            .position(|o| o.result.as_ref().is_err_and(|e| !ends_only_the_search(e)))
+        {
+            outcomes.swap_remove(i).result?;
+        }
+        Ok(outcomes)
+    }
+
+    /// The screen of binary layouts: each batch goes to the pool at once, its values come
+    /// back in any order, and the next batch is chosen from them.
+    pub(super) async fn screen(
+        self: &Arc<Self>,
+        budget: u64,
+        seed: u64,
+        replay: HashMap<u64, Replayed>,
+    ) -> Result<Screen> {
+        let nc = self.spec.dimension;
+        let mut screen = Screen::new(nc, budget, seed);
+        self.set_progress(|p| {
+            p.phase = Phase::Screen;
+            p.screen_total = screen.total();
+            p.screen_done = 0;
+        });
+        loop {
+            let batch = screen.next_batch();
+            if batch.is_empty() {
+                return Ok(screen);
+            }
+            // New layouts go out at most `window` at a time (enough to fill the pool; a
+            // bounded memory whatever the budget); which ones are out never changes the
+            // screen, which takes the batch's values in any order.
+            let window = SCREEN_WINDOW.max(2 * self.inner.pool.capacity());
+            let mut fresh = Vec::new();
+            for (step, layout) in batch {
+                let x = screen::layout_x(layout, nc);
+                let Some(r) = replay.get(&step) else {
+                    fresh.push((step, layout, x));
+                    continue;
+                };
+                if !bits::same_bits(&r.x, &x) {
+                    return Err(Error::ReplayDiverged {
+                        seq: r.seq,
+                        detail: format!(
+                            "screen step {step}: stored x = {:?}, the screen asked for \
+                             x = {x:?}",
+                            r.x
+                        ),
+                    });
+                }
+                self.emit(Progress {
+                    job_id: self.job_id.clone(),
+                    seq: r.seq,
+                    phase: Phase::Screen,
+                    value: r.value,
+                    served: Served::Replay,
+                    wall: Duration::ZERO,
+                    worker_elapsed: 0.0,
+                });
+                screen.record(layout, r.value);
+                self.set_progress(|p| p.screen_done += 1);
+            }
+            // Dropping the set (an error, a stop) aborts the evaluations still out; the
+            // rows already stored are replayed at the next start.
+            let mut set = tokio::task::JoinSet::new();
+            let mut fresh = fresh.into_iter();
+            loop {
+                while set.len() < window {
+                    let Some((step, layout, x)) = fresh.next() else {
+                        break;
+                    };
+                    let run = Arc::clone(self);
+                    set.spawn(async move {
+                        let v = run.evaluate(Phase::Screen, 0, step, &x).await;
+                        (layout, v)
+                    });
+                }
+                let Some(done) = set.join_next().await else {
+                    break;
+                };
+                let (layout, value) =
+                    done.map_err(|e| Error::Internal(format!("screen task: {e}")))?;
+                screen.record(layout, value?);
+                self.set_progress(|p| p.screen_done += 1);
+            }
+        }
+    }
+
+    /// The result of a multi-start or global job: the best point evaluated (SPEC 7; ties
+    /// go to the earlier search and step, never to timing), the SciPy fields of the
+    /// best-ending search, every search's summary, and `nfev` = every evaluation of the job.
+    pub(super) async fn conclude(
+        &self,
+        screen: Option<ScreenSummary>,
+        outcomes: Vec<StartOutcome>,
+    ) -> Result<JobResult> {
+        let summaries: Vec<StartSummary> = outcomes
+            .iter()
+            .map(|o| match &o.result {
+                Ok(r) => StartSummary {
+                    phase: o.phase,
+                    start: o.start,
+                    x0: o.x0.clone(),
+                    x: r.x.clone(),
+                    fun: r.fun.is_finite().then_some(r.fun),
+                    nfev: r.nfev as u64,
+                    nit: r.nit as u64,
+                    status: r.status.code(),
+                    message: r.message.clone(),
+                },
+                Err(e) => StartSummary {
+                    phase: o.phase,
+                    start: o.start,
+                    x0: o.x0.clone(),
+                    x: o.x0.clone(),
+                    fun: None,
+                    nfev: 0,
+                    nit: 0,
+                    status: -1,
+                    message: format!("failed: {e}"),
+                },
+            })
+            .collect();
+        let winner = outcomes
+            .iter()
+            .filter_map(|o| o.result.as_ref().ok().map(|r| (o, r)))
+            .filter(|(_, r)| !r.fun.is_nan())
+            .min_by(|a, b| a.1.fun.total_cmp(&b.1.fun).then(a.0.start.cmp(&b.0.start)));
+        let Some((_, won)) = winner else {
+            let why = outcomes
+                .iter()
+                .find_map(|o| o.result.as_ref().err())
+                .map_or_else(
+                    || "every search ended on NaN".to_owned(),
+                    ToString::to_string,
+                );
+            return Err(Error::Search(format!(
+                "none of the {} Powell searches found a finite value; first failure: {why}",
+                outcomes.len()
+            )));
+        };
+        let rows = self.inner.store.replay(&self.job_id).await?;
+        let rank = |p: Phase| match p {
+            Phase::Screen => 0,
+            Phase::Polish | Phase::Powell => 1,
+        };
+        let best = rows.iter().filter(|r| !r.value.is_nan()).min_by(|a, b| {
+            a.value
+                .total_cmp(&b.value)
+                .then(rank(a.phase).cmp(&rank(b.phase)))
+                .then(a.start.cmp(&b.start))
+                .then(a.step.cmp(&b.step))
+        });
+        let (x, fun) = match best {
+            Some(r) if r.value <= won.fun => (r.x.clone(), r.value),
+            _ => (won.x.clone(), won.fun),
+        };
+        Ok(JobResult {
+            x,
+            fun,
+            nfev: rows.len() as u64,
+            nit: won.nit as u64,
+            status: won.status.code(),
+            message: won.message.clone(),
+            direc: won.direc.clone(),
+            phases: Some(Phases {
+                screen,
+                starts: summaries,
+            }),
+        })
+    }
+
+    /// A new evaluation of `x` for search `(phase, start)` at `step`: looked up or
+    /// simulated (module docs, steps 2 to 4), stored, then returned.
+    async fn evaluate(&self, phase: Phase, start: u64, step: u64, x: &[f64]) -> Result<f64> {
+        let started = Instant::now();
+        let mut stop = self.stop.clone();
+        let (value, seq, served, elapsed) = tokio::select! {
+            r = self.evaluate_new(phase, start, step, x) => r?,
+            e = stopped(&mut stop) => return Err(e),
+        };
+        self.emit(Progress {
+            job_id: self.job_id.clone(),
+            seq,
+            phase,
+            value,
+            served,
+            wall: started.elapsed(),
+            worker_elapsed: elapsed,
+        });
+        Ok(value)
+    }
+
+    async fn evaluate_new(
+        &self,
+        phase: Phase,
+        start: u64,
+        step: u64,
+        x: &[f64],
+    ) -> Result<(f64, u64, Served, f64)> {
+        let spec = &self.spec;
+        let densities = spec.map.densities(x);
+        // A single search's steps are its rows' seq: name them as before.
+        let what = if spec.method == Method::Powell {
+            format!("seq {step}")
+        } else {
+            format!("{phase} search {start} step {step}")
+        };
+        let mut row = NewEvaluation {
+            job_id: self.job_id.clone(),
+            phase,
+            start,
+            step,
+            x: x.to_vec(),
+            densities: densities.clone(),
+            bands: Vec::new(),
+            band_energy: f64::NAN,
+            value: f64::NAN,
+            source: EvaluationSource::Worker,
+            worker: None,
+            elapsed_s: 0.0,
+            time_step: None,
+            steps: None,
+            failure: None,
+        };
+        let mut to_cache = None;
+        // Held until the row (and its simulation) is stored.
+        let mut _flight = None;
+        if densities.iter().any(|d| !d.is_finite()) {
+            row.failure = Some("x is not finite: nothing was simulated".to_owned());
+        } else {
+            let (point, flight) = self
+                .inner
+                .point(&self.job_id, spec, &densities, &what)
+                .await?;
+            _flight = flight;
+            match point {
+                Point::Cached(sim) => {
+                    row.source = EvaluationSource::Cache;
+                    row.band_energy = sim.energy(spec.band()).unwrap_or(f64::NAN);
+                    row.bands = sim.bands;
+                    row.time_step = Some(sim.time_step);
+                    row.steps = Some(sim.steps);
+                }
+                Point::Simulated(sim) => {
+                    row.band_energy = sim.energy(spec.band()).unwrap_or(f64::NAN);
+                    row.bands = sim.bands.clone();
+                    row.worker = Some(sim.worker.clone());
+                    row.elapsed_s = sim.elapsed_s;
+                    row.time_step = Some(sim.time_step);
+                    row.steps = Some(sim.steps);
+                    to_cache = Some(sim);
+                }
+                Point::Unstable { message, worker } => {
+                    row.worker = Some(worker);
+                    row.failure = Some(message);
+                }
+            }
+        }
+        let known = *lock(&self.baseline);
+        let mut new_baseline = None;
+        let baseline = match known {
+            Some(b) => b,
+            None => {
+                // Only reached for a single Powell search's step 0 at the homogeneous
+                // column (see `drive`).
+                if let Some(f) = &row.failure {
+                    return Err(Error::Baseline(format!(
+                        "the homogeneous column's simulation failed: {f}"
+                    )));
+                }
+                let b = check_baseline(row.band_energy)?;
+                new_baseline = Some(b);
+                b
+            }
+        };
+        row.value = row.band_energy / baseline;
+        let seq = self
+            .inner
+            .store
+            .record(
+                &row,
+                to_cache.as_ref().map(|s| (spec.fingerprint.as_str(), s)),
+                new_baseline,
+            )
+            .await?;
+        if new_baseline.is_some() {
+            *lock(&self.baseline) = new_baseline;
+        }
+        Ok((row.value, seq, Served::from(row.source), row.elapsed_s))
+    }
+}
+
+/// The objective of one Powell search (runs on the search's blocking thread): stored rows
+/// first (checked bit for bit), then new evaluations.
+struct Objective {
+    run: Arc<Run>,
+    handle: Handle,
+    phase: Phase,
+    start: u64,
+    replay: Vec<Replayed>,
+    step: u64,
+}
+
+impl TryObjective for Objective {
+    type Error = Error;
+
+    fn try_evaluate(&mut self, x: &[f64]) -> Result<f64> {
+        if let Some(e) = self.run.stop.borrow().error() {
+            return Err(e);
+        }
+        let step = self.step;
+        if let Some(r) = usize::try_from(step).ok().and_then(|i| self.replay.get(i)) {
+            if !bits::same_bits(&r.x, x) {
+                return Err(Error::ReplayDiverged {
+                    seq: r.seq,
+                    detail: format!(
+                        "{} search {} step {step}: stored x = {:?}, the search asked for \
+                         x = {x:?}",
+                        self.phase, self.start, r.x
+                    ),
+                });
+            }
+            let value = r.value;
+            self.run.emit(Progress {
+                job_id: self.run.job_id.clone(),
+                seq: r.seq,
+                phase: self.phase,
+                value,
+                served: Served::Replay,
+                wall: Duration::ZERO,
+                worker_elapsed: 0.0,
+            });
+            self.step += 1;
+            return Ok(value);
+        }
+        let run = Arc::clone(&self.run);
+        let value = self
+            .handle
+            .block_on(run.evaluate(self.phase, self.start, step, x))?;
+        self.step += 1;
+        Ok(value)
+    }
+}
