@@ -1,0 +1,338 @@
+//! The `campaigns`, `campaign_jobs` and `fixed_evaluations` tables.
+
+use super::*;
+
+/// A campaign as stored (the last submission of its name).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CampaignRecord {
+    /// Campaign id.
+    pub id: String,
+    /// The file's `name`, unique.
+    pub name: String,
+    /// The TOML as submitted.
+    pub source: String,
+    /// The file's `figure`.
+    pub figure: String,
+    /// The file's `description`.
+    pub description: String,
+    /// RFC 3339 time of the first submission.
+    pub created_at: String,
+    /// RFC 3339 time of the last submission.
+    pub updated_at: String,
+}
+
+/// A submission of a campaign, for [`Store::save_campaign`].
+#[derive(Debug, Clone)]
+pub struct NewCampaign<'a> {
+    /// The file's `name`.
+    pub name: &'a str,
+    /// The TOML as submitted.
+    pub source: &'a str,
+    /// The file's `figure`.
+    pub figure: &'a str,
+    /// The file's `description`.
+    pub description: &'a str,
+    /// `(entry, job id)` of every `[[job]]` entry, in file order.
+    pub jobs: Vec<(&'a str, &'a str)>,
+    /// `(entry, request JSON)` of every `[[fixed]]` entry, in file order.
+    pub fixed: Vec<(&'a str, &'a str)>,
+}
+
+/// What [`Store::save_campaign`] did.
+#[derive(Debug, Clone)]
+pub struct SavedCampaign {
+    /// The campaign as stored now.
+    pub campaign: CampaignRecord,
+    /// Whether its name was new.
+    pub created: bool,
+    /// `(entry, request JSON)` of every fixed evaluation left pending.
+    pub to_run: Vec<(String, String)>,
+}
+
+/// A fixed evaluation as stored.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FixedRecord {
+    /// Its campaign.
+    pub campaign_id: String,
+    /// The entry's id.
+    pub entry: String,
+    /// The worker request (proto::EvaluationRequest JSON).
+    pub request: String,
+    /// Pending, done or failed.
+    pub status: FixedStatus,
+    /// The worker's response JSON once done.
+    pub response: Option<String>,
+    /// The worker that answered.
+    pub worker: Option<String>,
+    /// Why it failed.
+    pub error: Option<String>,
+}
+
+impl Store {
+    pub(super) fn campaign_of(row: &SqliteRow) -> Result<CampaignRecord> {
+        Ok(CampaignRecord {
+            id: row.try_get("id")?,
+            name: row.try_get("name")?,
+            source: row.try_get("source")?,
+            figure: row.try_get("figure")?,
+            description: row.try_get("description")?,
+            created_at: row.try_get("created_at")?,
+            updated_at: row.try_get("updated_at")?,
+        })
+    }
+
+    /// Stores a submission of campaign `c.name` in one transaction: the campaign (new, or
+    /// the stored one of that name with its source replaced), the job of every `[[job]]`
+    /// entry, and a row per `[[fixed]]` entry. A fixed row that is done with the same
+    /// request is kept; any other is (re)set to `pending`. Rows of entries no longer in the
+    /// campaign are deleted. Returns the campaign, whether it is new, and the fixed
+    /// entries to evaluate: `(entry, request)` of every pending row.
+    pub async fn save_campaign(&self, c: &NewCampaign<'_>) -> Result<SavedCampaign> {
+        let _w = self.write.lock().await;
+        let now = proto::timestamp::now();
+        let mut tx = self.pool.begin().await?;
+        let existing: Option<String> =
+            sqlx::query_scalar("SELECT id FROM campaigns WHERE name = ?")
+                .bind(c.name)
+                .fetch_optional(&mut *tx)
+                .await?;
+        let created = existing.is_none();
+        let id = match existing {
+            Some(id) => {
+                sqlx::query(
+                    "UPDATE campaigns SET source = ?, figure = ?, description = ?, updated_at = ?
+                     WHERE id = ?",
+                )
+                .bind(c.source)
+                .bind(c.figure)
+                .bind(c.description)
+                .bind(&now)
+                .bind(&id)
+                .execute(&mut *tx)
+                .await?;
+                id
+            }
+            None => {
+                let id = uuid::Uuid::new_v4().simple().to_string();
+                sqlx::query(
+                    "INSERT INTO campaigns (id, name, source, figure, description, created_at,
+                         updated_at) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                )
+                .bind(&id)
+                .bind(c.name)
+                .bind(c.source)
+                .bind(c.figure)
+                .bind(c.description)
+                .bind(&now)
+                .bind(&now)
+                .execute(&mut *tx)
+                .await?;
+                id
+            }
+        };
+        sqlx::query("DELETE FROM campaign_jobs WHERE campaign_id = ?")
+            .bind(&id)
+            .execute(&mut *tx)
+            .await?;
+        for (position, (entry, job_id)) in c.jobs.iter().enumerate() {
+            sqlx::query(
+                "INSERT INTO campaign_jobs (campaign_id, entry, position, job_id)
+                 VALUES (?, ?, ?, ?)",
+            )
+            .bind(&id)
+            .bind(entry)
+            .bind(i64_of(position as u64, "position")?)
+            .bind(job_id)
+            .execute(&mut *tx)
+            .await?;
+        }
+        let rows = sqlx::query(
+            "SELECT entry, request, status FROM fixed_evaluations WHERE campaign_id = ?",
+        )
+        .bind(&id)
+        .fetch_all(&mut *tx)
+        .await?;
+        let mut stored: HashMap<String, (String, String)> = HashMap::new();
+        for r in rows {
+            stored.insert(
+                r.try_get("entry")?,
+                (r.try_get("request")?, r.try_get("status")?),
+            );
+        }
+        for entry in stored.keys() {
+            if !c.fixed.iter().any(|(e, _)| e == entry) {
+                sqlx::query("DELETE FROM fixed_evaluations WHERE campaign_id = ? AND entry = ?")
+                    .bind(&id)
+                    .bind(entry)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+        }
+        let mut to_run = Vec::new();
+        for (position, (entry, request)) in c.fixed.iter().enumerate() {
+            let position = i64_of(position as u64, "position")?;
+            let keep = match stored.get(*entry) {
+                Some((r, status)) if r == request && status != FixedStatus::Failed.as_str() => {
+                    if status == FixedStatus::Pending.as_str() {
+                        to_run.push(((*entry).to_owned(), (*request).to_owned()));
+                    }
+                    true
+                }
+                _ => false,
+            };
+            if keep {
+                sqlx::query(
+                    "UPDATE fixed_evaluations SET position = ? WHERE campaign_id = ? AND entry = ?",
+                )
+                .bind(position)
+                .bind(&id)
+                .bind(entry)
+                .execute(&mut *tx)
+                .await?;
+                continue;
+            }
+            sqlx::query(
+                "INSERT INTO fixed_evaluations (campaign_id, entry, position, request, status,
+                     created_at, updated_at) VALUES (?, ?, ?, ?, 'pending', ?, ?)
+                 ON CONFLICT (campaign_id, entry) DO UPDATE SET position = excluded.position,
+                     request = excluded.request, status = 'pending', response = NULL,
+                     worker = NULL, error = NULL, updated_at = excluded.updated_at",
+            )
+            .bind(&id)
+            .bind(entry)
+            .bind(position)
+            .bind(request)
+            .bind(&now)
+            .bind(&now)
+            .execute(&mut *tx)
+            .await?;
+            to_run.push(((*entry).to_owned(), (*request).to_owned()));
+        }
+        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?")
+            .bind(&id)
+            .fetch_one(&mut *tx)
+            .await?;
+        let campaign = Self::campaign_of(&row)?;
+        tx.commit().await?;
+        Ok(SavedCampaign {
+            campaign,
+            created,
+            to_run,
+        })
+    }
+
+    /// The campaign `id`, or [`Error::NotFound`] (404) naming it.
+    pub async fn existing_campaign(&self, id: &str) -> Result<CampaignRecord> {
+        self.campaign(id)
+            .await?
+            .ok_or_else(|| Error::NotFound(format!("no campaign {id}")))
+    }
+
+    /// The campaign `id`, if it exists.
+    pub async fn campaign(&self, id: &str) -> Result<Option<CampaignRecord>> {
+        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(Self::campaign_of).transpose()
+    }
+
+    /// The campaign named `name`, if it exists.
+    pub async fn campaign_by_name(&self, name: &str) -> Result<Option<CampaignRecord>> {
+        let row = sqlx::query("SELECT * FROM campaigns WHERE name = ?")
+            .bind(name)
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(Self::campaign_of).transpose()
+    }
+
+    /// Every campaign, newest first.
+    pub async fn campaigns(&self) -> Result<Vec<CampaignRecord>> {
+        let rows = sqlx::query("SELECT * FROM campaigns ORDER BY created_at DESC, rowid DESC")
+            .fetch_all(&self.pool)
+            .await?;
+        rows.iter().map(Self::campaign_of).collect()
+    }
+
+    /// `(entry, job id)` of every `[[job]]` entry of the campaign, in file order.
+    pub async fn campaign_jobs(&self, campaign_id: &str) -> Result<Vec<(String, String)>> {
+        let rows = sqlx::query(
+            "SELECT entry, job_id FROM campaign_jobs WHERE campaign_id = ? ORDER BY position",
+        )
+        .bind(campaign_id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| Ok((r.try_get("entry")?, r.try_get("job_id")?)))
+            .collect()
+    }
+
+    /// Every fixed evaluation of the campaign, in file order.
+    pub async fn fixed_evaluations(&self, campaign_id: &str) -> Result<Vec<FixedRecord>> {
+        let rows =
+            sqlx::query("SELECT * FROM fixed_evaluations WHERE campaign_id = ? ORDER BY position")
+                .bind(campaign_id)
+                .fetch_all(&self.pool)
+                .await?;
+        rows.iter().map(Self::fixed_of).collect()
+    }
+
+    pub(super) fn fixed_of(r: &SqliteRow) -> Result<FixedRecord> {
+        let status: String = r.try_get("status")?;
+        Ok(FixedRecord {
+            campaign_id: r.try_get("campaign_id")?,
+            entry: r.try_get("entry")?,
+            request: r.try_get("request")?,
+            status: FixedStatus::from_str(&status)
+                .map_err(|e| corrupt("fixed_evaluations.status", e))?,
+            response: r.try_get("response")?,
+            worker: r.try_get("worker")?,
+            error: r.try_get("error")?,
+        })
+    }
+
+    /// Every pending fixed evaluation of every campaign (oldest campaign first, file order).
+    pub async fn pending_fixed(&self) -> Result<Vec<FixedRecord>> {
+        let rows = sqlx::query(
+            "SELECT f.* FROM fixed_evaluations f JOIN campaigns c ON c.id = f.campaign_id
+             WHERE f.status = 'pending' ORDER BY c.created_at, c.rowid, f.position",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(Self::fixed_of).collect()
+    }
+
+    /// Records the worker's answer to a pending fixed evaluation (`Ok((response JSON,
+    /// worker))`) or why there is none (`Err`), in one statement, if the row is still
+    /// pending with this request (a resubmission may have changed it meanwhile). Returns
+    /// whether it was recorded.
+    pub async fn finish_fixed(
+        &self,
+        campaign_id: &str,
+        entry: &str,
+        request: &str,
+        outcome: std::result::Result<(&str, &str), &str>,
+    ) -> Result<bool> {
+        let _w = self.write.lock().await;
+        let (status, response, worker, error) = match outcome {
+            Ok((response, worker)) => (FixedStatus::Done, Some(response), Some(worker), None),
+            Err(e) => (FixedStatus::Failed, None, None, Some(e)),
+        };
+        let done = sqlx::query(
+            "UPDATE fixed_evaluations SET status = ?, response = ?, worker = ?, error = ?,
+                 updated_at = ?
+             WHERE campaign_id = ? AND entry = ? AND request = ? AND status = 'pending'",
+        )
+        .bind(status.as_str())
+        .bind(response)
+        .bind(worker)
+        .bind(error)
+        .bind(proto::timestamp::now())
+        .bind(campaign_id)
+        .bind(entry)
+        .bind(request)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+}

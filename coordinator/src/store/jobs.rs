@@ -1,0 +1,308 @@
+//! The `jobs` table: a job's record, its life-cycle transitions, its result and its API view.
+
+use super::*;
+
+/// A job as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobRecord {
+    /// Job id.
+    pub id: String,
+    /// Name (the id when the request had none).
+    pub name: String,
+    /// Canonical request JSON ([`crate::spec::JobSpec::canonical_json`]).
+    pub spec: String,
+    /// Experiment fingerprint.
+    pub fingerprint: String,
+    /// Life-cycle status.
+    pub status: JobStatus,
+    /// RFC 3339 creation time.
+    pub created_at: String,
+    /// RFC 3339 time of the last change.
+    pub updated_at: String,
+    /// `L(d = 1, band)` once measured, exact.
+    pub baseline: Option<f64>,
+    /// The result once succeeded.
+    pub result: Option<JobResult>,
+    /// Why it failed.
+    pub error: Option<String>,
+}
+
+impl Store {
+    /// Inserts a new job in status `queued`.
+    pub async fn insert_job(
+        &self,
+        id: &str,
+        name: &str,
+        spec: &str,
+        fingerprint: &str,
+    ) -> Result<()> {
+        let _w = self.write.lock().await;
+        let now = proto::timestamp::now();
+        sqlx::query(
+            "INSERT INTO jobs (id, name, spec, fingerprint, status, created_at, updated_at)
+             VALUES (?, ?, ?, ?, 'queued', ?, ?)",
+        )
+        .bind(id)
+        .bind(name)
+        .bind(spec)
+        .bind(fingerprint)
+        .bind(&now)
+        .bind(&now)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    pub(super) fn job_of(row: &SqliteRow) -> Result<JobRecord> {
+        let status: String = row.try_get("status")?;
+        let status =
+            JobStatus::from_str(&status).map_err(|e| corrupt("jobs.status", e.to_string()))?;
+        let baseline = match row.try_get::<Option<Vec<u8>>, _>("baseline_bits")? {
+            Some(b) => Some(bits::decode_one(&b, "jobs.baseline_bits")?),
+            None => None,
+        };
+        let result = match row.try_get::<Option<Vec<u8>>, _>("result_x")? {
+            None => None,
+            Some(x) => {
+                let x = bits::decode(&x, "jobs.result_x")?;
+                let fun: Vec<u8> = row
+                    .try_get::<Option<Vec<u8>>, _>("result_fun")?
+                    .ok_or_else(|| corrupt("jobs.result_fun", "missing"))?;
+                let n = x.len();
+                let direc_flat = bits::decode(
+                    &row.try_get::<Option<Vec<u8>>, _>("result_direc")?
+                        .unwrap_or_default(),
+                    "jobs.result_direc",
+                )?;
+                if direc_flat.len() != n * n {
+                    return Err(corrupt("jobs.result_direc", "not n x n"));
+                }
+                Some(JobResult {
+                    fun: bits::decode_one(&fun, "jobs.result_fun")?,
+                    nfev: u64_of(
+                        row.try_get::<Option<i64>, _>("result_nfev")?.unwrap_or(0),
+                        "jobs.result_nfev",
+                    )?,
+                    nit: u64_of(
+                        row.try_get::<Option<i64>, _>("result_nit")?.unwrap_or(0),
+                        "jobs.result_nit",
+                    )?,
+                    status: i32::try_from(
+                        row.try_get::<Option<i64>, _>("result_status")?.unwrap_or(0),
+                    )
+                    .map_err(|e| corrupt("jobs.result_status", e))?,
+                    message: row
+                        .try_get::<Option<String>, _>("result_message")?
+                        .unwrap_or_default(),
+                    direc: direc_flat.chunks(n.max(1)).map(<[f64]>::to_vec).collect(),
+                    phases: row
+                        .try_get::<Option<String>, _>("result_phases")?
+                        .map(|p| serde_json::from_str(&p))
+                        .transpose()
+                        .map_err(|e| corrupt("jobs.result_phases", e))?,
+                    x,
+                })
+            }
+        };
+        Ok(JobRecord {
+            id: row.try_get("id")?,
+            name: row.try_get("name")?,
+            spec: row.try_get("spec")?,
+            fingerprint: row.try_get("fingerprint")?,
+            status,
+            created_at: row.try_get("created_at")?,
+            updated_at: row.try_get("updated_at")?,
+            baseline,
+            result,
+            error: row.try_get("error")?,
+        })
+    }
+
+    /// The job `id`, or [`Error::NotFound`] (404) naming it.
+    pub async fn existing_job(&self, id: &str) -> Result<JobRecord> {
+        self.job(id)
+            .await?
+            .ok_or_else(|| Error::NotFound(format!("no job {id}")))
+    }
+
+    /// The job `id`, if it exists.
+    pub async fn job(&self, id: &str) -> Result<Option<JobRecord>> {
+        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(Self::job_of).transpose()
+    }
+
+    /// Every job, newest first.
+    pub async fn jobs(&self) -> Result<Vec<JobRecord>> {
+        let rows = sqlx::query("SELECT * FROM jobs ORDER BY created_at DESC, rowid DESC")
+            .fetch_all(&self.pool)
+            .await?;
+        rows.iter().map(Self::job_of).collect()
+    }
+
+    /// Ids of jobs in any of `statuses`, oldest first.
+    pub async fn job_ids_with_status(&self, statuses: &[JobStatus]) -> Result<Vec<String>> {
+        let rows = sqlx::query("SELECT id, status FROM jobs ORDER BY created_at, rowid")
+            .fetch_all(&self.pool)
+            .await?;
+        let mut out = Vec::new();
+        for r in rows {
+            let s: String = r.try_get("status")?;
+            if statuses.iter().any(|st| st.as_str() == s) {
+                out.push(r.try_get("id")?);
+            }
+        }
+        Ok(out)
+    }
+
+    /// The newest job whose canonical spec is exactly `spec`.
+    pub async fn job_by_spec(&self, spec: &str) -> Result<Option<JobRecord>> {
+        let row = sqlx::query("SELECT * FROM jobs WHERE spec = ? ORDER BY created_at DESC LIMIT 1")
+            .bind(spec)
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(Self::job_of).transpose()
+    }
+
+    /// Moves job `id` to `to` if its status is one of `from`; `error` replaces the stored
+    /// error (cleared with `None`). Returns whether it moved.
+    pub async fn transition(
+        &self,
+        id: &str,
+        from: &[JobStatus],
+        to: JobStatus,
+        error: Option<&str>,
+    ) -> Result<bool> {
+        let _w = self.write.lock().await;
+        let mut tx = self.pool.begin().await?;
+        let current: Option<String> = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let Some(current) = current else {
+            return Ok(false);
+        };
+        if !from.iter().any(|s| s.as_str() == current) {
+            return Ok(false);
+        }
+        let clear_result = matches!(to, JobStatus::Queued);
+        sqlx::query(
+            "UPDATE jobs SET status = ?, error = ?, updated_at = ?,
+                result_x = CASE WHEN ? THEN NULL ELSE result_x END,
+                result_fun = CASE WHEN ? THEN NULL ELSE result_fun END,
+                result_direc = CASE WHEN ? THEN NULL ELSE result_direc END,
+                result_phases = CASE WHEN ? THEN NULL ELSE result_phases END
+             WHERE id = ?",
+        )
+        .bind(to.as_str())
+        .bind(error)
+        .bind(proto::timestamp::now())
+        .bind(clear_result)
+        .bind(clear_result)
+        .bind(clear_result)
+        .bind(clear_result)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Records a finished search (status `succeeded`) if the job is still `running`.
+    pub async fn finish(&self, id: &str, r: &JobResult) -> Result<bool> {
+        let _w = self.write.lock().await;
+        let direc: Vec<f64> = r.direc.iter().flatten().copied().collect();
+        let phases = r
+            .phases
+            .as_ref()
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(|e| Error::Internal(format!("result.phases: {e}")))?;
+        let done = sqlx::query(
+            "UPDATE jobs SET status = 'succeeded', updated_at = ?, error = NULL,
+                result_x = ?, result_fun = ?, result_nfev = ?, result_nit = ?,
+                result_status = ?, result_message = ?, result_direc = ?, result_phases = ?
+             WHERE id = ? AND status = 'running'",
+        )
+        .bind(proto::timestamp::now())
+        .bind(bits::encode(&r.x))
+        .bind(bits::encode(&[r.fun]))
+        .bind(i64_of(r.nfev, "nfev")?)
+        .bind(i64_of(r.nit, "nit")?)
+        .bind(i64::from(r.status))
+        .bind(&r.message)
+        .bind(bits::encode(&direc))
+        .bind(phases)
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    /// The API view of a job: counts and the best point from its evaluations.
+    pub async fn job_view(&self, job: &JobRecord) -> Result<Job> {
+        let (nfev, last): (i64, Option<String>) =
+            sqlx::query_as("SELECT COUNT(*), MAX(created_at) FROM evaluations WHERE job_id = ?")
+                .bind(&job.id)
+                .fetch_one(&self.pool)
+                .await?;
+        let best_row = sqlx::query(
+            "SELECT x, densities, value_bits FROM evaluations
+             WHERE job_id = ? AND value IS NOT NULL ORDER BY value ASC, seq ASC LIMIT 1",
+        )
+        .bind(&job.id)
+        .fetch_optional(&self.pool)
+        .await?;
+        let best = match best_row {
+            None => None,
+            Some(r) => Some(Best {
+                fun: bits::decode_one(&r.try_get::<Vec<u8>, _>("value_bits")?, "value_bits")?,
+                x: bits::decode(&r.try_get::<Vec<u8>, _>("x")?, "evaluations.x")?,
+                densities: bits::decode(
+                    &r.try_get::<Vec<u8>, _>("densities")?,
+                    "evaluations.densities",
+                )?,
+            }),
+        };
+        let (nfev, nit) = match &job.result {
+            Some(r) => (r.nfev, r.nit),
+            None => (u64_of(nfev, "count")?, 0),
+        };
+        Ok(Job {
+            id: job.id.clone(),
+            name: job.name.clone(),
+            status: job.status,
+            created_at: job.created_at.clone(),
+            // Evaluation rows do not touch the job row; the newest of both is the last change.
+            updated_at: match last {
+                Some(l) if l > job.updated_at => l,
+                _ => job.updated_at.clone(),
+            },
+            nfev,
+            nit,
+            baseline: job.baseline,
+            best,
+            result: job.result.clone(),
+            error: job.error.clone(),
+            progress: None,
+        })
+    }
+
+    /// Number of jobs per status (every status present, 0 included).
+    pub async fn job_counts(&self) -> Result<Vec<(JobStatus, u64)>> {
+        let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
+            .fetch_all(&self.pool)
+            .await?;
+        let mut out: Vec<(JobStatus, u64)> = JobStatus::ALL.iter().map(|s| (*s, 0)).collect();
+        for r in rows {
+            let s: String = r.try_get("status")?;
+            let n: i64 = r.try_get("n")?;
+            if let Some(e) = out.iter_mut().find(|(st, _)| st.as_str() == s) {
+                e.1 = u64_of(n, "count")?;
+            }
+        }
+        Ok(out)
+    }
+}
