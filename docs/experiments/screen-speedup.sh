@@ -26,11 +26,13 @@ from datetime import datetime
 db, workers = sys.argv[1], sys.argv[2]
 t = lambda s: datetime.fromisoformat(s.replace("Z", "+00:00")).timestamp()
 c = sqlite3.connect(db)
-rows = c.execute("SELECT created_at, source FROM evaluations WHERE phase = 'screen' ORDER BY seq").fetchall()
+rows = c.execute("SELECT created_at, source, elapsed_s FROM evaluations WHERE phase = 'screen' ORDER BY seq").fetchall()
 first = min(t(r[0]) for r in rows)
 last = max(t(r[0]) for r in rows)
 worker = sum(1 for r in rows if r[1] == "worker")
-print(f"workers={workers} layouts={len(rows)} simulated={worker} screen_span_s={last - first:.3f}")
+elapsed = sorted(r[2] for r in rows if r[1] == "worker")
+print(f"workers={workers} layouts={len(rows)} simulated={worker} screen_span_s={last - first:.3f} "
+      f"median_worker_elapsed_ms={1e3 * elapsed[len(elapsed) // 2]:.1f}")
 PY
   done
 done
