@@ -18,6 +18,17 @@ use crate::pool::{normalise_url, Pool, PoolConfig};
 use crate::spec::JobSpec;
 use crate::store::Store;
 
+/// What [`App::find_or_create_job`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Found {
+    /// No job had the request: a new one was created.
+    Created,
+    /// The job had failed or been cancelled (its status then): it was resumed.
+    Resumed(proto::JobStatus),
+    /// The job exists, queued, running or succeeded: left as it is.
+    Existing(proto::JobStatus),
+}
+
 /// Everything the service is configured with.
 #[derive(Debug, Clone)]
 pub struct Config {
@@ -182,6 +193,41 @@ impl App {
             .acquire_owned()
             .await
             .map_err(|_| Error::ShuttingDown)
+    }
+
+    /// The one rule for a job asked for again (campaigns, `coordinator run`): the job whose
+    /// canonical request is `spec`'s, resumed if it failed or was cancelled, else a new one.
+    /// Takes the submission lock, so two callers never both create it.
+    pub async fn find_or_create_job(&self, spec: &JobSpec) -> Result<(String, Found)> {
+        let held = self.submission_lock().await;
+        self.find_or_create_job_locked(spec, &held).await
+    }
+
+    /// [`App::find_or_create_job`] for a caller that holds the submission lock (`_held`).
+    pub async fn find_or_create_job_locked(
+        &self,
+        spec: &JobSpec,
+        _held: &tokio::sync::MutexGuard<'_, ()>,
+    ) -> Result<(String, Found)> {
+        match self
+            .inner
+            .store
+            .job_by_spec(&spec.canonical_json()?)
+            .await?
+        {
+            Some(rec) => {
+                if matches!(
+                    rec.status,
+                    proto::JobStatus::Failed | proto::JobStatus::Cancelled
+                ) {
+                    self.inner.jobs.resume(&rec.id).await?;
+                    Ok((rec.id, Found::Resumed(rec.status)))
+                } else {
+                    Ok((rec.id, Found::Existing(rec.status)))
+                }
+            }
+            None => Ok((self.create_job(spec.request.clone()).await?, Found::Created)),
+        }
     }
 
     /// Validates, stores and starts a job; returns its id. Nothing is stored for an

@@ -379,24 +379,15 @@ pub struct Submitted {
 /// stored yet on the pool in the background. Returns at once; nothing is simulated twice
 /// however often the same campaign is submitted.
 pub async fn submit(app: &App, campaign: &Campaign) -> Result<Submitted> {
-    let _one_at_a_time = app.submission_lock().await;
+    let one_at_a_time = app.submission_lock().await;
     if app.jobs().is_closing() {
         return Err(Error::ShuttingDown);
     }
     let mut jobs = Vec::with_capacity(campaign.jobs.len());
     for j in &campaign.jobs {
-        let id = match app.store().job_by_spec(&j.spec.canonical_json()?).await? {
-            Some(rec) => {
-                if matches!(
-                    rec.status,
-                    proto::JobStatus::Failed | proto::JobStatus::Cancelled
-                ) {
-                    app.jobs().resume(&rec.id).await?;
-                }
-                rec.id
-            }
-            None => app.create_job(j.spec.request.clone()).await?,
-        };
+        let (id, _) = app
+            .find_or_create_job_locked(&j.spec, &one_at_a_time)
+            .await?;
         jobs.push((j.id.as_str(), id));
     }
     let requests = campaign

@@ -18,11 +18,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
+use coordinator::app::Found;
 use coordinator::jobs::Progress;
 use coordinator::local::LocalWorker;
 use coordinator::metrics::Served;
 use coordinator::spec::JobSpec;
-use coordinator::{App, Config};
+use coordinator::{App, Config, Error};
 use indicatif::{ProgressBar, ProgressStyle};
 use proto::JobStatus;
 
@@ -123,20 +124,16 @@ pub async fn run(args: Args) -> ExitCode {
         Ok(r) => r,
         Err(e) => return super::fail(&e),
     };
-    let spec = match JobSpec::new(request.clone()) {
+    let spec = match JobSpec::new(request) {
         Ok(s) => s,
         Err(e) => return super::fail(&format!("{}: {e}", args.job.display())),
-    };
-    let canonical = match spec.canonical_json() {
-        Ok(c) => c,
-        Err(e) => return super::fail(&e.to_string()),
     };
     let (db, report_dir) = paths(&args);
     let (locals, workers) = match start_workers(&args).await {
         Ok(w) => w,
         Err(code) => return code,
     };
-    let code = drive(&args, request, &canonical, &spec, db, report_dir, workers).await;
+    let code = drive(&args, &spec, db, report_dir, workers).await;
     for w in locals {
         w.stop().await;
     }
@@ -145,8 +142,6 @@ pub async fn run(args: Args) -> ExitCode {
 
 async fn drive(
     args: &Args,
-    request: proto::JobRequest,
-    canonical: &str,
     spec: &JobSpec,
     db: PathBuf,
     report_dir: PathBuf,
@@ -157,36 +152,27 @@ async fn drive(
         Err(code) => return code,
     };
     let mut events = app.jobs().subscribe();
-    let existing = match app.store().job_by_spec(canonical).await {
-        Ok(j) => j,
+    let id = match app.find_or_create_job(spec).await {
+        Ok((id, found)) => {
+            match found {
+                Found::Created => {}
+                Found::Resumed(status) => {
+                    eprintln!("resuming job {id} ({status}) from {}", db.display());
+                }
+                Found::Existing(JobStatus::Succeeded) => {
+                    eprintln!("job {id} already finished in {}", db.display());
+                }
+                Found::Existing(_) => eprintln!("resuming job {id} from {}", db.display()),
+            }
+            id
+        }
+        Err(e @ (Error::InvalidRequest(_) | Error::InvalidExperiment(_) | Error::TooLarge(_))) => {
+            return super::fail(&e.to_string())
+        }
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(1);
         }
-    };
-    let id = match existing {
-        Some(j) => {
-            match j.status {
-                JobStatus::Failed | JobStatus::Cancelled => {
-                    eprintln!("resuming job {} ({}) from {}", j.id, j.status, db.display());
-                    if let Err(e) = app.jobs().resume(&j.id).await {
-                        eprintln!("error: {e}");
-                        return ExitCode::from(1);
-                    }
-                }
-                JobStatus::Queued | JobStatus::Running => {
-                    eprintln!("resuming job {} from {}", j.id, db.display());
-                }
-                JobStatus::Succeeded => {
-                    eprintln!("job {} already finished in {}", j.id, db.display());
-                }
-            }
-            j.id
-        }
-        None => match app.create_job(request).await {
-            Ok(id) => id,
-            Err(e) => return super::fail(&e.to_string()),
-        },
     };
 
     // A single search's evaluations are bounded by maxfev; a multi-start or global job's are
