@@ -59,28 +59,6 @@ fn register_font() -> Result<()> {
     }
 }
 
-/// Seconds since the epoch of an RFC 3339 UTC timestamp as the store writes them.
-fn epoch_seconds(t: &str) -> Option<f64> {
-    let (date, time) = t.trim_end_matches('Z').split_once('T')?;
-    let mut d = date.split('-').map(|s| s.parse::<i64>());
-    let (y, m, day) = (d.next()?.ok()?, d.next()?.ok()?, d.next()?.ok()?);
-    let mut h = time.split(':');
-    let (hh, mm) = (
-        h.next()?.parse::<f64>().ok()?,
-        h.next()?.parse::<f64>().ok()?,
-    );
-    let ss = h.next()?.parse::<f64>().ok()?;
-    // H. Hinnant's days_from_civil.
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + day - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    let days = era * 146_097 + doe - 719_468;
-    Some(days as f64 * 86_400.0 + hh * 3600.0 + mm * 60.0 + ss)
-}
-
 /// One job as the report needs it.
 struct JobData {
     cid: String,
@@ -131,8 +109,8 @@ async fn job_data(
         }
     }
     if let (Some(a), Some(b)) = (
-        epoch_seconds(&rec.created_at),
-        epoch_seconds(&rec.updated_at),
+        proto::timestamp::epoch_seconds(&rec.created_at),
+        proto::timestamp::epoch_seconds(&rec.updated_at),
     ) {
         d.wall_s = Some(b - a);
     }
@@ -934,11 +912,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn epoch_and_fit() {
-        let a = epoch_seconds("2026-12-12T20:41:51.250Z").expect("parse");
-        let b = epoch_seconds("2026-12-13T00:00:00.000Z").expect("parse");
-        assert!((b - a - (3.0 * 3600.0 + 18.0 * 60.0 + 8.75)).abs() < 1e-6);
-        assert_eq!(epoch_seconds("1970-01-01T00:00:00Z"), Some(0.0));
+    fn fit_of_a_line() {
         let (s, _) = fit(&[(0.0, 1.0), (1.0, 1.5), (2.0, 2.0)]).expect("fit");
         assert!((s - 0.5).abs() < 1e-12);
     }

@@ -27,6 +27,39 @@ pub fn now() -> String {
     rfc3339(SystemTime::now())
 }
 
+/// Seconds since the epoch of a timestamp in [`rfc3339`]'s form (the fraction and the
+/// trailing `Z` optional); `None` for anything else. The inverse of [`rfc3339`], for
+/// reports that compute durations from stored times.
+pub fn epoch_seconds(t: &str) -> Option<f64> {
+    let (date, time) = t.strip_suffix('Z').unwrap_or(t).split_once('T')?;
+    let mut d = date.split('-').map(|s| s.parse::<i64>());
+    let (y, m, day) = (d.next()?.ok()?, d.next()?.ok()?, d.next()?.ok()?);
+    if d.next().is_some() || !(1..=12).contains(&m) || !(1..=31).contains(&day) {
+        return None;
+    }
+    let mut h = time.split(':');
+    let (hh, mm) = (
+        h.next()?.parse::<f64>().ok()?,
+        h.next()?.parse::<f64>().ok()?,
+    );
+    let ss = h.next()?.parse::<f64>().ok()?;
+    if h.next().is_some() {
+        return None;
+    }
+    Some(days_from_civil(y, m, day) as f64 * 86_400.0 + hh * 3600.0 + mm * 60.0 + ss)
+}
+
+/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's `days_from_civil`).
+fn days_from_civil(y: i64, m: i64, day: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
 /// Proleptic Gregorian `(year, month, day)` of `days` since 1970-01-01 (H. Hinnant's
 /// `civil_from_days`, for non-negative day counts).
 fn civil_from_days(days: u64) -> (u64, u32, u32) {
@@ -49,6 +82,36 @@ mod tests {
 
     fn at(secs: u64, millis: u64) -> String {
         rfc3339(UNIX_EPOCH + Duration::from_millis(secs * 1000 + millis))
+    }
+
+    #[test]
+    fn epoch_seconds_inverts_rfc3339() {
+        for (secs, millis) in [
+            (0, 0),
+            (951_782_400, 0),
+            (1_714_564_800, 250),
+            (4_102_444_800, 999),
+        ] {
+            let t = at(secs, millis);
+            let back = epoch_seconds(&t).expect("parse");
+            assert!(
+                (back - (secs as f64 + millis as f64 / 1e3)).abs() < 1e-6,
+                "{t}"
+            );
+        }
+        let a = epoch_seconds("2026-12-12T20:41:51.250Z").expect("parse");
+        let b = epoch_seconds("2026-12-13T00:00:00.000Z").expect("parse");
+        assert!((b - a - (3.0 * 3600.0 + 18.0 * 60.0 + 8.75)).abs() < 1e-6);
+        assert_eq!(epoch_seconds("1970-01-01T00:00:00Z"), Some(0.0));
+        for bad in [
+            "",
+            "2024-05-01",
+            "2024-13-01T00:00:00Z",
+            "2024-05-01T12:00",
+            "x",
+        ] {
+            assert_eq!(epoch_seconds(bad), None, "{bad}");
+        }
     }
 
     #[test]
