@@ -494,7 +494,7 @@ pub async fn fixed_responses(
 
 /// How a campaign run went.
 #[derive(Debug, Clone, Default)]
-pub struct Outcome {
+pub struct RunSummary {
     /// The campaign's id in the store.
     pub campaign_id: String,
     /// `(campaign id, job id)` of every job.
@@ -512,13 +512,13 @@ pub async fn run(
     app: &App,
     campaign: &Campaign,
     progress: &(dyn Fn(&str) + Sync),
-) -> Result<Outcome> {
+) -> Result<RunSummary> {
     let submitted = submit(app, campaign).await?;
     let id = submitted.campaign.id;
-    let mut outcome = Outcome {
+    let mut outcome = RunSummary {
         jobs: app.store().campaign_jobs(&id).await?,
         campaign_id: id.clone(),
-        ..Outcome::default()
+        ..RunSummary::default()
     };
     progress(&format!(
         "{} jobs started, {} fixed evaluations",

@@ -21,18 +21,15 @@
 use std::f64::consts::PI;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 use crate::campaign::{Campaign, Figure, FixedEvaluation};
 use crate::error::{Error, Result};
 use crate::spec::{stripes, JobSpec};
 use crate::store::{JobRecord, Store, MAX_PAGE};
 
-const FONT: &str = "sans-serif";
-static DEJAVU: &[u8] = include_bytes!("../../worker/assets/DejaVuSans.ttf");
+use worker::plot::FONT;
 
 /// What was written.
 #[derive(Debug, Clone)]
@@ -48,9 +45,7 @@ pub struct Written {
 type Draw = std::result::Result<(), Box<dyn std::error::Error>>;
 
 fn register_font() -> Result<()> {
-    static DONE: OnceLock<bool> = OnceLock::new();
-    if *DONE.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, DEJAVU).is_ok())
-    {
+    if worker::plot::register_font() {
         Ok(())
     } else {
         Err(Error::Internal(

@@ -43,7 +43,9 @@ pub const OMEGA_RANGE: (f64, f64) = (0.0, 2.5);
 /// Picture size, pixels.
 pub const SIZE: (u32, u32) = (1500, 1150);
 
-const FONT: &str = "sans-serif";
+/// The font family of every picture, the embedded DejaVu Sans (the one copy of it in the
+/// workspace: the coordinator's figures use it through [`register_font`] too).
+pub const FONT: &str = "sans-serif";
 static DEJAVU: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// What the picture says about the run besides the spectrum itself.
@@ -153,11 +155,15 @@ pub fn decade_label(e: i32) -> String {
     format!("10{sup}")
 }
 
-fn register_font() -> Result<()> {
+/// Registers the embedded font as [`FONT`] with plotters (once per process); `false` if it
+/// did not load.
+pub fn register_font() -> bool {
     static DONE: OnceLock<bool> = OnceLock::new();
-    let ok = *DONE
-        .get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, DEJAVU).is_ok());
-    if ok {
+    *DONE.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, DEJAVU).is_ok())
+}
+
+fn font_ready() -> Result<()> {
+    if register_font() {
         Ok(())
     } else {
         Err(Error::Simulation(
@@ -195,7 +201,7 @@ pub fn spectrum_png(path: &Path, grid: &Grid, info: &PlotInfo) -> Result<()> {
             ),
         ));
     }
-    register_font()?;
+    font_ready()?;
     // Open the file first, for a plain IO error; the backend replaces it on present().
     std::fs::File::create(path).map_err(|e| {
         Error::invalid(

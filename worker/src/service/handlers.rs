@@ -14,7 +14,7 @@ use tracing::{field, Instrument};
 use super::cache::{Lookup, Lru};
 use super::error::ApiError;
 use super::json::ApiJson;
-use super::metrics::Outcome;
+use super::metrics::Reply;
 use super::AppState;
 use crate::dem::PreparedColumn;
 use crate::error::Error;
@@ -44,18 +44,18 @@ fn request_id(headers: &HeaderMap) -> String {
         .unwrap_or_else(|| uuid::Uuid::new_v4().to_string())
 }
 
-fn outcome(e: &ApiError) -> Outcome {
+fn outcome(e: &ApiError) -> Reply {
     match e {
-        ApiError::Worker(Error::TooLarge { .. }) => Outcome::TooLarge,
-        ApiError::Worker(Error::Simulation(_)) => Outcome::SimulationFailed,
-        ApiError::Busy { .. } => Outcome::Busy,
-        ApiError::Internal(_) => Outcome::Internal,
+        ApiError::Worker(Error::TooLarge { .. }) => Reply::TooLarge,
+        ApiError::Worker(Error::Simulation(_)) => Reply::SimulationFailed,
+        ApiError::Busy { .. } => Reply::Busy,
+        ApiError::Internal(_) => Reply::Internal,
         ApiError::Worker(Error::Invalid { .. })
         | ApiError::Json { .. }
         | ApiError::BodyTimeout { .. }
         | ApiError::Unauthorized
         | ApiError::NotFound
-        | ApiError::MethodNotAllowed => Outcome::Invalid,
+        | ApiError::MethodNotAllowed => Reply::Invalid,
     }
 }
 
@@ -81,14 +81,14 @@ pub(crate) async fn evaluate(
     let _entered = span.enter();
     let mut response = match result {
         Ok(r) => {
-            state.metrics().outcome(Outcome::Ok);
+            state.metrics().outcome(Reply::Ok);
             tracing::info!(steps = r.steps, particles = r.particles, "evaluated");
             Json(r).into_response()
         }
         Err(e) => {
             let o = outcome(&e);
             state.metrics().outcome(o);
-            if e.status().is_server_error() && o != Outcome::Busy {
+            if e.status().is_server_error() && o != Reply::Busy {
                 tracing::error!(status = e.status().as_u16(), error = %e, "evaluation failed");
             } else {
                 tracing::info!(status = e.status().as_u16(), error = %e, "rejected");

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 /// How an evaluation request ended; the `outcome` label of `worker_evaluations_total`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Outcome {
+pub(crate) enum Reply {
     /// 200.
     Ok,
     /// 400: malformed, mistyped or invalid input.
@@ -23,24 +23,24 @@ pub(crate) enum Outcome {
     Internal,
 }
 
-impl Outcome {
-    const ALL: [Outcome; 6] = [
-        Outcome::Ok,
-        Outcome::Invalid,
-        Outcome::TooLarge,
-        Outcome::Busy,
-        Outcome::SimulationFailed,
-        Outcome::Internal,
+impl Reply {
+    const ALL: [Reply; 6] = [
+        Reply::Ok,
+        Reply::Invalid,
+        Reply::TooLarge,
+        Reply::Busy,
+        Reply::SimulationFailed,
+        Reply::Internal,
     ];
 
     fn label(self) -> &'static str {
         match self {
-            Outcome::Ok => "ok",
-            Outcome::Invalid => "invalid",
-            Outcome::TooLarge => "too_large",
-            Outcome::Busy => "busy",
-            Outcome::SimulationFailed => "simulation_failed",
-            Outcome::Internal => "internal",
+            Reply::Ok => "ok",
+            Reply::Invalid => "invalid",
+            Reply::TooLarge => "too_large",
+            Reply::Busy => "busy",
+            Reply::SimulationFailed => "simulation_failed",
+            Reply::Internal => "internal",
         }
     }
 
@@ -64,7 +64,7 @@ struct Histogram {
 /// Every counter the worker exports.
 #[derive(Default)]
 pub(crate) struct Metrics {
-    outcomes: [AtomicU64; Outcome::ALL.len()],
+    outcomes: [AtomicU64; Reply::ALL.len()],
     in_flight: AtomicU64,
     simulations: AtomicU64,
     column_hits: AtomicU64,
@@ -93,7 +93,7 @@ impl Drop for InFlight {
 }
 
 impl Metrics {
-    pub(crate) fn outcome(&self, o: Outcome) {
+    pub(crate) fn outcome(&self, o: Reply) {
         self.outcomes[o.index()].fetch_add(1, Ordering::Relaxed);
     }
 
@@ -150,7 +150,7 @@ impl Metrics {
             "counter",
             "Evaluation requests by outcome.",
         );
-        for o in Outcome::ALL {
+        for o in Reply::ALL {
             let _ = writeln!(
                 out,
                 "worker_evaluations_total{{outcome=\"{}\"}} {}",
@@ -270,9 +270,9 @@ mod tests {
     #[test]
     fn renders_counters_and_cumulative_buckets() {
         let m = Arc::new(Metrics::default());
-        m.outcome(Outcome::Ok);
-        m.outcome(Outcome::Busy);
-        m.outcome(Outcome::Busy);
+        m.outcome(Reply::Ok);
+        m.outcome(Reply::Busy);
+        m.outcome(Reply::Busy);
         m.simulation();
         m.column_lookup(false);
         m.column_lookup(true);
