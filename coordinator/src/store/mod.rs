@@ -131,3 +131,206 @@ impl Store {
         self.pool.close().await;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proto::{Phase, Phases, ScreenSummary, StartSummary};
+
+    async fn store() -> (tempfile::TempDir, Store) {
+        let dir = tempfile::tempdir().expect("dir");
+        let s = Store::open(&dir.path().join("t.db"), false)
+            .await
+            .expect("open");
+        (dir, s)
+    }
+
+    fn row(job: &str, phase: Phase, start: u64, step: u64, value: f64) -> NewEvaluation {
+        NewEvaluation {
+            job_id: job.into(),
+            phase,
+            start,
+            step,
+            x: vec![step as f64, -0.0],
+            densities: vec![1.0, 0.4],
+            bands: Vec::new(),
+            band_energy: value,
+            value,
+            source: EvaluationSource::Worker,
+            worker: Some("http://w".into()),
+            elapsed_s: 0.01,
+            time_step: Some(1e-7),
+            steps: Some(3),
+            failure: None,
+        }
+    }
+
+    #[tokio::test]
+    async fn job_life_cycle_and_result_round_trip() {
+        let (_d, s) = store().await;
+        s.insert_job("j", "name", "{\"spec\":1}", "fp")
+            .await
+            .expect("insert");
+        let j = s.existing_job("j").await.expect("job");
+        assert_eq!(
+            (j.status, j.name.as_str(), j.baseline),
+            (JobStatus::Queued, "name", None)
+        );
+        assert!(matches!(
+            s.existing_job("nope").await,
+            Err(Error::NotFound(_))
+        ));
+        assert_eq!(
+            s.job_by_spec("{\"spec\":1}")
+                .await
+                .expect("by spec")
+                .map(|j| j.id),
+            Some("j".into())
+        );
+        // A transition from a status the job is not in does nothing.
+        assert!(!s
+            .transition("j", &[JobStatus::Running], JobStatus::Failed, None)
+            .await
+            .expect("t"));
+        assert!(s
+            .transition("j", &[JobStatus::Queued], JobStatus::Running, None)
+            .await
+            .expect("t"));
+        let result = JobResult {
+            x: vec![std::f64::consts::PI, 0.0],
+            fun: 0.25,
+            nfev: 7,
+            nit: 2,
+            status: 0,
+            message: "ok".into(),
+            direc: vec![vec![1.0, 0.0], vec![0.0, -0.0]],
+            phases: Some(Phases {
+                screen: Some(ScreenSummary {
+                    evaluations: 4,
+                    exhaustive: true,
+                    x: vec![0.0, 0.0],
+                    fun: 0.5,
+                }),
+                starts: vec![StartSummary {
+                    phase: Phase::Polish,
+                    start: 0,
+                    x0: vec![0.0, 0.0],
+                    x: vec![0.1, 0.2],
+                    fun: None,
+                    nfev: 3,
+                    nit: 1,
+                    status: -1,
+                    message: "failed: x".into(),
+                }],
+            }),
+        };
+        assert!(s.finish("j", &result).await.expect("finish"));
+        let back = s.existing_job("j").await.expect("job");
+        assert_eq!(back.status, JobStatus::Succeeded);
+        let r = back.result.expect("result");
+        assert_eq!(r, result);
+        assert!(
+            crate::bits::same_bits(&r.direc[1], &[0.0, -0.0]),
+            "-0.0 survives"
+        );
+        // Finishing twice does nothing; resuming a succeeded job is not a transition here.
+        assert!(!s.finish("j", &result).await.expect("again"));
+        // Back to queued clears the result, phases included.
+        assert!(s
+            .transition("j", &[JobStatus::Succeeded], JobStatus::Queued, None)
+            .await
+            .expect("t"));
+        assert_eq!(s.existing_job("j").await.expect("job").result, None);
+    }
+
+    #[tokio::test]
+    async fn rows_replay_exactly_and_page_in_order() {
+        let (_d, s) = store().await;
+        s.insert_job("j", "j", "{}", "fp").await.expect("insert");
+        let values = [1.0, f64::NAN, f64::INFINITY, 0.125];
+        for (i, v) in values.iter().enumerate() {
+            let phase = if i < 2 { Phase::Screen } else { Phase::Polish };
+            let seq = s
+                .record(&row("j", phase, i as u64 % 2, i as u64, *v), None, None)
+                .await
+                .expect("record");
+            assert_eq!(seq, i as u64);
+        }
+        let replay = s.replay("j").await.expect("replay");
+        assert_eq!(replay.len(), 4);
+        for (r, v) in replay.iter().zip(values) {
+            assert!(
+                crate::bits::same_bits(&[r.value], &[v]),
+                "{} vs {v}",
+                r.value
+            );
+            assert!(crate::bits::same_bits(&r.x[1..], &[-0.0]));
+        }
+        assert_eq!(
+            (replay[1].phase, replay[1].start, replay[1].step),
+            (Phase::Screen, 1, 1)
+        );
+        let page = s.evaluations("j", Some(1), 2).await.expect("page");
+        assert_eq!(page.iter().map(|r| r.seq).collect::<Vec<_>>(), [2, 3]);
+        assert_eq!(page[0].phase, Phase::Polish);
+        // The same (phase, start, step) twice is refused, and nothing of it is stored.
+        assert!(s
+            .record(&row("j", Phase::Polish, 0, 2, 9.0), None, None)
+            .await
+            .is_err());
+        assert_eq!(s.replay("j").await.expect("replay").len(), 4);
+    }
+
+    #[tokio::test]
+    async fn the_simulation_cache_merges_bands_and_keys_on_exact_bits() {
+        let (_d, s) = store().await;
+        s.insert_job("j", "j", "{}", "fp").await.expect("insert");
+        let bands = crate::spec::stripes();
+        let sim = |k: usize, e: f64| Simulation {
+            bands: vec![(bands[k], e)],
+            time_step: 1e-7,
+            steps: 3,
+            elapsed_s: 0.01,
+            worker: "http://w".into(),
+        };
+        let mut r = row("j", Phase::Powell, 0, 0, 1.0);
+        s.record(&r, Some(("fp", &sim(0, 2.0))), None)
+            .await
+            .expect("record");
+        r.step = 1;
+        s.record(&r, Some(("fp", &sim(3, 5.0))), None)
+            .await
+            .expect("record");
+        let cached = s
+            .simulation("fp", &r.densities)
+            .await
+            .expect("get")
+            .expect("cached");
+        assert_eq!(cached.energy(&bands[0]), Some(2.0));
+        assert_eq!(cached.energy(&bands[3]), Some(5.0));
+        assert_eq!(cached.energy(&bands[1]), None);
+        // Another experiment, or densities one ulp away, miss.
+        assert!(s
+            .simulation("other", &r.densities)
+            .await
+            .expect("get")
+            .is_none());
+        let near = [1.0, f64::from_bits(0.4f64.to_bits() + 1)];
+        assert!(s.simulation("fp", &near).await.expect("get").is_none());
+    }
+
+    #[tokio::test]
+    async fn workers_are_upserted_by_url() {
+        let (_d, s) = store().await;
+        s.upsert_worker("http://a", 2, true).await.expect("a");
+        s.upsert_worker("http://b", 1, false).await.expect("b");
+        s.upsert_worker("http://a", 4, true).await.expect("a again");
+        let w = s.workers().await.expect("workers");
+        assert_eq!(w.len(), 2);
+        assert_eq!(
+            (w[0].url.as_str(), w[0].slots, w[0].is_static),
+            ("http://a", 4, true)
+        );
+        assert_eq!((w[1].url.as_str(), w[1].is_static), ("http://b", false));
+    }
+}
