@@ -121,12 +121,14 @@ impl Screen {
         usize::try_from(self.budget.saturating_sub(self.asked())).unwrap_or(usize::MAX)
     }
 
-    /// A seeded layout not asked for yet, or `None` after [`DRAWS`] tries.
+    /// A seeded layout not asked for yet, or `None` after [`DRAWS`] tries. Only called with
+    /// every asked layout answered (before the first batch, or between batches), so `values`
+    /// holds them all: the check is O(1) whatever the budget.
     fn draw(&mut self, also_taken: &[u64]) -> Option<u64> {
+        debug_assert!(self.pending.is_empty());
         for _ in 0..DRAWS {
             let l = self.rng.next_u64() & self.mask();
-            if !self.values.contains_key(&l) && !self.order.contains(&l) && !also_taken.contains(&l)
-            {
+            if !self.values.contains_key(&l) && !also_taken.contains(&l) {
                 return Some(l);
             }
         }
