@@ -715,47 +715,15 @@ ftol = 1e-9
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unstable_simulations_become_nan_values_and_the_search_goes_on() {
     // A worker whose simulations are unstable everywhere but at the homogeneous column.
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let url = format!("http://{}", listener.local_addr().expect("addr"));
-    let router = axum::Router::new()
-        .route("/healthz", get(|| async { "ok" }))
-        .route(
-            "/v1/evaluate",
-            post(
-                |axum::Json(req): axum::Json<proto::EvaluationRequest>| async move {
-                    if req.densities.iter().all(|&d| d == 1.0) {
-                        let r = proto::EvaluationResponse {
-                            band_energy: vec![2.5e-9; req.bands.len()],
-                            group_velocity: None,
-                            time_step: 1e-7,
-                            steps: 10,
-                            particles: 32,
-                            simulated_particles: 32,
-                            w_ref: 1.0,
-                            equilibrium_overlap: 1e-7,
-                            fingerprint: req.experiment.fingerprint(),
-                            elapsed_s: 0.001,
-                            spectrum: None,
-                        };
-                        (
-                            StatusCode::OK,
-                            axum::Json(serde_json::to_value(r).expect("json")),
-                        )
-                    } else {
-                        (
-                            StatusCode::INTERNAL_SERVER_ERROR,
-                            axum::Json(json!({"error": {"code": "simulation_failed",
-                                                    "message": "simulation: unstable: layer 3"}})),
-                        )
-                    }
-                },
-            ),
-        );
-    tokio::spawn(async move {
-        let _ = axum::serve(listener, router).await;
-    });
+    let w = support::stand_in(Duration::from_millis(1), |d| {
+        if d.iter().all(|&v| v == 1.0) {
+            support::Answer::Energy(2.5e-9)
+        } else {
+            support::Answer::Unstable
+        }
+    })
+    .await;
+    let url = w.url.clone();
     let t = TestApp::spawn(std::slice::from_ref(&url), |_| {}).await;
     let id = t.api.create_job(&job("unstable", stripe(1), 20)).await;
     let done = t.api.wait_done(&id, LONG).await;
@@ -783,7 +751,12 @@ async fn unstable_simulations_become_nan_values_and_the_search_goes_on() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn jobs_share_one_slot_fairly() {
-    let w = support::worker().await;
+    // A stand-in of one slot, 5 ms per point, counting what it has in flight itself (a
+    // real tiny-column worker answers in about 1 ms, faster than the polling below sees).
+    let w = support::stand_in(Duration::from_millis(5), |d| {
+        support::Answer::Energy(1e-9 * (1.0 + d.iter().map(|d| (d - 1.2) * (d - 1.2)).sum::<f64>()))
+    })
+    .await;
     let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
     let mut ids = Vec::new();
     for (i, band) in [1, 2, 4].into_iter().enumerate() {
@@ -813,6 +786,8 @@ async fn jobs_share_one_slot_fairly() {
         assert!(t0.elapsed() < LONG, "{views:?}");
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
+    let max_in_flight =
+        max_in_flight.max(w.max_in_flight.load(std::sync::atomic::Ordering::SeqCst));
     assert_eq!(max_in_flight, 1, "one slot, one evaluation at a time");
     let (_, ws) = t.api.get("/v1/workers").await;
     assert_eq!(
@@ -823,7 +798,6 @@ async fn jobs_share_one_slot_fairly() {
     let progress = first_done.expect("progress");
     assert!(progress.iter().all(|&n| n >= 8), "{progress:?}");
     t.stop().await;
-    w.stop().await;
 }
 
 /// Two jobs on one experiment ask for the same point at once (their common start, the
