@@ -18,6 +18,7 @@
 //!
 //! Open without a token: `/healthz`, `/metrics` (counts only) and `/openapi.json`.
 
+use std::future::Future;
 use std::time::Duration;
 
 use axum::body::Bytes;
@@ -29,6 +30,7 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::de::DeserializeOwned;
+use tokio::net::TcpListener;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 use utoipa::OpenApi;
@@ -201,7 +203,7 @@ async fn method_not_allowed() -> Response {
 
 async fn view_of(app: &App, id: &str) -> Result<proto::Job> {
     let job = app.store().existing_job(id).await?;
-    app.job_view(&job).await
+    app.jobs().view(&job).await
 }
 
 /// Create a job: validate, store (status `queued`), start its search.
@@ -217,7 +219,7 @@ async fn create_job(
     State(app): State<App>,
     ApiJson(request): ApiJson<proto::JobRequest>,
 ) -> Result<(StatusCode, Json<proto::Job>)> {
-    let id = app.create_job(request).await?;
+    let id = app.jobs().create(request).await?;
     Ok((StatusCode::CREATED, Json(view_of(&app, &id).await?)))
 }
 
@@ -228,7 +230,7 @@ async fn list_jobs(State(app): State<App>) -> Result<Json<Vec<proto::Job>>> {
     let jobs = app.store().jobs().await?;
     let mut out = Vec::with_capacity(jobs.len());
     for j in &jobs {
-        out.push(app.job_view(j).await?);
+        out.push(app.jobs().view(j).await?);
     }
     Ok(Json(out))
 }
@@ -311,7 +313,7 @@ async fn resume_job(State(app): State<App>, Path(id): Path<String>) -> Result<Js
         (status = 404, description = "No such job", body = schema::ErrorBody),
     ))]
 async fn job_report(State(app): State<App>, Path(id): Path<String>) -> Result<Response> {
-    Ok(tar_response(crate::report::job_archive(&app, &id).await?))
+    Ok(tar_response(app.reports().job_archive(&id).await?))
 }
 
 fn tar_response(a: crate::report::Archive) -> Response {
@@ -345,7 +347,7 @@ async fn create_campaign(
     TomlText(text): TomlText,
 ) -> Result<(StatusCode, Json<proto::CampaignView>)> {
     let parsed = Campaign::parse(&text)?;
-    let submitted = campaign::submit(&app, &parsed).await?;
+    let submitted = app.campaigns().submit(&parsed).await?;
     let view = campaign::view(app.store(), &submitted.campaign).await?;
     let status = if submitted.created {
         StatusCode::CREATED
@@ -391,9 +393,7 @@ async fn get_campaign(
         (status = 404, description = "No such campaign", body = schema::ErrorBody),
     ))]
 async fn campaign_report(State(app): State<App>, Path(id): Path<String>) -> Result<Response> {
-    Ok(tar_response(
-        crate::report::campaign_archive(&app, &id).await?,
-    ))
+    Ok(tar_response(app.reports().campaign_archive(&id).await?))
 }
 
 /// The worker pool.
@@ -483,4 +483,25 @@ impl utoipa::Modify for BearerAuth {
             SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
         );
     }
+}
+
+/// Serves the API of `app` on `listener` until `shutdown` resolves, then stops the
+/// searches (they resume at the next start) and lets in-flight requests finish.
+pub async fn serve(
+    listener: TcpListener,
+    app: App,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let router = router(app.clone());
+    let stopping = app.clone();
+    axum::serve(listener, router)
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            tracing::info!("shutting down");
+            stopping.jobs().shutdown(Duration::from_secs(10)).await;
+            stopping.fixed().shutdown(Duration::from_secs(5)).await;
+        })
+        .await?;
+    app.shutdown().await;
+    Ok(())
 }

@@ -1,33 +1,20 @@
 //! The assembled service: [`App`] (store, pool, job runner, fixed-evaluation runner,
-//! counters, configuration) and [`serve`], which runs the REST API on a listener until a
-//! shutdown future resolves.
+//! reports, counters, configuration). It knows nothing of HTTP: [`crate::api`] serves it.
 
-use std::future::Future;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, SystemTime};
 
-use tokio::net::TcpListener;
-use tokio::sync::{watch, Mutex, OwnedSemaphorePermit, Semaphore};
+use tokio::sync::watch;
 
+use crate::campaign::Campaigns;
 use crate::error::{Error, Result};
 use crate::fixed::FixedRunner;
 use crate::jobs::Jobs;
 use crate::metrics::{self, Metrics};
 use crate::pool::{normalise_url, Pool, PoolConfig};
-use crate::spec::JobSpec;
+use crate::report::Reports;
 use crate::store::Store;
-
-/// What [`App::find_or_create_job`] found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Found {
-    /// No job had the request: a new one was created.
-    Created,
-    /// The job had failed or been cancelled (its status then): it was resumed.
-    Resumed(proto::JobStatus),
-    /// The job exists, queued, running or succeeded: left as it is.
-    Existing(proto::JobStatus),
-}
 
 /// Everything the service is configured with.
 #[derive(Debug, Clone)]
@@ -74,16 +61,13 @@ struct Inner {
     pool: Pool,
     jobs: Jobs,
     fixed: FixedRunner,
-    /// Held while a campaign is submitted, so two submissions never both create a job.
-    submissions: Mutex<()>,
-    /// Reports generated at once (each draws and may simulate on blocking threads).
-    reports: Arc<Semaphore>,
+    /// Campaign submission and runs.
+    campaigns: Campaigns,
+    /// Report archives, a few at a time.
+    reports: Reports,
     metrics: Arc<Metrics>,
     stop_maintenance: watch::Sender<bool>,
 }
-
-/// Reports (`GET .../report`) generated at once; more wait for a turn.
-pub const CONCURRENT_REPORTS: usize = 2;
 
 /// The running coordinator; cheap to clone (the axum state).
 #[derive(Clone)]
@@ -128,6 +112,8 @@ impl App {
             config.max_running,
         );
         let fixed = FixedRunner::new(store.clone(), pool.clone());
+        let reports = Reports::new(store.clone(), pool.clone());
+        let campaigns = Campaigns::new(store.clone(), jobs.clone(), fixed.clone());
         let app = App {
             inner: Arc::new(Inner {
                 config,
@@ -135,8 +121,8 @@ impl App {
                 pool,
                 jobs,
                 fixed,
-                submissions: Mutex::new(()),
-                reports: Arc::new(Semaphore::new(CONCURRENT_REPORTS)),
+                campaigns,
+                reports,
                 metrics,
                 stop_maintenance,
             }),
@@ -149,17 +135,6 @@ impl App {
     /// The configuration.
     pub fn config(&self) -> &Config {
         &self.inner.config
-    }
-
-    /// The API view of a job: its stored state and, while its search runs here, where the
-    /// search is.
-    pub async fn job_view(
-        &self,
-        job: &crate::store::JobRecord,
-    ) -> crate::error::Result<proto::Job> {
-        let mut view = self.store().job_view(job).await?;
-        view.progress = self.jobs().progress(&job.id);
-        Ok(view)
     }
 
     /// The store.
@@ -182,69 +157,14 @@ impl App {
         &self.inner.fixed
     }
 
-    /// The lock held while a campaign is submitted ([`crate::campaign::submit`]).
-    pub async fn submission_lock(&self) -> tokio::sync::MutexGuard<'_, ()> {
-        self.inner.submissions.lock().await
+    /// Campaign submission and runs.
+    pub fn campaigns(&self) -> &Campaigns {
+        &self.inner.campaigns
     }
 
-    /// A turn to generate a report (at most [`CONCURRENT_REPORTS`] at once).
-    pub async fn report_permit(&self) -> Result<OwnedSemaphorePermit> {
-        Arc::clone(&self.inner.reports)
-            .acquire_owned()
-            .await
-            .map_err(|_| Error::ShuttingDown)
-    }
-
-    /// The one rule for a job asked for again (campaigns, `coordinator run`): the job whose
-    /// canonical request is `spec`'s, resumed if it failed or was cancelled, else a new one.
-    /// Takes the submission lock, so two callers never both create it.
-    pub async fn find_or_create_job(&self, spec: &JobSpec) -> Result<(String, Found)> {
-        let held = self.submission_lock().await;
-        self.find_or_create_job_locked(spec, &held).await
-    }
-
-    /// [`App::find_or_create_job`] for a caller that holds the submission lock (`_held`).
-    pub async fn find_or_create_job_locked(
-        &self,
-        spec: &JobSpec,
-        _held: &tokio::sync::MutexGuard<'_, ()>,
-    ) -> Result<(String, Found)> {
-        match self
-            .inner
-            .store
-            .job_by_spec(&spec.canonical_json()?)
-            .await?
-        {
-            Some(rec) => {
-                if matches!(
-                    rec.status,
-                    proto::JobStatus::Failed | proto::JobStatus::Cancelled
-                ) {
-                    self.inner.jobs.resume(&rec.id).await?;
-                    Ok((rec.id, Found::Resumed(rec.status)))
-                } else {
-                    Ok((rec.id, Found::Existing(rec.status)))
-                }
-            }
-            None => Ok((self.create_job(spec.request.clone()).await?, Found::Created)),
-        }
-    }
-
-    /// Validates, stores and starts a job; returns its id. Nothing is stored for an
-    /// invalid request.
-    pub async fn create_job(&self, request: proto::JobRequest) -> Result<String> {
-        let spec = JobSpec::new(request)?;
-        if self.inner.jobs.is_closing() {
-            return Err(Error::ShuttingDown);
-        }
-        let id = uuid::Uuid::new_v4().simple().to_string();
-        let name = spec.request.name.clone().unwrap_or_else(|| id.clone());
-        self.inner
-            .store
-            .insert_job(&id, &name, &spec.canonical_json()?, &spec.fingerprint)
-            .await?;
-        self.inner.jobs.start(&id)?;
-        Ok(id)
+    /// The report archives.
+    pub fn reports(&self) -> &Reports {
+        &self.inner.reports
     }
 
     /// The `/metrics` page.
@@ -272,25 +192,4 @@ impl App {
         let _ = self.inner.stop_maintenance.send(true);
         self.inner.store.close().await;
     }
-}
-
-/// Serves the API of `app` on `listener` until `shutdown` resolves, then stops the
-/// searches (they resume at the next start) and lets in-flight requests finish.
-pub async fn serve(
-    listener: TcpListener,
-    app: App,
-    shutdown: impl Future<Output = ()> + Send + 'static,
-) -> std::io::Result<()> {
-    let router = crate::api::router(app.clone());
-    let stopping = app.clone();
-    axum::serve(listener, router)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            tracing::info!("shutting down");
-            stopping.inner.jobs.shutdown(Duration::from_secs(10)).await;
-            stopping.inner.fixed.shutdown(Duration::from_secs(5)).await;
-        })
-        .await?;
-    app.shutdown().await;
-    Ok(())
 }

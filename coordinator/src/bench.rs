@@ -184,7 +184,7 @@ pub async fn run_concurrent(
             ..proto::OptimizerOptions::default()
         },
     };
-    let id = app.create_job(request).await?;
+    let id = app.jobs().create(request).await?;
     let mut wall = Vec::new();
     let (mut first, mut last) = (None, None);
     watch(&app, &id, &mut events, |p| {
@@ -242,7 +242,7 @@ pub async fn run(evaluations: usize, synchronous_full: bool) -> Result<BenchRepo
         },
     };
     let started = Instant::now();
-    let id = app.create_job(request).await?;
+    let id = app.jobs().create(request).await?;
     let mut overhead = Vec::new();
     let mut wall = Vec::new();
     let mut worker = Vec::new();

@@ -17,13 +17,15 @@
 //! - [`jobs::Jobs`]: a job's searches (the screen's batches, each Powell search on a
 //!   blocking thread); their evaluations replay stored rows, then serve the cache or a
 //!   simulation in flight, then ask the pool, storing every row before use.
-//! - [`api`]: the axum router, strict JSON extraction, bearer auth, `/openapi.json`.
-//! - [`app`]: the assembled service and [`app::serve`].
-//! - [`report`]: the report folder of `coordinator run`, and report archives for REST.
+//! - [`api`]: the axum router, strict JSON extraction, bearer auth, `/openapi.json`,
+//!   [`serve`].
+//! - [`app`]: the assembled service, free of HTTP; [`api::serve`] runs the REST API on it.
+//! - [`report`]: everything drawn or written for people, from stored results: the folder of
+//!   `coordinator run`, the campaign report ([`report::campaign`], `coordinator report`)
+//!   and the REST archives ([`report::Reports`]).
 //! - [`campaign`]: campaign files (many jobs and fixed evaluations), submitting them (REST
 //!   and `coordinator run`) and their views.
 //! - [`fixed`]: campaigns' fixed evaluations, run in the background and resumed at start.
-//! - [`figures`]: the campaign report (`coordinator report`): Markdown and PNG figures.
 //! - [`bench`]: the overhead benchmark of `coordinator bench`.
 //! - [`local`]: in-process worker services on loopback for `coordinator run` and tests.
 //! - [`error::Error`]: the one error type, mapped to HTTP status in one `match`.
@@ -40,7 +42,6 @@ pub mod bench;
 pub mod bits;
 pub mod campaign;
 pub mod error;
-pub mod figures;
 pub mod fixed;
 pub mod jobs;
 pub mod local;
@@ -52,5 +53,6 @@ pub mod search;
 pub mod spec;
 pub mod store;
 
-pub use app::{serve, App, Config};
+pub use api::serve;
+pub use app::{App, Config};
 pub use error::{Error, Result};

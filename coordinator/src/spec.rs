@@ -91,8 +91,8 @@ impl DensityMap {
 /// Validates an experiment by the worker's own rules (400 `invalid_experiment` naming the
 /// field) and against the column size a worker accepts by default (413), and returns its
 /// domain form.
-pub fn validate_experiment(experiment: &proto::Experiment) -> Result<worker::Experiment> {
-    let domain = worker::Experiment::try_from(experiment).map_err(|e| {
+pub fn validate_experiment(experiment: &proto::Experiment) -> Result<physics::Experiment> {
+    let domain = worker::wire::experiment_from_wire(experiment).map_err(|e| {
         let body = worker::wire::error_body(&e);
         if body.error.code == proto::codes::INVALID_EXPERIMENT {
             Error::InvalidExperiment(body.error.message)

@@ -145,7 +145,7 @@ async fn tiny_campaign_runs_and_reports() {
     .expect("app");
     let campaigns = tiny_campaigns();
     for c in &campaigns {
-        let outcome = campaign::run(&app, c, &|_| {}).await.expect("run");
+        let outcome = app.campaigns().run(c, &|_| {}).await.expect("run");
         assert!(outcome.failed_jobs.is_empty(), "{:?}", outcome.failed_jobs);
         assert!(
             outcome.failed_fixed.is_empty(),
@@ -170,7 +170,7 @@ async fn tiny_campaign_runs_and_reports() {
     let sims = simulated().await;
     let mut done = Vec::new();
     for c in &campaigns {
-        let again = campaign::run(&app, c, &|_| {}).await.expect("rerun");
+        let again = app.campaigns().run(c, &|_| {}).await.expect("rerun");
         assert_eq!(again.jobs.len(), c.jobs.len());
         assert!(again.failed_fixed.is_empty(), "{:?}", again.failed_fixed);
         let rows = app
@@ -188,7 +188,7 @@ async fn tiny_campaign_runs_and_reports() {
 
     for c in &campaigns {
         let out = dir.path().join(format!("{}-report", c.name));
-        let w = coordinator::figures::write(app.store(), c, &out, "")
+        let w = coordinator::report::campaign::write(app.store(), c, &out, "")
             .await
             .expect("report");
         assert!(w.failed.is_empty(), "{:?}", w.failed);
@@ -595,7 +595,7 @@ async fn restart_resumes_pending_fixed_evaluations() {
     );
     let c = Campaign::parse(&only_fixed).unwrap_or_else(|e| panic!("{e}\n{only_fixed}"));
     assert_eq!((c.jobs.len(), c.fixed.len()), (0, 2));
-    let s = campaign::submit(&app, &c).await.expect("submit");
+    let s = app.campaigns().submit(&c).await.expect("submit");
     assert!(s.created);
     tokio::time::sleep(Duration::from_millis(200)).await;
     let view = campaign::view(app.store(), &s.campaign)

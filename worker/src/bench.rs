@@ -7,11 +7,11 @@
 
 use std::time::Instant;
 
-use crate::dem;
-use crate::error::{Error, Result};
-use crate::evaluation::{self, PreparedExperiment};
-use crate::experiment::{Experiment, Lateral, Wave};
-use crate::spectrum::Band;
+use physics::dem;
+use physics::evaluation::{self, PreparedExperiment};
+use physics::experiment::{Experiment, Lateral, Wave};
+use physics::spectrum::Band;
+use physics::{Error, Result};
 
 /// One lateral cell's figures; medians over the repetitions.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

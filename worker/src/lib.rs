@@ -1,26 +1,18 @@
 //! # worker
 //!
-//! The discrete element simulation of a granular phononic-crystal column and the spectral
-//! objective read from it (SPEC.md sections 1-6).
+//! The evaluation service and command line around the [`physics`] crate (API.md "Worker"):
+//! JSON in, band energies out.
 //!
 //! A guided tour:
-//! - [`experiment::Experiment`]: the validated description of one column, material, pulse and
-//!   spectrum window; the wire form in `proto` converts into it.
-//! - [`dem`]: the FCC [`dem::Column`], the Hertz-Mindlin contact law, preparation to the
-//!   confining stress ([`dem::prepare`]) and the pulse simulation ([`dem::simulate`]).
-//! - [`spectrum`]: windows, the 2D DFT and band integrals of the recorded layer velocities.
+//! - [`wire`]: the one door between the wire types of `proto` and the validated
+//!   [`physics::Experiment`]: conversions both ways, error bodies and status codes.
+//! - [`service`]: the stateless axum service (`POST /v1/evaluate`), its slots, caps,
+//!   prepared-column cache, registration with a coordinator, `/healthz` and `/metrics`.
+//! - [`bench`]: the `worker bench` measurement (full against reduced lateral cell).
 //!
-//! Invariant: `dem` and `spectrum` do no IO and know nothing of HTTP, tokio or serde.
+//! The simulation itself (`dem`, `spectrum`, `evaluation`) lives in `physics`, which knows
+//! nothing of HTTP, tokio or serde; the pictures in `plot`.
 
 pub mod bench;
-pub mod dem;
-pub mod error;
-pub mod evaluation;
-pub mod experiment;
-pub mod plot;
 pub mod service;
-pub mod spectrum;
 pub mod wire;
-
-pub use error::{Error, Result};
-pub use experiment::Experiment;

@@ -1,21 +1,23 @@
 //! Conversions between the wire types of `proto` (API.md) and the worker's validated domain
 //! types.
 //!
-//! - `proto::Experiment` -> [`Experiment`] with `TryFrom`, which runs [`Experiment::validate`]:
+//! - `proto::Experiment` -> [`Experiment`] with [`experiment_from_wire`], which runs
+//!   [`Experiment::validate`]:
 //!   an `Experiment` obtained here is always valid, and an error names the offending field
 //!   the way API.md spells it (`column.k`, `material.poisson`, `density_range`).
-//! - `proto::Band` -> [`Band`] with `From` (no checks) or [`band_from_wire`] /
+//! - `proto::Band` -> [`Band`] with [`band_unchecked`] or [`band_from_wire`] /
 //!   [`bands_from_wire`] (checked by [`validate_band`]).
 //! - `proto::EvaluationRequest` -> [`EvaluationInput`], everything a `POST /v1/evaluate`
 //!   needs, checked as a whole.
-//! - [`Experiment`] -> `proto::Experiment` with `TryFrom` (counts must fit the wire's `u32`).
+//! - [`Experiment`] -> `proto::Experiment` with [`experiment_to_wire`] (counts must fit the
+//!   wire's `u32`).
 //! - [`Error`] -> `proto::ErrorBody` and an HTTP status with [`error_body`] / [`http_status`].
 
-use crate::error::{Error, Result};
-use crate::experiment::{
+use physics::experiment::{
     ColumnShape, Direction, Experiment, Lateral, Material, Pulse, Taper, Wave, Window,
 };
-use crate::spectrum::Band;
+use physics::spectrum::Band;
+use physics::{Error, Result};
 
 fn count_from_wire(field: &str, v: u32) -> Result<usize> {
     usize::try_from(v)
@@ -98,105 +100,86 @@ fn lateral_to_wire(l: Lateral) -> proto::Lateral {
     }
 }
 
-impl TryFrom<&proto::Experiment> for Experiment {
-    type Error = Error;
-
-    /// Converts and validates: the result always passes [`Experiment::validate`].
-    fn try_from(w: &proto::Experiment) -> Result<Self> {
-        let c = &w.column;
-        let m = &w.material;
-        let e = Experiment {
-            column: ColumnShape {
-                k: count_from_wire("column.k", c.k)?,
-                n: count_from_wire("column.n", c.n)?,
-                buffer: count_from_wire("column.buffer", c.buffer)?,
-                crystal: count_from_wire("column.crystal", c.crystal)?,
-                detector: count_from_wire("column.detector", c.detector)?,
-            },
-            material: Material {
-                radius: m.radius,
-                young: m.young,
-                poisson: m.poisson,
-                density: m.density,
-                friction_angle_deg: m.friction_angle_deg,
-                rolling_stiffness: m.rolling_stiffness,
-                rolling_friction: m.rolling_friction,
-            },
-            confining_stress: w.confining_stress,
-            wave: wave_from_wire(w.wave),
-            pulse: Pulse {
-                frequency_ratio: w.pulse.frequency_ratio,
-                amplitude_ratio: w.pulse.amplitude_ratio,
-            },
-            window: window_from_wire(w.window),
-            direction: direction_from_wire(w.direction),
-            taper: taper_from_wire(w.taper),
-            density_range: (w.density_range[0], w.density_range[1]),
-            time_step_safety: w.time_step_safety,
-            lateral: lateral_from_wire(w.lateral),
-        };
-        e.validate()?;
-        Ok(e)
-    }
+/// Converts and validates: the result always passes [`Experiment::validate`].
+pub fn experiment_from_wire(w: &proto::Experiment) -> Result<Experiment> {
+    let c = &w.column;
+    let m = &w.material;
+    let e = Experiment {
+        column: ColumnShape {
+            k: count_from_wire("column.k", c.k)?,
+            n: count_from_wire("column.n", c.n)?,
+            buffer: count_from_wire("column.buffer", c.buffer)?,
+            crystal: count_from_wire("column.crystal", c.crystal)?,
+            detector: count_from_wire("column.detector", c.detector)?,
+        },
+        material: Material {
+            radius: m.radius,
+            young: m.young,
+            poisson: m.poisson,
+            density: m.density,
+            friction_angle_deg: m.friction_angle_deg,
+            rolling_stiffness: m.rolling_stiffness,
+            rolling_friction: m.rolling_friction,
+        },
+        confining_stress: w.confining_stress,
+        wave: wave_from_wire(w.wave),
+        pulse: Pulse {
+            frequency_ratio: w.pulse.frequency_ratio,
+            amplitude_ratio: w.pulse.amplitude_ratio,
+        },
+        window: window_from_wire(w.window),
+        direction: direction_from_wire(w.direction),
+        taper: taper_from_wire(w.taper),
+        density_range: (w.density_range[0], w.density_range[1]),
+        time_step_safety: w.time_step_safety,
+        lateral: lateral_from_wire(w.lateral),
+    };
+    e.validate()?;
+    Ok(e)
 }
 
-impl TryFrom<proto::Experiment> for Experiment {
-    type Error = Error;
-
-    /// As `TryFrom<&proto::Experiment>`.
-    fn try_from(w: proto::Experiment) -> Result<Self> {
-        Experiment::try_from(&w)
-    }
+/// The wire form, e.g. to compute a fingerprint; fails only if a count exceeds `u32`.
+/// Does not validate: an invalid domain experiment gives the same invalid wire form.
+pub fn experiment_to_wire(e: &Experiment) -> Result<proto::Experiment> {
+    let c = &e.column;
+    let m = &e.material;
+    Ok(proto::Experiment {
+        column: proto::Column {
+            k: count_to_wire("column.k", c.k)?,
+            n: count_to_wire("column.n", c.n)?,
+            buffer: count_to_wire("column.buffer", c.buffer)?,
+            crystal: count_to_wire("column.crystal", c.crystal)?,
+            detector: count_to_wire("column.detector", c.detector)?,
+        },
+        material: proto::Material {
+            radius: m.radius,
+            young: m.young,
+            poisson: m.poisson,
+            density: m.density,
+            friction_angle_deg: m.friction_angle_deg,
+            rolling_stiffness: m.rolling_stiffness,
+            rolling_friction: m.rolling_friction,
+        },
+        confining_stress: e.confining_stress,
+        wave: wave_to_wire(e.wave),
+        pulse: proto::Pulse {
+            frequency_ratio: e.pulse.frequency_ratio,
+            amplitude_ratio: e.pulse.amplitude_ratio,
+        },
+        window: window_to_wire(e.window),
+        direction: direction_to_wire(e.direction),
+        taper: taper_to_wire(e.taper),
+        density_range: [e.density_range.0, e.density_range.1],
+        time_step_safety: e.time_step_safety,
+        lateral: lateral_to_wire(e.lateral),
+    })
 }
 
-impl TryFrom<&Experiment> for proto::Experiment {
-    type Error = Error;
-
-    /// The wire form, e.g. to compute a fingerprint; fails only if a count exceeds `u32`.
-    /// Does not validate: an invalid domain experiment gives the same invalid wire form.
-    fn try_from(e: &Experiment) -> Result<Self> {
-        let c = &e.column;
-        let m = &e.material;
-        Ok(proto::Experiment {
-            column: proto::Column {
-                k: count_to_wire("column.k", c.k)?,
-                n: count_to_wire("column.n", c.n)?,
-                buffer: count_to_wire("column.buffer", c.buffer)?,
-                crystal: count_to_wire("column.crystal", c.crystal)?,
-                detector: count_to_wire("column.detector", c.detector)?,
-            },
-            material: proto::Material {
-                radius: m.radius,
-                young: m.young,
-                poisson: m.poisson,
-                density: m.density,
-                friction_angle_deg: m.friction_angle_deg,
-                rolling_stiffness: m.rolling_stiffness,
-                rolling_friction: m.rolling_friction,
-            },
-            confining_stress: e.confining_stress,
-            wave: wave_to_wire(e.wave),
-            pulse: proto::Pulse {
-                frequency_ratio: e.pulse.frequency_ratio,
-                amplitude_ratio: e.pulse.amplitude_ratio,
-            },
-            window: window_to_wire(e.window),
-            direction: direction_to_wire(e.direction),
-            taper: taper_to_wire(e.taper),
-            density_range: [e.density_range.0, e.density_range.1],
-            time_step_safety: e.time_step_safety,
-            lateral: lateral_to_wire(e.lateral),
-        })
-    }
-}
-
-impl From<&proto::Band> for Band {
-    /// Field-for-field, unchecked; see [`band_from_wire`] for the checked form.
-    fn from(b: &proto::Band) -> Self {
-        Band {
-            omega: (b.omega[0], b.omega[1]),
-            mu_over_pi: (b.mu_over_pi[0], b.mu_over_pi[1]),
-        }
+/// Field-for-field, unchecked; see [`band_from_wire`] for the checked form.
+pub fn band_unchecked(b: &proto::Band) -> Band {
+    Band {
+        omega: (b.omega[0], b.omega[1]),
+        mu_over_pi: (b.mu_over_pi[0], b.mu_over_pi[1]),
     }
 }
 
@@ -227,7 +210,7 @@ pub fn validate_band(field: &str, band: &proto::Band) -> Result<()> {
 /// [`validate_band`], then the conversion.
 pub fn band_from_wire(field: &str, band: &proto::Band) -> Result<Band> {
     validate_band(field, band)?;
-    Ok(Band::from(band))
+    Ok(band_unchecked(band))
 }
 
 /// Checks and converts the `bands` of an evaluation request; errors name `bands[i]`.
@@ -260,7 +243,7 @@ impl TryFrom<&proto::EvaluationRequest> for EvaluationInput {
 
     /// Checks the experiment, then the densities against it, then the bands.
     fn try_from(r: &proto::EvaluationRequest) -> Result<Self> {
-        let experiment = Experiment::try_from(&r.experiment)?;
+        let experiment = experiment_from_wire(&r.experiment)?;
         experiment.validate_densities(&r.densities)?;
         let bands = bands_from_wire(&r.bands)?;
         Ok(EvaluationInput {
@@ -308,12 +291,12 @@ pub fn http_status(err: &Error) -> u16 {
 /// is the forward spectrum with `mu` in units of pi.
 pub fn response(
     input: &EvaluationInput,
-    prep: &crate::evaluation::PreparedExperiment,
-    ev: &crate::evaluation::Evaluation,
+    prep: &physics::evaluation::PreparedExperiment,
+    ev: &physics::evaluation::Evaluation,
     elapsed_s: f64,
 ) -> proto::EvaluationResponse {
     let spectrum = input.spectrum.then(|| {
-        let g = ev.spectrum.energy(crate::experiment::Direction::Forward);
+        let g = ev.spectrum.energy(physics::experiment::Direction::Forward);
         proto::SpectrumGrid {
             mu: g.mu_over_pi,
             omega: g.omega,
@@ -342,7 +325,7 @@ mod tests {
 
     fn from_json(v: serde_json::Value) -> Result<Experiment> {
         let w: proto::Experiment = serde_json::from_value(v).expect("wire parse");
-        Experiment::try_from(&w)
+        experiment_from_wire(&w)
     }
 
     fn field_of(r: Result<impl std::fmt::Debug>) -> String {
@@ -354,7 +337,7 @@ mod tests {
 
     #[test]
     fn wire_defaults_are_worker_defaults() {
-        let e = Experiment::try_from(&proto::Experiment::default()).expect("valid");
+        let e = experiment_from_wire(&proto::Experiment::default()).expect("valid");
         assert_eq!(e, Experiment::default());
         assert_eq!(from_json(json!({})).expect("valid"), Experiment::default());
     }
@@ -372,7 +355,7 @@ mod tests {
             "density_range": [0.5, 2.0], "time_step_safety": 0.2, "lateral": "full"
         }))
         .expect("parse");
-        let e = Experiment::try_from(&w).expect("valid");
+        let e = experiment_from_wire(&w).expect("valid");
         assert_eq!(e.lateral, Lateral::Full);
         assert_eq!(
             e.column,
@@ -412,7 +395,7 @@ mod tests {
         assert_eq!(e.density_range, (0.5, 2.0));
         assert_eq!(e.time_step_safety, 0.2);
 
-        let back = proto::Experiment::try_from(&e).expect("fits");
+        let back = experiment_to_wire(&e).expect("fits");
         assert_eq!(back, w);
         assert_eq!(back.fingerprint(), w.fingerprint());
 
@@ -427,8 +410,8 @@ mod tests {
                 taper,
                 ..Experiment::default()
             };
-            let w = proto::Experiment::try_from(&e).expect("fits");
-            assert_eq!(Experiment::try_from(&w).expect("valid"), e);
+            let w = experiment_to_wire(&e).expect("fits");
+            assert_eq!(experiment_from_wire(&w).expect("valid"), e);
         }
     }
 
@@ -489,7 +472,7 @@ mod tests {
         // Non-finite values cannot come through JSON, but a Rust caller can build them.
         let mut w = proto::Experiment::default();
         w.material.young = f64::INFINITY;
-        assert_eq!(field_of(Experiment::try_from(&w)), "material.young");
+        assert_eq!(field_of(experiment_from_wire(&w)), "material.young");
     }
 
     fn band(omega: [f64; 2], mu_over_pi: [f64; 2]) -> proto::Band {
@@ -500,13 +483,16 @@ mod tests {
     fn bands_convert_and_validate() {
         let b = band([0.0, 2.0], [0.6, 0.8]);
         assert_eq!(
-            Band::from(&b),
+            band_unchecked(&b),
             Band {
                 omega: (0.0, 2.0),
                 mu_over_pi: (0.6, 0.8)
             }
         );
-        assert_eq!(band_from_wire("band", &b).expect("valid"), Band::from(&b));
+        assert_eq!(
+            band_from_wire("band", &b).expect("valid"),
+            band_unchecked(&b)
+        );
         assert!(validate_band("band", &band([-1.0, 5.0], [0.0, 1.5])).is_ok());
 
         for (b, field) in [
@@ -544,7 +530,7 @@ mod tests {
         let input = EvaluationInput::try_from(&r).expect("valid");
         assert_eq!(input.experiment, Experiment::default());
         assert_eq!(input.densities, r.densities);
-        assert_eq!(input.bands, vec![Band::from(&r.bands[0])]);
+        assert_eq!(input.bands, vec![band_unchecked(&r.bands[0])]);
         assert!(input.spectrum);
         assert_eq!(
             input.fingerprint,

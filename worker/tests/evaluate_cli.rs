@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use physics::evaluation::{evaluate, Evaluation, PreparedExperiment};
 use serde_json::json;
-use worker::evaluation::{evaluate, Evaluation, PreparedExperiment};
 use worker::wire::EvaluationInput;
 
 /// A small column: K = 2, N = 12, buffer 2 + crystal 2 + detector 6 = N - 2 (SPEC 1), so a
@@ -107,7 +107,7 @@ fn evaluate_prints_the_response_and_writes_the_files() {
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
     assert_eq!(&bytes[12..16], b"IHDR");
     let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
-    assert_eq!((be(&bytes[16..20]), be(&bytes[20..24])), worker::plot::SIZE);
+    assert_eq!((be(&bytes[16..20]), be(&bytes[20..24])), plot::SIZE);
     assert!(bytes.len() > 20_000, "PNG of {} bytes", bytes.len());
 
     // The CSV: header t, v0..v{2N-1}; one row per sample; every value back bit for bit.

@@ -4,9 +4,9 @@
 
 use std::time::{Duration, Instant};
 
+use physics::evaluation::{evaluate, PreparedExperiment};
 use serde_json::{json, Value};
 use tokio::sync::oneshot;
-use worker::evaluation::{evaluate, PreparedExperiment};
 use worker::service::{self, ServiceConfig};
 use worker::wire::EvaluationInput;
 

@@ -7,11 +7,11 @@
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-use worker::dem;
-use worker::evaluation::{evaluate, PreparedExperiment};
-use worker::experiment::{Direction, Experiment, Wave, Window};
-use worker::plot::Branch;
-use worker::spectrum::{Band, Spectrum};
+use physics::dem;
+use physics::evaluation::{evaluate, PreparedExperiment};
+use physics::experiment::{Direction, Experiment, Wave, Window};
+use physics::spectrum::{Band, Spectrum};
+use plot::Branch;
 use worker::wire::{self, EvaluationInput};
 
 /// A crystal far from homogeneous, inside the default density range [0.4, 1.6].
@@ -76,7 +76,7 @@ fn homogeneous_s_spectrum_follows_the_rotational_branch() {
     let exp = Experiment {
         wave: Wave::S,
         window: Window::Full,
-        taper: worker::experiment::Taper::Hann,
+        taper: physics::experiment::Taper::Hann,
         ..Experiment::default()
     };
     let prep = PreparedExperiment::new(&exp).expect("prepare");

@@ -70,7 +70,7 @@ pub async fn run(args: Args) -> ExitCode {
     };
     let mut code = ExitCode::SUCCESS;
     let origin = format!("Database: `{}`.", args.db.display());
-    match coordinator::figures::write(&store, &campaign, &args.out, &origin).await {
+    match coordinator::report::campaign::write(&store, &campaign, &args.out, &origin).await {
         Ok(w) => {
             for (f, e) in &w.failed {
                 eprintln!("{f}: {e}");
@@ -90,7 +90,7 @@ pub async fn run(args: Args) -> ExitCode {
         };
         match found {
             Ok(Some(job)) => {
-                if let Err(e) = coordinator::report::write(&store, &job.id, &args.out).await {
+                if let Err(e) = coordinator::report::write(&store, None, &job.id, &args.out).await {
                     eprintln!("error: {e}");
                     code = ExitCode::from(1);
                 }

@@ -8,7 +8,7 @@
 //! after it finished and the stored result is printed without searching.
 //!
 //! A campaign file (TOML with `[[job]]` / `[[fixed]]` entries, `examples/README.md`) is
-//! submitted as `POST /v1/campaigns` would be ([`coordinator::campaign::submit`]: stored in
+//! submitted as `POST /v1/campaigns` would be ([`coordinator::campaign::Campaigns::submit`]: stored in
 //! the database's `campaigns` table, jobs found again by canonical request, fixed
 //! evaluations stored in `fixed_evaluations` and never simulated twice), runs all its jobs
 //! concurrently and its fixed evaluations over the same pool, then writes the campaign
@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
-use coordinator::app::Found;
+use coordinator::jobs::Found;
 use coordinator::jobs::Progress;
 use coordinator::local::LocalWorker;
 use coordinator::metrics::Served;
@@ -152,7 +152,7 @@ async fn drive(
         Err(code) => return code,
     };
     let mut events = app.jobs().subscribe();
-    let id = match app.find_or_create_job(spec).await {
+    let id = match app.jobs().find_or_create(spec).await {
         Ok((id, found)) => {
             match found {
                 Found::Created => {}
@@ -242,7 +242,7 @@ async fn finish(app: &App, id: &str, report_dir: &Path) -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    let view = match app.store().job_view(&job).await {
+    let view = match app.jobs().view(&job).await {
         Ok(v) => v,
         Err(e) => {
             eprintln!("error: {e}");
@@ -261,7 +261,7 @@ async fn finish(app: &App, id: &str, report_dir: &Path) -> ExitCode {
         );
         return ExitCode::from(1);
     }
-    match coordinator::report::write(app.store(), id, report_dir).await {
+    match coordinator::report::write(app.store(), Some(app.pool()), id, report_dir).await {
         Ok(r) => {
             eprintln!("report: {}", r.dir.display());
             if r.spectrum.is_none() {
@@ -358,7 +358,7 @@ async fn run_campaign(args: Args) -> ExitCode {
                     );
                     ExitCode::from(130)
                 }
-                r = coordinator::campaign::run(&app, &campaign, &say) => match r {
+                r = app.campaigns().run(&campaign, &say) => match r {
                     Err(e) => {
                         eprintln!("error: {e}");
                         ExitCode::from(1)
@@ -368,7 +368,7 @@ async fn run_campaign(args: Args) -> ExitCode {
                             eprintln!("{id}: {why}");
                         }
                         let origin = format!("Database: `{}`.", db.display());
-                        match coordinator::figures::write(
+                        match coordinator::report::campaign::write(
                             app.store(),
                             &campaign,
                             &report_dir,

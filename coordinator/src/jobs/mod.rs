@@ -51,6 +51,10 @@
 
 mod point;
 mod run;
+mod submit;
+pub mod view;
+
+pub use submit::{Found, Submission};
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -130,6 +134,8 @@ struct Inner {
     closing: AtomicBool,
     /// Simulations in flight (`point::Flight`), by experiment fingerprint and density bits.
     in_flight: FlightTable,
+    /// Held while jobs are submitted ([`Jobs::submission_lock`]).
+    submissions: tokio::sync::Mutex<()>,
 }
 
 /// The job runner; cheap to clone.
@@ -156,6 +162,7 @@ impl Jobs {
                 progress,
                 closing: AtomicBool::new(false),
                 in_flight: Mutex::new(HashMap::new()),
+                submissions: tokio::sync::Mutex::new(()),
             }),
         }
     }

@@ -36,6 +36,10 @@ pub struct NewCampaign<'a> {
     pub jobs: Vec<(&'a str, &'a str)>,
     /// `(entry, request JSON)` of every `[[fixed]]` entry, in file order.
     pub fixed: Vec<(&'a str, &'a str)>,
+    /// The caller's rule for a fixed entry stored before: given its stored request and
+    /// status and the entry's request now, whether the stored row stands (else it is set
+    /// to `pending` with the new request).
+    pub keep_fixed: fn(&str, FixedStatus, &str) -> bool,
 }
 
 /// What [`Store::save_campaign`] did.
@@ -83,9 +87,9 @@ impl Store {
 
     /// Stores a submission of campaign `c.name` in one transaction: the campaign (new, or
     /// the stored one of that name with its source replaced), the job of every `[[job]]`
-    /// entry, and a row per `[[fixed]]` entry. A fixed row that is done with the same
-    /// request is kept; any other is (re)set to `pending`. Rows of entries no longer in the
-    /// campaign are deleted. Returns the campaign, whether it is new, and the fixed
+    /// entry, and a row per `[[fixed]]` entry. A stored fixed row stands where
+    /// `c.keep_fixed` says so; any other is (re)set to `pending`. Rows of entries no longer
+    /// in the campaign are deleted. Returns the campaign, whether it is new, and the fixed
     /// entries to evaluate: `(entry, request)` of every pending row.
     pub async fn save_campaign(&self, c: &NewCampaign<'_>) -> Result<SavedCampaign> {
         let _w = self.write.lock().await;
@@ -172,13 +176,16 @@ impl Store {
         for (position, (entry, request)) in c.fixed.iter().enumerate() {
             let position = i64_of(position as u64, "position")?;
             let keep = match stored.get(*entry) {
-                Some((r, status)) if r == request && status != FixedStatus::Failed.as_str() => {
-                    if status == FixedStatus::Pending.as_str() {
+                Some((r, status)) => {
+                    let status = FixedStatus::from_str(status)
+                        .map_err(|e| corrupt(&format!("fixed_evaluations.status of {entry}"), e))?;
+                    let keep = (c.keep_fixed)(r, status, request);
+                    if keep && status == FixedStatus::Pending {
                         to_run.push(((*entry).to_owned(), (*request).to_owned()));
                     }
-                    true
+                    keep
                 }
-                _ => false,
+                None => false,
             };
             if keep {
                 sqlx::query(

@@ -1,6 +1,18 @@
-//! The `jobs` table: a job's record, its life-cycle transitions, its result and its API view.
+//! The `jobs` table: a job's record, its life-cycle transitions, its result, and the
+//! summary of its evaluation rows its views are built from (`crate::jobs::view`).
 
 use super::*;
+
+/// [`Store::evaluation_summary`] of one job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvaluationSummary {
+    /// Rows stored.
+    pub rows: u64,
+    /// The newest row's `created_at`.
+    pub last_created_at: Option<String>,
+    /// The lowest finite value and its point.
+    pub best: Option<Best>,
+}
 
 /// A job as stored.
 #[derive(Debug, Clone, PartialEq)]
@@ -241,18 +253,19 @@ impl Store {
         Ok(done.rows_affected() == 1)
     }
 
-    /// The API view of a job: counts and the best point from its evaluations.
-    pub async fn job_view(&self, job: &JobRecord) -> Result<Job> {
-        let (nfev, last): (i64, Option<String>) =
+    /// What a job's evaluation rows say about it: how many, the newest `created_at`, and
+    /// the row with the lowest finite value (ties: the first stored).
+    pub async fn evaluation_summary(&self, job_id: &str) -> Result<EvaluationSummary> {
+        let (rows, last): (i64, Option<String>) =
             sqlx::query_as("SELECT COUNT(*), MAX(created_at) FROM evaluations WHERE job_id = ?")
-                .bind(&job.id)
+                .bind(job_id)
                 .fetch_one(&self.pool)
                 .await?;
         let best_row = sqlx::query(
             "SELECT x, densities, value_bits FROM evaluations
              WHERE job_id = ? AND value IS NOT NULL ORDER BY value ASC, seq ASC LIMIT 1",
         )
-        .bind(&job.id)
+        .bind(job_id)
         .fetch_optional(&self.pool)
         .await?;
         let best = match best_row {
@@ -266,27 +279,10 @@ impl Store {
                 )?,
             }),
         };
-        let (nfev, nit) = match &job.result {
-            Some(r) => (r.nfev, r.nit),
-            None => (u64_of(nfev, "count")?, 0),
-        };
-        Ok(Job {
-            id: job.id.clone(),
-            name: job.name.clone(),
-            status: job.status,
-            created_at: job.created_at.clone(),
-            // Evaluation rows do not touch the job row; the newest of both is the last change.
-            updated_at: match last {
-                Some(l) if l > job.updated_at => l,
-                _ => job.updated_at.clone(),
-            },
-            nfev,
-            nit,
-            baseline: job.baseline,
+        Ok(EvaluationSummary {
+            rows: u64_of(rows, "count")?,
+            last_created_at: last,
             best,
-            result: job.result.clone(),
-            error: job.error.clone(),
-            progress: None,
         })
     }
 

@@ -2,7 +2,8 @@
 //! applied by [`Store::open`]), WAL journal, foreign keys on.
 //!
 //! One file per table group: `jobs`, `evaluations` (rows, by group commit), `simulations`
-//! (the shared cache and baselines), `campaigns` (with their jobs and fixed evaluations),
+//! (the shared cache and baselines), `spectra` (single points' full answers, for reports),
+//! `campaigns` (with their jobs and fixed evaluations),
 //! `workers`; this file holds the connection pool and the conversions they share.
 //!
 //! Invariant: only this module speaks SQL. Every number a resumed search depends on is read
@@ -18,7 +19,7 @@ use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use proto::{Best, EvaluationRow, EvaluationSource, FixedStatus, Job, JobResult, JobStatus, Phase};
+use proto::{Best, EvaluationRow, EvaluationSource, FixedStatus, JobResult, JobStatus, Phase};
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
     SqliteSynchronous,
@@ -33,12 +34,13 @@ mod campaigns;
 mod evaluations;
 mod jobs;
 mod simulations;
+mod spectra;
 mod workers;
 
 pub use campaigns::{CampaignRecord, FixedRecord, NewCampaign, SavedCampaign};
 use evaluations::PendingRow;
 pub use evaluations::{NewEvaluation, Replayed};
-pub use jobs::JobRecord;
+pub use jobs::{EvaluationSummary, JobRecord};
 pub use simulations::{bands_json, Simulation};
 pub use workers::StoredWorker;
 

@@ -3,8 +3,8 @@
 
 use std::process::ExitCode;
 
+use physics::experiment::Wave;
 use worker::bench::BenchReport;
-use worker::experiment::Wave;
 
 /// Arguments of `worker bench`.
 #[derive(clap::Args)]

@@ -12,12 +12,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use worker::dem::Recording;
-use worker::evaluation::{evaluate, PreparedExperiment};
-use worker::experiment::Direction;
-use worker::plot::{spectrum_png, PlotInfo};
+use physics::dem::Recording;
+use physics::evaluation::{evaluate, PreparedExperiment};
+use physics::experiment::Direction;
+use physics::Error;
+use plot::{spectrum_png, PlotInfo};
 use worker::wire::{self, EvaluationInput};
-use worker::Error;
 
 /// Arguments of `worker evaluate`.
 #[derive(clap::Args)]

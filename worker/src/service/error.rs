@@ -6,8 +6,8 @@ use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 
-use crate::error::Error;
 use crate::wire;
+use physics::Error;
 
 /// Why a request failed.
 #[derive(Debug, Clone, PartialEq)]

@@ -16,11 +16,11 @@ use super::error::ApiError;
 use super::json::ApiJson;
 use super::metrics::Reply;
 use super::AppState;
-use crate::dem::PreparedColumn;
-use crate::error::Error;
-use crate::evaluation::{self, PreparedExperiment};
-use crate::experiment::ColumnShape;
 use crate::wire::{self, EvaluationInput};
+use physics::dem::PreparedColumn;
+use physics::evaluation::{self, PreparedExperiment};
+use physics::experiment::ColumnShape;
+use physics::Error;
 
 /// Plans kept per cached column (one per experiment sharing the column; a plan is a few
 /// hundred bytes, so they are counted, not weighed).

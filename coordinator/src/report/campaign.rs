@@ -1,8 +1,8 @@
 //! The campaign report (`coordinator report`, `GET /v1/campaigns/{id}/report`): `README.md`
 //! with PNG figures, from the database alone (jobs, evaluations, the simulation cache, the
-//! stored fixed evaluations); nothing is simulated again except, for S waves with friction,
-//! the prepared column a spectrum's dispersion branch needs. The store is read first; the
-//! drawing (and that preparation) runs on a blocking thread.
+//! stored fixed evaluations); nothing is simulated (a spectrum's dispersion branch comes
+//! from the stored answer's `equilibrium_overlap`). The store is read first; the drawing
+//! (the `plot` crate's charts) runs on a blocking thread.
 //!
 //! - Table 1 side by side: run, id, paper delta, our delta, nfev, wall time, worker time,
 //!   final densities.
@@ -18,18 +18,13 @@
 //!   homogeneous branch; for Fig. 6 the suppression depth per frequency against the group's
 //!   first entry (`depth-GROUP.png`) and the bands at least one decade deep.
 
-use std::f64::consts::PI;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-
-use plotters::prelude::*;
 
 use crate::campaign::{Campaign, Figure, FixedEvaluation};
 use crate::error::{Error, Result};
 use crate::spec::{stripes, JobSpec};
 use crate::store::{JobRecord, Store, MAX_PAGE};
-
-use worker::plot::FONT;
 
 /// What was written.
 #[derive(Debug, Clone)]
@@ -42,10 +37,8 @@ pub struct Written {
     pub failed: Vec<(String, String)>,
 }
 
-type Draw = std::result::Result<(), Box<dyn std::error::Error>>;
-
 fn register_font() -> Result<()> {
-    if worker::plot::register_font() {
+    if plot::register_font() {
         Ok(())
     } else {
         Err(Error::Internal(
@@ -92,7 +85,7 @@ async fn job_data(
     let Some(rec) = rec else {
         return Ok(d);
     };
-    let view = store.job_view(&rec).await?;
+    let view = crate::jobs::view::stored_view(store, &rec).await?;
     let mut after = None;
     loop {
         let page = store.evaluations(&rec.id, after, MAX_PAGE).await?;
@@ -150,7 +143,7 @@ fn band_name(b: &proto::Band) -> String {
 }
 
 /// Writes the report of `campaign` into `out` (created if needed): each job is the newest
-/// one with the entry's canonical request, as [`crate::campaign::submit`] finds it; fixed
+/// one with the entry's canonical request, as [`crate::campaign::Campaigns::submit`] finds it; fixed
 /// evaluations are the ones stored for the campaign of that name. `origin` is a line of
 /// Markdown under the title saying where the data comes from.
 pub async fn write(
@@ -299,7 +292,17 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
         }
         let file = format!("job-{}.png", sanitize(&j.cid));
         let path = out.join(&file);
-        match draw_job(&path, j, j.final_densities.as_deref()) {
+        let c = j.spec.request.experiment.column;
+        let crystal = (1 + c.buffer)..(1 + c.buffer + c.crystal);
+        match plot::charts::job_figure(
+            &path,
+            &j.cid,
+            c.n,
+            crystal,
+            j.spec.request.experiment.density_range,
+            j.final_densities.as_deref(),
+            &j.values,
+        ) {
             Ok(()) => {
                 let _ = writeln!(md, "### {}\n\n![{}]({file})\n", j.cid, j.cid);
                 w.figures.push(path);
@@ -354,7 +357,7 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
         }
         let file = format!("theta-{}.png", sanitize(g));
         let path = out.join(&file);
-        match draw_theta(&path, g, &rows) {
+        match plot::charts::theta_figure(&path, g, &rows) {
             Ok(()) => {
                 let _ = writeln!(md, "\n![Θ {g}]({file})\n");
                 w.figures.push(path);
@@ -376,171 +379,6 @@ pub(crate) fn sanitize(s: &str) -> String {
             }
         })
         .collect()
-}
-
-fn draw_job(path: &Path, j: &JobData, densities: Option<&[f64]>) -> Draw {
-    let root = BitMapBackend::new(path, (1600, 600)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (a, b) = root.split_horizontally(800);
-    let c = j.spec.request.experiment.column;
-    let n = f64::from(c.n);
-    let range = j.spec.request.experiment.density_range;
-    let mut chart = ChartBuilder::on(&a)
-        .caption(format!("(A) {}: densities", j.cid), (FONT, 28))
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..n, 0.0..(range[1] * 1.1))?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("cell layer along z")
-        .y_desc("relative density d")
-        .label_style((FONT, 18))
-        .axis_desc_style((FONT, 20))
-        .draw()?;
-    let c0 = 1.0 + f64::from(c.buffer);
-    let c1 = c0 + f64::from(c.crystal);
-    chart.draw_series(std::iter::once(Rectangle::new(
-        [(c0, 0.0), (c1, range[1] * 1.1)],
-        RGBColor(255, 236, 200).filled(),
-    )))?;
-    let mut profile = Vec::new();
-    for layer in 0..c.n {
-        let i = f64::from(layer);
-        let d = if i >= c0 && i < c1 {
-            densities.map_or(1.0, |ds| ds[(i - c0) as usize])
-        } else {
-            1.0
-        };
-        profile.push(Rectangle::new(
-            [(i + 0.1, 0.0), (i + 0.9, d)],
-            BLUE.mix(0.7).filled(),
-        ));
-    }
-    chart.draw_series(profile)?;
-
-    let nv = j.values.len().max(2) as f64;
-    let finite: Vec<f64> = j.values.iter().copied().filter(|v| v.is_finite()).collect();
-    let top = finite.iter().copied().fold(1.0f64, f64::max) * 1.05;
-    let mut chart = ChartBuilder::on(&b)
-        .caption(format!("(B) {}: objective", j.cid), (FONT, 28))
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..nv, 0.0..top)?;
-    chart
-        .configure_mesh()
-        .x_desc("evaluation")
-        .y_desc("L / L(X0)")
-        .label_style((FONT, 18))
-        .axis_desc_style((FONT, 20))
-        .draw()?;
-    chart.draw_series(LineSeries::new(
-        j.values
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.is_finite())
-            .map(|(i, v)| (i as f64, *v)),
-        RED.stroke_width(2),
-    ))?;
-    root.present()?;
-    Ok(())
-}
-
-fn draw_theta(path: &Path, group: &str, rows: &[(String, [f64; 5])]) -> Draw {
-    let h = 140 + 90 * rows.len() as u32;
-    let root = BitMapBackend::new(path, (1100, h)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("Θ = L(X_f^i, Γk) / L(X0, Γk), {group}"), (FONT, 26))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(330)
-        .build_cartesian_2d(-0.5..4.5, -0.5..(rows.len() as f64 - 0.5))?;
-    let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
-    let nr = rows.len();
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_labels(5)
-        .y_labels(nr)
-        .x_label_formatter(&|v: &f64| format!("Γ{}", v.round() as i64 + 1))
-        .y_label_formatter(&|v: &f64| {
-            let i = nr.saturating_sub(1 + v.round().max(0.0) as usize);
-            names.get(i).cloned().unwrap_or_default()
-        })
-        .label_style((FONT, 16))
-        .draw()?;
-    for (r, (_, t)) in rows.iter().enumerate() {
-        let y = (nr - 1 - r) as f64;
-        for (k, &v) in t.iter().enumerate() {
-            let x = k as f64;
-            // log10 Theta over [-2, 2] onto the diverging map: blue below 1, red above.
-            let s = if v > 0.0 {
-                (0.5 + v.log10() / 4.0).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let [cr, cg, cb] = if v.is_finite() {
-                worker::plot::colormap::seismic(s)
-            } else {
-                [200, 200, 200]
-            };
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
-                RGBColor(cr, cg, cb).filled(),
-            )))?;
-            chart.draw_series(std::iter::once(Text::new(
-                if v.is_finite() {
-                    format!("{v:.3}")
-                } else {
-                    "–".into()
-                },
-                (x - 0.15, y + 0.05),
-                (FONT, 20).into_font(),
-            )))?;
-        }
-    }
-    root.present()?;
-    Ok(())
-}
-
-fn grid_of(s: &proto::SpectrumGrid) -> worker::spectrum::Grid {
-    let d_mu = if s.mu.len() > 1 {
-        PI * (s.mu[1] - s.mu[0])
-    } else {
-        PI
-    };
-    let d_omega = if s.omega.len() > 1 {
-        s.omega[1] - s.omega[0]
-    } else {
-        1.0
-    };
-    worker::spectrum::Grid {
-        mu_over_pi: s.mu.clone(),
-        omega: s.omega.clone(),
-        d_mu,
-        d_omega,
-        energy: s.energy.clone(),
-    }
-}
-
-fn plot_info(e: &proto::Experiment) -> std::result::Result<worker::plot::PlotInfo, String> {
-    let exp = worker::Experiment::try_from(e).map_err(|e| e.to_string())?;
-    let branch = if e.wave == proto::Wave::S && e.material.friction_angle_deg > 0.0 {
-        let prep = worker::evaluation::PreparedExperiment::new(&exp).map_err(|e| e.to_string())?;
-        worker::plot::Branch::homogeneous(exp.wave, &prep.column)
-    } else {
-        worker::plot::Branch::Chain
-    };
-    Ok(worker::plot::PlotInfo {
-        wave: exp.wave,
-        window: exp.window,
-        taper: exp.taper,
-        column: exp.column,
-        branch,
-    })
 }
 
 /// Energy per frequency column of a spectrum, summed over every wavenumber.
@@ -595,18 +433,15 @@ fn fixed_sections(
     }
     let _ = writeln!(md, "## Spectra\n");
     for (f, r) in &loaded {
-        let Some(spec) = r.as_ref().and_then(|r| r.spectrum.as_ref()) else {
+        let Some((answer, spec)) = r.as_ref().and_then(|r| r.spectrum.as_ref().map(|s| (r, s)))
+        else {
             continue;
         };
         let file = format!("spectrum-{}.png", sanitize(&f.id));
         let path = out.join(&file);
-        let grid = grid_of(spec);
-        let drawn = plot_info(&f.experiment).and_then(|info| {
-            worker::plot::spectrum_png(&path, &grid, &info).map_err(|e| e.to_string())
-        });
-        match drawn {
+        match super::spectrum_png(&path, &f.experiment, answer) {
             Ok(()) => {
-                let (lo, hi) = worker::plot::decades(&grid);
+                let (lo, hi) = plot::decades(&super::grid_of(spec));
                 let _ = writeln!(
                     md,
                     "### {}\n\n{}colour scale: {} decades.\n\n![{}]({file})\n",
@@ -705,7 +540,7 @@ fn fig6(
         }
         let file = format!("depth-{}.png", sanitize(g));
         let path = out.join(&file);
-        match draw_lines(
+        match plot::charts::lines_figure(
             &path,
             &format!("Suppression depth vs {}", rf.id),
             "Ω = ω / ω_ref",
@@ -812,7 +647,7 @@ fn fig2(
         };
         let file = format!("fig2-{}.png", sanitize(p));
         let path = out.join(&file);
-        match draw_lines(
+        match plot::charts::lines_figure(
             &path,
             &format!("Group velocity vs {p}"),
             &xlabel,
@@ -831,75 +666,6 @@ fn fig2(
     for f in pictures {
         let _ = writeln!(md, "![{f}]({f})\n");
     }
-}
-
-fn draw_lines(
-    path: &Path,
-    title: &str,
-    xlabel: &str,
-    ylabel: &str,
-    lines: &[(String, Vec<(f64, f64)>)],
-    points: &[(f64, f64)],
-) -> Draw {
-    let all = lines.iter().flat_map(|l| l.1.iter()).chain(points.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for &(x, y) in all {
-        if x.is_finite() && y.is_finite() {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
-    }
-    if !x0.is_finite() {
-        return Err("nothing to draw".into());
-    }
-    let pad = |a: f64, b: f64| {
-        let d = (b - a).abs().max(1e-3) * 0.08;
-        (a - d)..(b + d)
-    };
-    let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 28))
-        .margin(20)
-        .x_label_area_size(55)
-        .y_label_area_size(75)
-        .build_cartesian_2d(pad(x0, x1), pad(y0, y1))?;
-    chart
-        .configure_mesh()
-        .x_desc(xlabel)
-        .y_desc(ylabel)
-        .label_style((FONT, 18))
-        .axis_desc_style((FONT, 20))
-        .draw()?;
-    let colours = [BLACK, RED, BLUE, GREEN, MAGENTA, CYAN];
-    for (i, (name, pts)) in lines.iter().enumerate() {
-        let c = colours[i % colours.len()];
-        chart
-            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))?
-            .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], c.stroke_width(2)));
-    }
-    if !points.is_empty() {
-        chart
-            .draw_series(points.iter().map(|&p| Circle::new(p, 6, BLUE.filled())))?
-            .label("measured")
-            .legend(|(x, y)| Circle::new((x + 15, y), 6, BLUE.filled()));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font((FONT, 18))
-        .draw()?;
-    root.present()?;
-    Ok(())
 }
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
-//! Pictures of a spectrum, for people: the forward spectrum `S(mu, Omega)` as a paper figure
-//! (issue 3, `worker evaluate --spectrum-png`).
+//! Pictures for people, the one place both binaries draw: the forward spectrum
+//! `S(mu, Omega)` as a paper figure (`worker evaluate --spectrum-png`, the coordinator's
+//! reports) and the report's charts ([`charts`]).
 //!
 //! - [`spectrum_png`]: data in, PNG file out. `mu / pi` on x (0..1), `Omega` on y (0..2.5), a
 //!   logarithmic colour scale over at most [`MAX_DECADES`] decades with a colour bar labelled in
@@ -12,8 +13,10 @@
 //! Text is drawn with DejaVu Sans, embedded in the binary (`assets/DejaVuSans.ttf`, Bitstream
 //! Vera licence in `assets/LICENSE-DejaVu`), so no system font is needed.
 //!
-//! This module does file IO (the PNG) and nothing else: no HTTP, no threads.
+//! This crate does file IO (the PNGs) and nothing else: no HTTP, no threads, no simulation
+//! (what it draws is computed by the caller).
 
+pub mod charts;
 pub mod colormap;
 mod dispersion;
 
@@ -28,10 +31,10 @@ use plotters::style::FontStyle;
 
 pub use dispersion::Branch;
 
-use crate::error::{Error, Result};
-use crate::evaluation::PreparedExperiment;
-use crate::experiment::{ColumnShape, Taper, Wave, Window};
-use crate::spectrum::Grid;
+use physics::evaluation::PreparedExperiment;
+use physics::experiment::{ColumnShape, Taper, Wave, Window};
+use physics::spectrum::Grid;
+use physics::{Error, Result};
 
 /// The colour scale spans at most this many decades below its top (the paper's figures span
 /// seven to eight orders of magnitude); cells below are drawn in the bottom colour.
@@ -46,7 +49,7 @@ pub const SIZE: (u32, u32) = (1500, 1150);
 /// The font family of every picture, the embedded DejaVu Sans (the one copy of it in the
 /// workspace: the coordinator's figures use it through [`register_font`] too).
 pub const FONT: &str = "sans-serif";
-static DEJAVU: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+static DEJAVU: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// What the picture says about the run besides the spectrum itself.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -180,7 +183,7 @@ fn draw_err(path: &Path, e: impl std::fmt::Display) -> Error {
 }
 
 /// Draws the forward spectrum `grid` (rows `mu`, columns `Omega`, as
-/// [`Spectrum::energy`](crate::spectrum::Spectrum::energy) returns it) to a PNG at `path`.
+/// [`Spectrum::energy`](physics::spectrum::Spectrum::energy) returns it) to a PNG at `path`.
 ///
 /// Each cell is drawn as the rectangle of width `2 / n_z` (in `mu / pi`) and height `dOmega`
 /// centred on its grid point, clipped to the picture. Errors: an inconsistent or empty grid

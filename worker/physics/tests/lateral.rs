@@ -8,10 +8,10 @@
 //! what it measured; a defect in the images, self-contacts or step moves values by orders of
 //! magnitude more.
 
-use worker::dem::{stiffest_mode_with, Plan, PreparedColumn};
-use worker::evaluation::{self, PreparedExperiment};
-use worker::experiment::{Experiment, Lateral, Taper, Wave};
-use worker::spectrum::Band;
+use physics::dem::{stiffest_mode_with, Plan, PreparedColumn};
+use physics::evaluation::{self, PreparedExperiment};
+use physics::experiment::{Experiment, Lateral, Taper, Wave};
+use physics::spectrum::Band;
 
 fn with_lateral(exp: &Experiment, lateral: Lateral) -> Experiment {
     Experiment {

@@ -3,11 +3,11 @@
 //! Run in release: `cargo test --release`.
 
 use nalgebra::Vector3;
-use worker::dem::{self, group_velocity, simulate, simulate_chain, Plan, PreparedColumn};
-use worker::experiment::{ColumnShape, Experiment, Wave};
+use physics::dem::{self, group_velocity, simulate, simulate_chain, Plan, PreparedColumn};
+use physics::experiment::{ColumnShape, Experiment, Wave};
 
 fn prepared(exp: &Experiment) -> PreparedColumn {
-    worker::evaluation::prepare_column(exp).expect("prepare")
+    physics::evaluation::prepare_column(exp).expect("prepare")
 }
 
 /// A narrower column than the default: wave speeds along z do not depend on K, and K = 2

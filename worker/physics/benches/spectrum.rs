@@ -16,9 +16,9 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use worker::evaluation::{evaluate, PreparedExperiment};
-use worker::experiment::{Experiment, Taper, Window};
-use worker::spectrum::{Band, Spectrum};
+use physics::evaluation::{evaluate, PreparedExperiment};
+use physics::experiment::{Experiment, Taper, Window};
+use physics::spectrum::{Band, Spectrum};
 
 fn bench_spectrum(c: &mut Criterion) {
     let exp = Experiment::default();

@@ -3,8 +3,8 @@
 #![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use worker::dem::{self, Drive, Plan};
-use worker::experiment::Experiment;
+use physics::dem::{self, Drive, Plan};
+use physics::experiment::Experiment;
 
 fn bench_step(c: &mut Criterion) {
     let exp = Experiment::default();

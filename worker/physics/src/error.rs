@@ -1,7 +1,7 @@
-//! The worker library's one error type. Every variant names the field and the rule, so a
+//! The physics library's one error type. Every variant names the field and the rule, so a
 //! caller (command line, HTTP) can show it unchanged.
 
-/// Everything that can go wrong in the worker library.
+/// Everything that can go wrong in the physics library.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Error {
     /// An input value breaks a rule; `field` is its dotted path as in API.md.
@@ -43,5 +43,5 @@ impl Error {
     }
 }
 
-/// Result alias for the worker library.
+/// Result alias for the physics library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,4 +1,4 @@
-//! Cross-check of `worker::spectrum` against an independent numpy implementation of SPEC
+//! Cross-check of `physics::spectrum` against an independent numpy implementation of SPEC
 //! sections 5-6 (`tests/numpy_spectrum.py`, `numpy.fft.fft2`): window selection, both tapers,
 //! all three directions, several bands, on deterministic pseudo-random recordings.
 //!
@@ -9,10 +9,10 @@ use std::f64::consts::PI;
 use std::path::PathBuf;
 use std::process::Command;
 
+use physics::dem::Recording;
+use physics::experiment::{ColumnShape, Direction, Taper, Window};
+use physics::spectrum::{Band, Spectrum, WindowSlice};
 use serde_json::{json, Value};
-use worker::dem::Recording;
-use worker::experiment::{ColumnShape, Direction, Taper, Window};
-use worker::spectrum::{Band, Spectrum, WindowSlice};
 
 /// Deterministic pseudo-random numbers in [-1, 1) (splitmix64).
 fn noise(seed: u64, n: usize) -> Vec<f64> {

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Independent reference for worker::spectrum (SPEC.md sections 5-6), with numpy.fft.fft2.
+"""Independent reference for physics::spectrum (SPEC.md sections 5-6), with numpy.fft.fft2.
 
 Usage: numpy_spectrum.py INPUT.json  -> prints the result JSON on stdout.
 

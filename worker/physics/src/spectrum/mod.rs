@@ -13,8 +13,8 @@
 //! bits.
 //!
 //! ```
-//! use worker::experiment::{Direction, Taper};
-//! use worker::spectrum::{Band, Spectrum};
+//! use physics::experiment::{Direction, Taper};
+//! use physics::spectrum::{Band, Spectrum};
 //!
 //! // A forward wave cos(mu0 k - w0 t) on an 8 x 16 grid, mu0 = 2 pi 2/8, w0 dt = 2 pi 3/16.
 //! let (n_z, n_t) = (8, 16);

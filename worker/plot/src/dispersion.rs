@@ -44,8 +44,8 @@
 //! prestress (`F_n / l ~ k_n u / (3 R)`), and the DEM's torque arm `R - u / 2` against its
 //! kinematic arm `R` (both taken as `R` here).
 
-use crate::dem::PreparedColumn;
-use crate::experiment::Wave;
+use physics::dem::{HertzMindlin, PreparedColumn};
+use physics::experiment::{Material, Wave};
 
 /// Moment of inertia of a solid sphere over `M R^2`.
 const INERTIA: f64 = 0.4;
@@ -89,6 +89,20 @@ impl Branch {
         let (k_n, k_s) = column.stiffness();
         let m = &column.material;
         Branch::from_stiffness(wave, k_n, k_s, m.rolling_stiffness, m.radius)
+    }
+
+    /// The branch of `wave` for beads of `material` at the equilibrium overlap `overlap`
+    /// (m), as an evaluation response reports it (`equilibrium_overlap`): what
+    /// [`Branch::homogeneous`] gives for the column prepared to that overlap, with no column.
+    pub fn at_overlap(wave: Wave, material: &Material, overlap: f64) -> Branch {
+        let law = HertzMindlin::new(material);
+        Branch::from_stiffness(
+            wave,
+            law.normal_stiffness(overlap),
+            law.shear_stiffness(overlap),
+            material.rolling_stiffness,
+            material.radius,
+        )
     }
 
     /// `Omega(mu)`, `mu` in radians.
@@ -135,8 +149,6 @@ impl Branch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dem::HertzMindlin;
-    use crate::experiment::Material;
     use std::f64::consts::PI;
 
     fn default_s() -> Branch {
@@ -150,6 +162,26 @@ mod tests {
             m.rolling_stiffness,
             m.radius,
         )
+    }
+
+    #[test]
+    fn the_stored_overlap_gives_the_prepared_columns_branch() {
+        // What the coordinator draws from a response's `equilibrium_overlap` must be the
+        // branch of the column the worker prepared, bit for bit (S with friction: the one
+        // case where the branch depends on the stiffnesses).
+        let exp = physics::Experiment {
+            wave: Wave::S,
+            ..physics::Experiment::default()
+        };
+        let column = physics::evaluation::prepare_column(&exp).expect("prepare");
+        assert_eq!(
+            Branch::at_overlap(Wave::S, &exp.material, column.overlap),
+            Branch::homogeneous(Wave::S, &column)
+        );
+        assert!(matches!(
+            Branch::at_overlap(Wave::S, &exp.material, column.overlap),
+            Branch::Rotational { .. }
+        ));
     }
 
     #[test]

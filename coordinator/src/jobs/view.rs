@@ -1,0 +1,43 @@
+//! A job as the API shows it (`GET /v1/jobs/{id}`, campaign views, reports): its stored
+//! record, the summary of its rows, and, while its search runs in this process, where the
+//! search is ([`Jobs::view`]).
+
+use super::Jobs;
+use crate::error::Result;
+use crate::store::{JobRecord, Store};
+
+/// The stored view of `job` (no progress: see [`Jobs::view`]).
+pub async fn stored_view(store: &Store, job: &JobRecord) -> Result<proto::Job> {
+    let summary = store.evaluation_summary(&job.id).await?;
+    let (nfev, nit) = match &job.result {
+        Some(r) => (r.nfev, r.nit),
+        None => (summary.rows, 0),
+    };
+    Ok(proto::Job {
+        id: job.id.clone(),
+        name: job.name.clone(),
+        status: job.status,
+        created_at: job.created_at.clone(),
+        // Evaluation rows do not touch the job row; the newest of both is the last change.
+        updated_at: match summary.last_created_at {
+            Some(l) if l > job.updated_at => l,
+            _ => job.updated_at.clone(),
+        },
+        nfev,
+        nit,
+        baseline: job.baseline,
+        best: summary.best,
+        result: job.result.clone(),
+        error: job.error.clone(),
+        progress: None,
+    })
+}
+
+impl Jobs {
+    /// The view of `job`: [`stored_view`] with the progress of its search if it runs here.
+    pub async fn view(&self, job: &JobRecord) -> Result<proto::Job> {
+        let mut view = stored_view(&self.inner.store, job).await?;
+        view.progress = self.progress(&job.id);
+        Ok(view)
+    }
+}
