@@ -28,77 +28,29 @@ fn count_to_wire(field: &str, v: usize) -> Result<u32> {
     u32::try_from(v).map_err(|_| Error::invalid(field, format!("must fit a u32, got {v}")))
 }
 
-fn wave_from_wire(w: proto::Wave) -> Wave {
-    match w {
-        proto::Wave::P => Wave::P,
-        proto::Wave::S => Wave::S,
-    }
+/// The conversions both ways between a wire enum and the physics enum of the same name,
+/// variant for variant (a variant missing on either side does not compile).
+macro_rules! same_enum {
+    ($from:ident, $to:ident, $name:ident { $($variant:ident),+ $(,)? }) => {
+        fn $from(v: proto::$name) -> $name {
+            match v {
+                $(proto::$name::$variant => $name::$variant,)+
+            }
+        }
+
+        fn $to(v: $name) -> proto::$name {
+            match v {
+                $($name::$variant => proto::$name::$variant,)+
+            }
+        }
+    };
 }
 
-fn wave_to_wire(w: Wave) -> proto::Wave {
-    match w {
-        Wave::P => proto::Wave::P,
-        Wave::S => proto::Wave::S,
-    }
-}
-
-fn window_from_wire(w: proto::Window) -> Window {
-    match w {
-        proto::Window::Detector => Window::Detector,
-        proto::Window::Full => Window::Full,
-    }
-}
-
-fn window_to_wire(w: Window) -> proto::Window {
-    match w {
-        Window::Detector => proto::Window::Detector,
-        Window::Full => proto::Window::Full,
-    }
-}
-
-fn direction_from_wire(d: proto::Direction) -> Direction {
-    match d {
-        proto::Direction::Forward => Direction::Forward,
-        proto::Direction::Backward => Direction::Backward,
-        proto::Direction::Both => Direction::Both,
-    }
-}
-
-fn direction_to_wire(d: Direction) -> proto::Direction {
-    match d {
-        Direction::Forward => proto::Direction::Forward,
-        Direction::Backward => proto::Direction::Backward,
-        Direction::Both => proto::Direction::Both,
-    }
-}
-
-fn taper_from_wire(t: proto::Taper) -> Taper {
-    match t {
-        proto::Taper::None => Taper::None,
-        proto::Taper::Hann => Taper::Hann,
-    }
-}
-
-fn taper_to_wire(t: Taper) -> proto::Taper {
-    match t {
-        Taper::None => proto::Taper::None,
-        Taper::Hann => proto::Taper::Hann,
-    }
-}
-
-fn lateral_from_wire(l: proto::Lateral) -> Lateral {
-    match l {
-        proto::Lateral::Reduced => Lateral::Reduced,
-        proto::Lateral::Full => Lateral::Full,
-    }
-}
-
-fn lateral_to_wire(l: Lateral) -> proto::Lateral {
-    match l {
-        Lateral::Reduced => proto::Lateral::Reduced,
-        Lateral::Full => proto::Lateral::Full,
-    }
-}
+same_enum!(wave_from_wire, wave_to_wire, Wave { P, S });
+same_enum!(window_from_wire, window_to_wire, Window { Detector, Full });
+same_enum!(direction_from_wire, direction_to_wire, Direction { Forward, Backward, Both });
+same_enum!(taper_from_wire, taper_to_wire, Taper { None, Hann });
+same_enum!(lateral_from_wire, lateral_to_wire, Lateral { Reduced, Full });
 
 /// Converts and validates: the result always passes [`Experiment::validate`].
 pub fn experiment_from_wire(w: &proto::Experiment) -> Result<Experiment> {

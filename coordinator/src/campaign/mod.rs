@@ -49,9 +49,9 @@ pub enum Figure {
     Other,
 }
 
-/// A search of the campaign.
+/// A `[[job]]` entry of the campaign: one search.
 #[derive(Debug, Clone)]
-pub struct CampaignJob {
+pub struct JobEntry {
     /// Campaign-unique id (also the job's name).
     pub id: String,
     /// Jobs of one group share a column; the report draws their Theta matrix.
@@ -66,9 +66,9 @@ pub struct CampaignJob {
     pub spec: JobSpec,
 }
 
-/// A fixed evaluation of the campaign.
+/// A `[[fixed]]` entry of the campaign: one density vector evaluated once, no search.
 #[derive(Debug, Clone)]
-pub struct FixedEvaluation {
+pub struct FixedEntry {
     /// Campaign-unique id.
     pub id: String,
     /// Group (a sweep, a set of spectra compared together).
@@ -95,9 +95,9 @@ pub struct Campaign {
     /// Which figure its entries belong to.
     pub figure: Figure,
     /// The searches.
-    pub jobs: Vec<CampaignJob>,
+    pub jobs: Vec<JobEntry>,
     /// The fixed evaluations.
-    pub fixed: Vec<FixedEvaluation>,
+    pub fixed: Vec<FixedEntry>,
     /// The TOML it was parsed from (stored with the campaign).
     pub source: String,
 }
@@ -214,7 +214,7 @@ impl Figure {
     }
 }
 
-impl FixedEvaluation {
+impl FixedEntry {
     /// The worker request: the experiment, the densities, the five stripes, with the
     /// spectrum grid (the report draws it).
     pub fn request(&self) -> proto::EvaluationRequest {
@@ -226,7 +226,7 @@ impl FixedEvaluation {
         }
     }
 
-    /// [`FixedEvaluation::request`] as the JSON stored (and compared byte for byte: the
+    /// [`FixedEntry::request`] as the JSON stored (and compared byte for byte: the
     /// same entry always gives the same text).
     pub fn request_json(&self) -> Result<String> {
         serde_json::to_string(&self.request())
@@ -294,7 +294,7 @@ impl Campaign {
                 optimizer,
             })
             .map_err(|e| e.prefixed(&format!("job {}", j.id)))?;
-            jobs.push(CampaignJob {
+            jobs.push(JobEntry {
                 group: j.group.unwrap_or_else(|| j.id.clone()),
                 id: j.id,
                 run: j.run,
@@ -326,7 +326,7 @@ impl Campaign {
             domain
                 .validate_densities(&densities)
                 .map_err(|e| bad(format!("fixed {}: {e}", f.id)))?;
-            fixed.push(FixedEvaluation {
+            fixed.push(FixedEntry {
                 group: f.group.unwrap_or_else(|| f.id.clone()),
                 id: f.id,
                 parameter: f.parameter,
@@ -353,7 +353,7 @@ impl Campaign {
             name: id.clone(),
             description: String::new(),
             figure: Figure::Table1,
-            jobs: vec![CampaignJob {
+            jobs: vec![JobEntry {
                 group: id.clone(),
                 id,
                 run: None,

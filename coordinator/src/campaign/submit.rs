@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use proto::FixedStatus;
 
-use super::{Campaign, FixedEvaluation};
+use super::{Campaign, FixedEntry};
 use crate::error::{Error, Result};
 use crate::fixed::FixedRunner;
 use crate::jobs::Jobs;
@@ -79,7 +79,7 @@ impl Campaigns {
         let requests = campaign
             .fixed
             .iter()
-            .map(FixedEvaluation::request_json)
+            .map(FixedEntry::request_json)
             .collect::<Result<Vec<_>>>()?;
         let saved = self
             .store
@@ -132,7 +132,7 @@ impl Campaigns {
         let mut fixed_reported = false;
         loop {
             let mut active = 0;
-            for (k, (cid, id)) in summary.jobs.iter().enumerate() {
+            for (k, (entry, id)) in summary.jobs.iter().enumerate() {
                 if self.jobs.is_active(id) {
                     active += 1;
                 } else if !done[k] {
@@ -141,7 +141,7 @@ impl Campaigns {
                         let fun = rec.result.as_ref().map_or(f64::NAN, |r| r.fun);
                         let nfev = rec.result.as_ref().map_or(0, |r| r.nfev);
                         progress(&format!(
-                            "{cid}: {}, delta {fun:.4}, nfev {nfev}",
+                            "{entry}: {}, delta {fun:.4}, nfev {nfev}",
                             rec.status
                         ));
                     }
@@ -164,11 +164,11 @@ impl Campaigns {
             }
             tokio::time::sleep(Duration::from_millis(250)).await;
         }
-        for (cid, id) in &summary.jobs {
+        for (entry, id) in &summary.jobs {
             if let Some(rec) = self.store.job(id).await? {
                 if rec.status != proto::JobStatus::Succeeded {
                     summary.failed_jobs.push((
-                        cid.clone(),
+                        entry.clone(),
                         format!(
                             "{}: {}",
                             rec.status,

@@ -21,7 +21,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::campaign::{Campaign, Figure, FixedEvaluation};
+use crate::campaign::{Campaign, Figure, FixedEntry};
 use crate::error::{Error, Result};
 use crate::spec::{stripes, JobSpec};
 use crate::store::{JobRecord, Store, MAX_PAGE};
@@ -49,7 +49,7 @@ fn register_font() -> Result<()> {
 
 /// One job as the report needs it.
 struct JobData {
-    cid: String,
+    entry: String,
     group: String,
     run: Option<u32>,
     paper_delta: Option<f64>,
@@ -66,11 +66,11 @@ struct JobData {
 
 async fn job_data(
     store: &Store,
-    c: &crate::campaign::CampaignJob,
+    c: &crate::campaign::JobEntry,
     rec: Option<JobRecord>,
 ) -> Result<JobData> {
     let mut d = JobData {
-        cid: c.id.clone(),
+        entry: c.id.clone(),
         group: c.group.clone(),
         run: c.run,
         paper_delta: c.paper_delta,
@@ -268,7 +268,7 @@ fn table1(md: &mut String, jobs: &[JobData]) {
             md,
             "| {} | {} | {wave} | {} | {} | {} | {} | {} | {} | {} | {} | {status} | {nfev} | {} | {} | {dens} |",
             j.run.map_or_else(|| "–".into(), |r| r.to_string()),
-            j.cid,
+            j.entry,
             e.column.n,
             e.column.buffer,
             e.column.crystal,
@@ -290,13 +290,13 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
         if j.view.is_none() {
             continue;
         }
-        let file = format!("job-{}.png", sanitize(&j.cid));
+        let file = format!("job-{}.png", sanitize(&j.entry));
         let path = out.join(&file);
         let c = j.spec.request.experiment.column;
         let crystal = (1 + c.buffer)..(1 + c.buffer + c.crystal);
         match plot::charts::job_figure(
             &path,
-            &j.cid,
+            &j.entry,
             c.n,
             crystal,
             j.spec.request.experiment.density_range,
@@ -304,7 +304,7 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
             &j.values,
         ) {
             Ok(()) => {
-                let _ = writeln!(md, "### {}\n\n![{}]({file})\n", j.cid, j.cid);
+                let _ = writeln!(md, "### {}\n\n![{}]({file})\n", j.entry, j.entry);
                 w.figures.push(path);
             }
             Err(e) => w.failed.push((file, e.to_string())),
@@ -330,7 +330,7 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
             .filter_map(|j| {
                 j.theta.map(|t| {
                     (
-                        format!("{} ({})", j.cid, band_name(&j.spec.request.band)),
+                        format!("{} ({})", j.entry, band_name(&j.spec.request.band)),
                         t,
                     )
                 })
@@ -396,7 +396,7 @@ fn fixed_sections(
     out: &Path,
     w: &mut Written,
 ) {
-    let loaded: Vec<(&FixedEvaluation, Option<proto::EvaluationResponse>)> =
+    let loaded: Vec<(&FixedEntry, Option<proto::EvaluationResponse>)> =
         campaign.fixed.iter().zip(fixed).collect();
     let _ = writeln!(md, "## Fixed evaluations\n");
     let _ = writeln!(
@@ -465,7 +465,7 @@ fn fixed_sections(
 
 fn fig6(
     md: &mut String,
-    loaded: &[(&FixedEvaluation, Option<proto::EvaluationResponse>)],
+    loaded: &[(&FixedEntry, Option<proto::EvaluationResponse>)],
     out: &Path,
     w: &mut Written,
 ) {
@@ -572,7 +572,7 @@ fn fit(points: &[(f64, f64)]) -> Option<(f64, f64)> {
 
 fn fig2(
     md: &mut String,
-    loaded: &[(&FixedEvaluation, Option<proto::EvaluationResponse>)],
+    loaded: &[(&FixedEntry, Option<proto::EvaluationResponse>)],
     out: &Path,
     w: &mut Written,
 ) {

@@ -16,7 +16,7 @@ use tokio::sync::oneshot;
 /// The JSON client and the tiny column are the end-to-end harness's (tests/src/lib.rs).
 // Each test binary that includes this module uses a different part of it.
 #[allow(unused_imports)]
-pub use e2e::{tiny, Api};
+pub use e2e::{result_bits, tiny, Api};
 
 /// `Gamma_i` of SPEC section 6.
 pub fn stripe(i: usize) -> Value {
@@ -203,31 +203,6 @@ impl Drop for Process {
 /// Path of a file in a temp dir.
 pub fn file(dir: &tempfile::TempDir, name: &str) -> PathBuf {
     dir.path().join(name)
-}
-
-/// The result's floats as bits, to compare two results exactly.
-pub fn result_bits(v: &Value) -> (Vec<u64>, u64, Vec<u64>, u64, u64, i64) {
-    let floats = |a: &Value| -> Vec<u64> {
-        a.as_array()
-            .expect("array")
-            .iter()
-            .map(|x| x.as_f64().expect("f64").to_bits())
-            .collect()
-    };
-    let direc: Vec<u64> = v["direc"]
-        .as_array()
-        .expect("direc")
-        .iter()
-        .flat_map(floats)
-        .collect();
-    (
-        floats(&v["x"]),
-        v["fun"].as_f64().expect("fun").to_bits(),
-        direc,
-        v["nfev"].as_u64().expect("nfev"),
-        v["nit"].as_u64().expect("nit"),
-        v["status"].as_i64().expect("status"),
-    )
 }
 
 /// What a [`StandIn`] worker answers for a density vector.

@@ -61,13 +61,5 @@ pub fn simulate_chain(exp: &Experiment, plan: &Plan, densities: &[f64]) -> Recor
             out[i * plan.samples + l] = v[i];
         }
     }
-    Recording {
-        layers,
-        samples: plan.samples,
-        dt_s: plan.dt_s,
-        w_ref: plan.w_ref,
-        w_travel: plan.w_travel,
-        pulse_period: plan.pulse_period,
-        velocity: out,
-    }
+    Recording::of_plan(plan, layers, out)
 }

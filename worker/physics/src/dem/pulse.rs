@@ -146,13 +146,5 @@ pub fn simulate(
         }
         Ok(velocity)
     })?;
-    Ok(Recording {
-        layers,
-        samples: plan.samples,
-        dt_s: plan.dt_s,
-        w_ref: plan.w_ref,
-        w_travel: plan.w_travel,
-        pulse_period: plan.pulse_period,
-        velocity,
-    })
+    Ok(Recording::of_plan(plan, layers, velocity))
 }

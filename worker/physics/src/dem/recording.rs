@@ -21,6 +21,20 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// The recording of `layers` particle layers sampled as `plan` says, `velocity`
+    /// row-major `[layer][sample]`.
+    pub(crate) fn of_plan(plan: &super::Plan, layers: usize, velocity: Vec<f64>) -> Recording {
+        Recording {
+            layers,
+            samples: plan.samples,
+            dt_s: plan.dt_s,
+            w_ref: plan.w_ref,
+            w_travel: plan.w_travel,
+            pulse_period: plan.pulse_period,
+            velocity,
+        }
+    }
+
     /// The time series of particle layer `k`.
     pub fn layer(&self, k: usize) -> &[f64] {
         &self.velocity[k * self.samples..(k + 1) * self.samples]
