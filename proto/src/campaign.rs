@@ -11,6 +11,7 @@ use crate::job::JobStatus;
 
 /// A campaign as the coordinator shows it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct CampaignView {
     /// Opaque campaign id.
     pub id: String,
@@ -18,6 +19,7 @@ pub struct CampaignView {
     /// updates this campaign).
     pub name: String,
     /// The file's `figure`: `table1`, `fig2`, `fig3`, `fig6` or `other`.
+    #[cfg_attr(feature = "openapi", schema(schema_with = figure_schema))]
     pub figure: String,
     /// The file's `description`.
     pub description: String,
@@ -26,8 +28,10 @@ pub struct CampaignView {
     /// `failed`.
     pub status: CampaignStatus,
     /// RFC 3339 UTC time of the first submission.
+    #[cfg_attr(feature = "openapi", schema(format = DateTime))]
     pub created_at: String,
     /// RFC 3339 UTC time of the last submission.
+    #[cfg_attr(feature = "openapi", schema(format = DateTime))]
     pub updated_at: String,
     /// The searches (`[[job]]` entries), in file order.
     pub jobs: Vec<CampaignJobView>,
@@ -37,6 +41,7 @@ pub struct CampaignView {
 
 /// One `[[job]]` entry of a campaign and the job it runs as.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct CampaignJobView {
     /// The entry's `id` (also the job's name).
     pub entry: String,
@@ -48,11 +53,13 @@ pub struct CampaignJobView {
     pub nfev: u64,
     /// `delta`, the result's `fun`, once the job succeeded; else `null`.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub fun: Option<f64>,
 }
 
 /// One `[[fixed]]` entry of a campaign: one density vector evaluated once, no search.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct FixedView {
     /// The entry's `id`.
     pub entry: String,
@@ -60,12 +67,14 @@ pub struct FixedView {
     pub status: FixedStatus,
     /// Why it failed, else `null`.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub error: Option<String>,
 }
 
 /// Where a campaign is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum CampaignStatus {
     /// Something is still queued, running or pending.
     Running,
@@ -78,6 +87,7 @@ pub enum CampaignStatus {
 /// Where a fixed evaluation is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum FixedStatus {
     /// Not answered yet (waiting for or on a worker).
     Pending,
@@ -103,6 +113,22 @@ impl FixedStatus {
 }
 
 crate::names::wire_names!(FixedStatus, "fixed evaluation status");
+
+/// The names a campaign file's `figure` takes ([`CampaignView::figure`], a plain string here:
+/// the coordinator owns the set and its test checks it against this list).
+pub const FIGURES: [&str; 5] = ["table1", "fig2", "fig3", "fig6", "other"];
+
+/// [`CampaignView::figure`]'s schema: a string, one of [`FIGURES`].
+#[cfg(feature = "openapi")]
+fn figure_schema() -> utoipa::openapi::Object {
+    utoipa::openapi::ObjectBuilder::new()
+        .schema_type(utoipa::openapi::schema::Type::String)
+        .description(Some(
+            "The file's `figure`: `table1`, `fig2`, `fig3`, `fig6` or `other`.",
+        ))
+        .enum_values(Some(FIGURES))
+        .build()
+}
 
 impl CampaignStatus {
     /// The campaign's status from its entries' ([`CampaignView::status`]).

@@ -33,6 +33,7 @@ pub mod codes {
 
 /// The whole error body: `{"error": {...}}`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ErrorBody {
     /// What went wrong.
     pub error: ErrorDetail,
@@ -40,9 +41,14 @@ pub struct ErrorBody {
 
 /// Code and human-readable message of an error.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[error("{code}: {message}")]
 pub struct ErrorDetail {
     /// Machine-readable code, one of [`codes`] (clients must accept others).
+    #[cfg_attr(
+        feature = "openapi",
+        schema(examples("invalid_experiment", "not_found"))
+    )]
     pub code: String,
     /// Human-readable message; for invalid input it starts with the field, e.g.
     /// `column.k: must be at least 2, got 1`.

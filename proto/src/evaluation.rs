@@ -12,10 +12,13 @@ use crate::experiment::Experiment;
 /// Both fields are required. Finiteness and `min < max` are checked by the worker
 /// (`worker::wire::validate_band`), not here.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Band {
     /// `[Omega_min, Omega_max)`, frequency in units of `w_ref`.
+    #[cfg_attr(feature = "openapi", schema(min_items = 2, max_items = 2))]
     pub omega: [f64; 2],
     /// `[mu_min, mu_max)`, wavenumber `mu = kappa h` in units of pi.
+    #[cfg_attr(feature = "openapi", schema(min_items = 2, max_items = 2))]
     pub mu_over_pi: [f64; 2],
 }
 

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 /// Geometry of the column in cubic FCC cells (SPEC section 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
 pub struct Column {
     /// Cells across x and y, `K` (default 3).
     pub k: u32,
@@ -52,6 +53,7 @@ impl Default for Column {
 
 /// Bead material and contact parameters (SPEC sections 1-2); defaults are glass beads.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
 pub struct Material {
     /// Sphere radius `R`, m (default `1e-3`).
     pub radius: f64,
@@ -103,6 +105,7 @@ impl Default for Material {
 
 /// Polarisation of the pulse: `"P"` or `"S"` (SPEC section 4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Wave {
     /// Pressure wave along z (default).
     #[default]
@@ -113,6 +116,7 @@ pub enum Wave {
 
 /// The one-period sine pulse (SPEC section 4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
 pub struct Pulse {
     /// `w_p / w0` (default 0.2).
     pub frequency_ratio: f64,
@@ -141,6 +145,7 @@ impl Default for Pulse {
 /// Part of the space-time record that is transformed: `"detector"` or `"full"` (SPEC 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Window {
     /// Detector layers while the pulse crosses them (default).
     #[default]
@@ -152,6 +157,7 @@ pub enum Window {
 /// Quadrant of the spectrum read: `"forward"`, `"backward"` or `"both"` (SPEC 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Direction {
     /// Waves travelling away from the actuator (default).
     #[default]
@@ -165,6 +171,7 @@ pub enum Direction {
 /// Window applied before the DFT: `"none"` or `"hann"` (SPEC 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Taper {
     /// Rectangular, as the paper (default).
     #[default]
@@ -180,6 +187,7 @@ pub enum Taper {
 /// particle layer with explicit periodic images, `"full"` every sphere of the `K x K` cells.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Lateral {
     /// The smallest periodic cell with the column's symmetry (default).
     #[default]
@@ -193,6 +201,7 @@ pub enum Lateral {
 /// Its identity is [`Experiment::fingerprint`]; the part a prepared column depends on is
 /// [`Experiment::column_fingerprint`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
 pub struct Experiment {
     /// Column geometry.
     pub column: Column,
@@ -212,6 +221,7 @@ pub struct Experiment {
     pub taper: Taper,
     /// Admissible relative densities `[dmin, dmax]` of crystal layers (default `[0.4, 1.6]`):
     /// fixes the time step and bounds the search.
+    #[cfg_attr(feature = "openapi", schema(min_items = 2, max_items = 2))]
     pub density_range: [f64; 2],
     /// Fraction of the critical time step used (default 0.1).
     pub time_step_safety: f64,

@@ -14,15 +14,18 @@ use crate::experiment::Experiment;
 /// Body of `POST /v1/jobs` (also the content of `JOB.json` / `JOB.toml` for
 /// `coordinator run`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct JobRequest {
     /// Human-readable name, e.g. `run-04`; omitted or `null` lets the coordinator choose one
     /// (the job id).
     pub name: Option<String>,
     /// The experiment searched over; omitted means the default experiment.
+    #[cfg_attr(feature = "openapi", schema(required = false))]
     pub experiment: Experiment,
     /// The band whose normalised energy `L^` is minimised. Required.
     pub band: Band,
     /// Optimizer options; omitted means all defaults.
+    #[cfg_attr(feature = "openapi", schema(required = false))]
     pub optimizer: OptimizerOptions,
 }
 
@@ -43,6 +46,7 @@ map_only!(JobRequest, JobRequestDe);
 /// The search method (SPEC section 7): `"powell"` (`"Powell"`, SciPy's spelling, is
 /// accepted too) or `"global"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum OptimizerMethod {
     /// Powell's conjugate-direction method with Brent line searches, as SciPy's.
     #[default]
@@ -57,6 +61,7 @@ pub enum OptimizerMethod {
 /// and `M - 1` points seeded by `seed`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Starts {
     /// `M`: `x0` and `M - 1` seeded points.
     Count(u64),
@@ -67,8 +72,9 @@ pub enum Starts {
 /// Options of the search, named and defaulted as SciPy's
 /// `minimize(method="Powell", options=...)` (SPEC section 7).
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
 pub struct OptimizerOptions {
-    /// `"powell"` (default, and the only method).
+    /// `"powell"` (default) or `"global"`.
     pub method: OptimizerMethod,
     /// Tolerance on `X` of the line searches (default `1e-4`).
     pub xtol: f64,
@@ -145,6 +151,7 @@ impl Default for OptimizerOptions {
 /// (`resume` moves a failed or cancelled job back to `queued`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum JobStatus {
     /// Accepted, waiting for capacity.
     Queued,
@@ -192,6 +199,7 @@ crate::names::wire_names!(JobStatus, "job status");
 
 /// The best point found so far.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Best {
     /// Normalised objective `L^` at `x`.
     pub fun: f64,
@@ -203,10 +211,12 @@ pub struct Best {
 
 /// The outcome of a finished search, as SciPy's `OptimizeResult` names it; `fun` is `delta`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct JobResult {
     /// Final unknowns `X_f`.
     pub x: Vec<f64>,
-    /// `delta = L^(X_f)`.
+    /// `delta = L^(X_f)`; `null` when the search ended on NaN (status 3: JSON has no NaN).
+    #[cfg_attr(feature = "openapi", schema(nullable))]
     pub fun: f64,
     /// Objective evaluations (cache hits included, as SciPy counts calls).
     pub nfev: u64,
@@ -220,12 +230,15 @@ pub struct JobResult {
     pub direc: Vec<Vec<f64>>,
     /// A global or multi-start job's phases; absent for a single Powell search.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    // Absent, never `null`: not required, and not nullable either.
+    #[cfg_attr(feature = "openapi", schema(value_type = Phases))]
     pub phases: Option<Phases>,
 }
 
 /// Which part of a search an evaluation belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum Phase {
     /// A single Powell search, or one of a multi-start job's.
     #[default]
@@ -254,9 +267,11 @@ crate::names::wire_names!(Phase, "evaluation phase");
 
 /// `result.phases` of a global or multi-start job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Phases {
     /// The global search's screen; absent for a multi-start Powell job.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = ScreenSummary))]
     pub screen: Option<ScreenSummary>,
     /// Every Powell search (the polishes of a global job, the starts of a multi-start one),
     /// in start order.
@@ -265,6 +280,7 @@ pub struct Phases {
 
 /// What the screen of binary layouts did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ScreenSummary {
     /// Layouts evaluated.
     pub evaluations: u64,
@@ -278,6 +294,7 @@ pub struct ScreenSummary {
 
 /// One Powell search of a global or multi-start job: its start and SciPy's fields.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct StartSummary {
     /// `"polish"` or `"powell"`.
     pub phase: Phase,
@@ -289,6 +306,7 @@ pub struct StartSummary {
     pub x: Vec<f64>,
     /// Its `fun`; `null` when it failed or ended on NaN.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub fun: Option<f64>,
     /// Its evaluations.
     pub nfev: u64,
@@ -302,6 +320,7 @@ pub struct StartSummary {
 
 /// Where a running search is: `GET /v1/jobs/{id}`'s `progress`.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct JobProgress {
     /// The phase running now: `"screen"`, `"polish"` or `"powell"`.
     pub phase: Phase,
@@ -320,6 +339,7 @@ pub struct JobProgress {
 /// A job as `GET /v1/jobs` and `GET /v1/jobs/{id}` show it (`POST /v1/jobs` answers 201 with
 /// it). `GET /v1/jobs` answers a bare JSON array of these, newest first.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Job {
     /// Opaque job id.
     pub id: String,
@@ -328,8 +348,10 @@ pub struct Job {
     /// Where the job is in its life cycle.
     pub status: JobStatus,
     /// RFC 3339 UTC creation time.
+    #[cfg_attr(feature = "openapi", schema(format = DateTime))]
     pub created_at: String,
     /// RFC 3339 UTC time of the last change.
+    #[cfg_attr(feature = "openapi", schema(format = DateTime))]
     pub updated_at: String,
     /// Objective evaluations so far.
     pub nfev: u64,
@@ -338,25 +360,31 @@ pub struct Job {
     /// `L(X0, band)`, the homogeneous column's band energy that normalises the objective;
     /// `null` until measured.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub baseline: Option<f64>,
     /// Best point so far; `null` before the first evaluation.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub best: Option<Best>,
     /// The result once the search has finished, else `null`.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub result: Option<JobResult>,
     /// Why the job failed (which evaluation and what went wrong), else `null`. Added to
     /// API.md's fields so a failed job explains itself without the coordinator's log.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub error: Option<String>,
     /// Where the search is, while it runs here; else `null`.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub progress: Option<JobProgress>,
 }
 
 /// Where an evaluated value came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum EvaluationSource {
     /// Simulated by a worker for this request.
     Worker,
@@ -368,6 +396,7 @@ pub enum EvaluationSource {
 /// One evaluated point of a job, as `GET /v1/jobs/{id}/evaluations` lists them (a bare JSON
 /// array, in `seq` order).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct EvaluationRow {
     /// Position in the job's evaluation sequence, increasing from 0 without gaps.
     pub seq: u64,
@@ -375,36 +404,49 @@ pub struct EvaluationRow {
     pub x: Vec<f64>,
     /// Relative densities `d(X)`.
     pub densities: Vec<f64>,
-    /// `L(X, band)` for the job's band (not normalised).
+    /// `L(X, band)` for the job's band (not normalised); `null` when the simulation
+    /// failed (a NaN: JSON has none).
+    #[cfg_attr(feature = "openapi", schema(nullable))]
     pub band_energy: f64,
-    /// Normalised objective `L^ = band_energy / baseline`.
+    /// Normalised objective `L^ = band_energy / baseline`; `null` when not finite.
+    #[cfg_attr(feature = "openapi", schema(nullable))]
     pub value: f64,
     /// `"worker"` or `"cache"`.
     pub source: EvaluationSource,
     /// URL of the worker that simulated it; `null` for a cache hit.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub worker: Option<String>,
     /// The worker's `elapsed_s` for a worker evaluation; 0 for a cache hit.
     pub elapsed_s: f64,
     /// RFC 3339 UTC time the value was recorded.
+    #[cfg_attr(feature = "openapi", schema(format = DateTime))]
     pub created_at: String,
     /// The part of the search that asked for it.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub phase: Phase,
     /// Which of the phase's searches asked (0 for the screen and a single search).
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub start: u64,
     /// Its position in that search's own sequence (in the screen: the layout's rank in
     /// the screen's deterministic order). `seq` is the order rows were stored, which
     /// concurrent searches interleave by timing; `(phase, start, step)` does not depend on
     /// it.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub step: u64,
 }
 
 /// Query of `GET /v1/jobs/{id}/evaluations?after=SEQ&limit=N`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::IntoParams),
+    into_params(parameter_in = Query)
+)]
 pub struct EvaluationsQuery {
     /// Only rows with `seq > after`; omitted means from the first row.
     pub after: Option<u64>,

@@ -13,6 +13,19 @@
 //!   that and names the offending field.
 //! - Timestamps are RFC 3339 UTC strings ([`timestamp`]).
 //!
+//! Feature `openapi` (off by default; the coordinator turns it on for `/openapi.json`): every
+//! type of the coordinator's API derives `utoipa::ToSchema` (and [`EvaluationsQuery`]
+//! `utoipa::IntoParams`), so the document is these very types: their doc comments are its
+//! descriptions, the enums its string enums under their serde names. Where serde's view is
+//! not one utoipa can see, a `schema(...)` attribute under the feature says what the wire is:
+//! - a request type deserialised through a mirror ([`map_only`]) whose every field may be
+//!   omitted repeats the mirror's `#[serde(default)]` under the feature (so no field is
+//!   `required` and each shows its default; serialisation ignores it), and a field the
+//!   mirror defaults alone is `required = false`;
+//! - a view's `Option` field that is always written (as `null`) is `required = true`, one
+//!   that is left out instead of `null` has the inner type as `value_type`;
+//! - an `f64` that may be NaN (written `null`) is `nullable`.
+//!
 //! Modules:
 //! - [`experiment`]: [`Experiment`] and its parts.
 //! - [`fingerprint`]: the stable hash of an experiment ([`Experiment::fingerprint`]).

@@ -6,10 +6,12 @@ use serde::{Deserialize, Serialize};
 
 /// Body of `POST /v1/workers`: a worker announces itself, and repeats it as a heartbeat.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct WorkerRegistration {
     /// Base URL the coordinator reaches the worker at, e.g. `http://127.0.0.1:7001`.
     pub url: String,
-    /// Evaluations the worker runs at once.
+    /// Evaluations the worker runs at once (at least 1).
+    #[cfg_attr(feature = "openapi", schema(minimum = 1))]
     pub slots: u32,
 }
 
@@ -24,6 +26,7 @@ map_only!(WorkerRegistration, WorkerRegistrationDe);
 
 /// One entry of `GET /v1/workers` (a bare JSON array of these).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct WorkerView {
     /// Base URL of the worker.
     pub url: String,
@@ -34,6 +37,7 @@ pub struct WorkerView {
     /// Whether the coordinator currently sends it work (recent heartbeat, no recent failure).
     pub healthy: bool,
     /// RFC 3339 UTC time of its last registration or heartbeat.
+    #[cfg_attr(feature = "openapi", schema(format = DateTime))]
     pub last_seen: String,
     /// Evaluations it has answered successfully.
     pub evaluations: u64,
