@@ -524,6 +524,8 @@ fn views_have_the_wire_fields() {
         let s = schema(&doc, name);
         assert_eq!(keys(&s["properties"]), keys(&full), "{name}: properties");
         assert_eq!(names(&s["required"]), keys(&minimal), "{name}: required");
+        // Views accept unknown fields (an older client reads a newer server).
+        assert!(s.get("additionalProperties").is_none(), "{name}");
         admits(&doc, name, &full);
         admits(&doc, name, &minimal);
     }
@@ -556,15 +558,20 @@ fn with(v: &Value, key: &str, x: Value) -> Value {
     v
 }
 
-/// Requests: the schema's properties are the keys `full` writes; a property is required
-/// exactly when the type refuses the body without it, and admits `null` exactly when the
-/// type takes `null` for it; the schema admits `full` and `{}`-like minimal bodies.
+/// Requests: the schema's properties are the keys `full` writes, and no other is taken; a
+/// property is required exactly when the type refuses the body without it, and admits
+/// `null` exactly when the type takes `null` for it; the schema admits `full` and the
+/// bodies left without any one optional field.
 fn request<T: DeserializeOwned + Serialize>(doc: &Value, name: &str, full: &T) {
     let full = to_json(full);
     let s = schema(doc, name);
     assert_eq!(keys(&s["properties"]), keys(&full), "{name}: properties");
     assert!(serde_json::from_value::<T>(full.clone()).is_ok(), "{name}");
     admits(doc, name, &full);
+    // Requests refuse unknown fields, and say so.
+    let unknown = with(&full, "zz_unknown", json!(1));
+    assert!(serde_json::from_value::<T>(unknown).is_err(), "{name}");
+    assert_eq!(s["additionalProperties"], json!(false), "{name}");
     let mut required = BTreeSet::new();
     for k in keys(&full) {
         let rest = without(&full, &k);

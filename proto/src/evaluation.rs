@@ -12,7 +12,11 @@ use crate::experiment::Experiment;
 /// Both fields are required. Finiteness and `min < max` are checked by the worker
 /// (`worker::wire::validate_band`), not here.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(deny_unknown_fields)
+)]
 pub struct Band {
     /// `[Omega_min, Omega_max)`, frequency in units of `w_ref`.
     #[cfg_attr(feature = "openapi", schema(min_items = 2, max_items = 2))]

@@ -13,7 +13,11 @@ use serde::{Deserialize, Serialize};
 
 /// Geometry of the column in cubic FCC cells (SPEC section 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(default, deny_unknown_fields)
+)]
 pub struct Column {
     /// Cells across x and y, `K` (default 3).
     pub k: u32,
@@ -53,7 +57,11 @@ impl Default for Column {
 
 /// Bead material and contact parameters (SPEC sections 1-2); defaults are glass beads.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(default, deny_unknown_fields)
+)]
 pub struct Material {
     /// Sphere radius `R`, m (default `1e-3`).
     pub radius: f64,
@@ -116,7 +124,11 @@ pub enum Wave {
 
 /// The one-period sine pulse (SPEC section 4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(default, deny_unknown_fields)
+)]
 pub struct Pulse {
     /// `w_p / w0` (default 0.2).
     pub frequency_ratio: f64,
@@ -201,7 +213,11 @@ pub enum Lateral {
 /// Its identity is [`Experiment::fingerprint`]; the part a prepared column depends on is
 /// [`Experiment::column_fingerprint`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(default, deny_unknown_fields)
+)]
 pub struct Experiment {
     /// Column geometry.
     pub column: Column,

@@ -14,7 +14,11 @@ use crate::experiment::Experiment;
 /// Body of `POST /v1/jobs` (also the content of `JOB.json` / `JOB.toml` for
 /// `coordinator run`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(deny_unknown_fields)
+)]
 pub struct JobRequest {
     /// Human-readable name, e.g. `run-04`; omitted or `null` lets the coordinator choose one
     /// (the job id).
@@ -72,7 +76,11 @@ pub enum Starts {
 /// Options of the search, named and defaulted as SciPy's
 /// `minimize(method="Powell", options=...)` (SPEC section 7).
 #[derive(Debug, Clone, PartialEq, Serialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema), serde(default))]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(default, deny_unknown_fields)
+)]
 pub struct OptimizerOptions {
     /// `"powell"` (default) or `"global"`.
     pub method: OptimizerMethod,

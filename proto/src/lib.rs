@@ -18,10 +18,11 @@
 //! `utoipa::IntoParams`), so the document is these very types: their doc comments are its
 //! descriptions, the enums its string enums under their serde names. Where serde's view is
 //! not one utoipa can see, a `schema(...)` attribute under the feature says what the wire is:
-//! - a request type deserialised through a mirror ([`map_only`]) whose every field may be
-//!   omitted repeats the mirror's `#[serde(default)]` under the feature (so no field is
-//!   `required` and each shows its default; serialisation ignores it), and a field the
-//!   mirror defaults alone is `required = false`;
+//! - a request type deserialised through a mirror ([`map_only`]) repeats the mirror's
+//!   `#[serde(deny_unknown_fields)]` under the feature (`additionalProperties: false`), and
+//!   its `#[serde(default)]` when every field may be omitted (no field `required`, each
+//!   showing its default); serialisation ignores both. A field the mirror alone defaults is
+//!   `required = false`;
 //! - a view's `Option` field that is always written (as `null`) is `required = true`, one
 //!   that is left out instead of `null` has the inner type as `value_type`;
 //! - an `f64` that may be NaN (written `null`) is `nullable`.

@@ -6,7 +6,11 @@ use serde::{Deserialize, Serialize};
 
 /// Body of `POST /v1/workers`: a worker announces itself, and repeats it as a heartbeat.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(deny_unknown_fields)
+)]
 pub struct WorkerRegistration {
     /// Base URL the coordinator reaches the worker at, e.g. `http://127.0.0.1:7001`.
     pub url: String,
