@@ -562,6 +562,18 @@ async fn campaign_over_rest_runs_once_and_reports() {
         csv.lines().count() as u64,
         1 + result["nfev"].as_u64().expect("nfev")
     );
+    // The coordinator never simulates: the best point's spectrum was asked of the worker,
+    // once, and kept; a second report draws the stored answer, the same picture, and asks
+    // the worker nothing.
+    let after_report = support::simulations(&w.url).await;
+    assert_eq!(after_report, sims + 1);
+    let (s, _, bytes) = api
+        .get_bytes(&format!("/v1/jobs/{}/report", job_ids[1]))
+        .await;
+    assert_eq!(s, 200);
+    assert_eq!(untar(&bytes)["spectrum.png"], files["spectrum.png"]);
+    assert_eq!(support::simulations(&w.url).await, after_report);
+    let sims = after_report;
 
     // A changed fixed entry is evaluated again; the unchanged one is not.
     let (s, v) = post_toml(&api, &rest_campaign(12, "[1.0, 0.4]"), "application/toml").await;

@@ -322,6 +322,48 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn a_spectrum_is_kept_once_by_exact_bits() {
+        let (_d, s) = store().await;
+        let answer = proto::EvaluationResponse {
+            band_energy: Vec::new(),
+            group_velocity: None,
+            time_step: 1e-7,
+            steps: 10,
+            particles: 100,
+            simulated_particles: 100,
+            w_ref: 5.3e5,
+            equilibrium_overlap: 2.567e-7,
+            fingerprint: "fp".into(),
+            elapsed_s: 0.1,
+            spectrum: Some(proto::SpectrumGrid {
+                mu: vec![0.0, 0.5],
+                omega: vec![0.0, 0.1, 0.2],
+                energy: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0 + 1e-15],
+            }),
+        };
+        let d = [1.0, 0.1 + 0.2];
+        assert_eq!(s.spectrum("fp", &d).await.expect("get"), None);
+        s.put_spectrum("fp", &d, &answer, "http://w").await.expect("put");
+        assert_eq!(s.spectrum("fp", &d).await.expect("get"), Some(answer.clone()));
+        // Keyed on exact bits: 0.3 is not 0.1 + 0.2; another experiment is another key.
+        assert_eq!(s.spectrum("fp", &[1.0, 0.3]).await.expect("get"), None);
+        assert_eq!(s.spectrum("other", &d).await.expect("get"), None);
+        // The first answer stands.
+        let second = proto::EvaluationResponse {
+            elapsed_s: 9.0,
+            ..answer.clone()
+        };
+        s.put_spectrum("fp", &d, &second, "http://v").await.expect("put");
+        assert_eq!(s.spectrum("fp", &d).await.expect("get"), Some(answer.clone()));
+        // An answer without its spectrum is refused.
+        let bare = proto::EvaluationResponse {
+            spectrum: None,
+            ..answer
+        };
+        assert!(s.put_spectrum("fp", &[2.0], &bare, "http://w").await.is_err());
+    }
+
+    #[tokio::test]
     async fn workers_are_upserted_by_url() {
         let (_d, s) = store().await;
         s.upsert_worker("http://a", 2, true).await.expect("a");
