@@ -44,6 +44,8 @@ use crate::campaign::{self, Campaign};
 use crate::error::{Error, Result};
 use crate::pool::normalise_url;
 
+mod jobs;
+
 /// Default page size of `GET /v1/jobs/{id}/evaluations`.
 pub const DEFAULT_PAGE: u32 = 1000;
 
@@ -171,7 +173,7 @@ pub struct Route {
 
 /// Declares [`ROUTES`] and `handlers`, the same routes with their handlers, from one list.
 macro_rules! routes {
-    ($($access:ident $method:ident $path:literal => $handler:ident,)*) => {
+    ($($access:ident $method:ident $path:literal => $handler:path,)*) => {
         /// Every route [`router`] serves (built from this very list) and `/openapi.json`
         /// documents, the bearer requirement of each written from its [`Access`].
         pub const ROUTES: &[Route] = &[$(Route {
@@ -200,9 +202,13 @@ routes! {
     Open get "/metrics" => metrics,
     Open get "/openapi.json" => openapi,
     Token post "/v1/jobs" => create_job,
-    Token get "/v1/jobs" => list_jobs,
+    Token get "/v1/jobs" => jobs::list_jobs,
     Token get "/v1/jobs/{id}" => get_job,
     Token get "/v1/jobs/{id}/evaluations" => list_evaluations,
+    Token get "/v1/jobs/{id}/evaluations.csv" => jobs::evaluations_csv,
+    Token get "/v1/jobs/{id}/events" => jobs::job_events,
+    Token get "/v1/jobs/{id}/best" => jobs::job_best,
+    Token get "/v1/jobs/{id}/spectrum" => jobs::job_spectrum,
     Token post "/v1/jobs/{id}/cancel" => cancel_job,
     Token post "/v1/jobs/{id}/resume" => resume_job,
     Token get "/v1/jobs/{id}/report" => job_report,
@@ -273,18 +279,6 @@ async fn create_job(
 ) -> Result<(StatusCode, Json<proto::Job>)> {
     let id = app.jobs().create(request).await?;
     Ok((StatusCode::CREATED, Json(view_of(&app, &id).await?)))
-}
-
-/// Every job, newest first.
-#[utoipa::path(get, path = "/v1/jobs", tag = "jobs",
-    responses((status = 200, description = "Jobs, newest first", body = Vec<proto::Job>)))]
-async fn list_jobs(State(app): State<App>) -> Result<Json<Vec<proto::Job>>> {
-    let jobs = app.store().jobs().await?;
-    let mut out = Vec::with_capacity(jobs.len());
-    for j in &jobs {
-        out.push(app.jobs().view(j).await?);
-    }
-    Ok(Json(out))
 }
 
 /// One job.
@@ -407,16 +401,56 @@ async fn create_campaign(
     Ok((status, Json(view)))
 }
 
-/// Every campaign, newest first.
+/// Campaigns, newest first, filtered and paged. A status filter is applied to each page
+/// read (a campaign's status is its jobs'), so a filtered page may hold fewer than `limit`
+/// while `x-next-cursor` says more may follow.
 #[utoipa::path(get, path = "/v1/campaigns", tag = "campaigns",
-    responses((status = 200, description = "Campaigns, newest first", body = Vec<proto::CampaignView>)))]
-async fn list_campaigns(State(app): State<App>) -> Result<Json<Vec<proto::CampaignView>>> {
-    let all = app.store().campaigns().await?;
-    let mut out = Vec::with_capacity(all.len());
-    for c in &all {
-        out.push(campaign::view(app.store(), c).await?);
+    params(proto::ListQuery),
+    responses(
+        (status = 200, description = "One page of campaigns, newest first", body = Vec<proto::CampaignView>,
+            headers(("x-next-cursor" = String, description = "The next page's cursor; absent on the last page"))),
+        (status = 400, description = "Unknown status, bad limit or cursor, unknown parameter", body = proto::ErrorBody),
+    ))]
+async fn list_campaigns(
+    State(app): State<App>,
+    ApiQuery(q): ApiQuery<proto::ListQuery>,
+) -> Result<Response> {
+    let status = q
+        .status
+        .as_deref()
+        .map(|s| match s {
+            "running" => Ok(proto::CampaignStatus::Running),
+            "succeeded" => Ok(proto::CampaignStatus::Succeeded),
+            "failed" => Ok(proto::CampaignStatus::Failed),
+            other => Err(Error::InvalidRequest(format!(
+                "status: must be one of running, succeeded, failed, got {other:?}"
+            ))),
+        })
+        .transpose()?;
+    let limit = jobs::list_limit(&q)?;
+    if let Some(c) = q.cursor.as_deref() {
+        if app.store().campaign(c).await?.is_none() {
+            return Err(Error::InvalidRequest(format!(
+                "cursor: no campaign {c:?} (a cursor is the {} of a previous page)",
+                jobs::NEXT_CURSOR
+            )));
+        }
     }
-    Ok(Json(out))
+    let mut page = app
+        .store()
+        .campaign_page(q.name.as_deref(), q.cursor.as_deref(), limit + 1)
+        .await?;
+    let more = page.len() > limit as usize;
+    page.truncate(limit as usize);
+    let next = more.then(|| page.last().map(|c| c.id.clone())).flatten();
+    let mut views = campaign::views(app.store(), &page).await?;
+    if let Some(status) = status {
+        views.retain(|v| v.status == status);
+    }
+    Ok(jobs::with_cursor(
+        Json(views).into_response(),
+        next.as_deref(),
+    ))
 }
 
 /// One campaign.
@@ -507,10 +541,12 @@ async fn openapi() -> Json<utoipa::openapi::OpenApi> {
 #[derive(OpenApi)]
 #[openapi(
     info(title = "pco coordinator", description = "Powell searches over granular phononic crystals (API.md, Coordinator)."),
-    paths(create_job, list_jobs, get_job, list_evaluations, cancel_job, resume_job,
+    paths(create_job, jobs::list_jobs, get_job, list_evaluations, jobs::evaluations_csv,
+          jobs::job_events, jobs::job_best, jobs::job_spectrum, cancel_job, resume_job,
           job_report, create_campaign, list_campaigns, get_campaign, campaign_report,
           list_workers, register_worker, healthz, metrics, openapi),
     components(schemas(
+        proto::BestView, proto::SpectrumGrid,
         proto::JobRequest, proto::Experiment, proto::Column, proto::Material, proto::Wave,
         proto::Pulse, proto::Window, proto::Direction, proto::Taper, proto::Lateral,
         proto::Band, proto::OptimizerOptions, proto::OptimizerMethod, proto::Starts,
@@ -610,6 +646,7 @@ pub async fn serve(
         .with_graceful_shutdown(async move {
             shutdown.await;
             tracing::info!("shutting down");
+            stopping.stop_streams();
             stopping.jobs().shutdown(Duration::from_secs(10)).await;
             stopping.fixed().shutdown(Duration::from_secs(5)).await;
         })

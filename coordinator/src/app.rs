@@ -67,6 +67,8 @@ struct Inner {
     reports: Reports,
     metrics: Arc<Metrics>,
     stop_maintenance: watch::Sender<bool>,
+    /// Turns true when the service stops: long-lived responses (event streams) end.
+    stopping: watch::Sender<bool>,
 }
 
 /// The running coordinator; cheap to clone (the axum state).
@@ -125,6 +127,7 @@ impl App {
                 reports,
                 metrics,
                 stop_maintenance,
+                stopping: watch::channel(false).0,
             }),
         };
         app.inner.jobs.resume_all().await?;
@@ -162,6 +165,17 @@ impl App {
         &self.inner.campaigns
     }
 
+    /// Changes to `true` when the service begins to stop ([`App::stop_streams`]).
+    pub fn stopping(&self) -> watch::Receiver<bool> {
+        self.inner.stopping.subscribe()
+    }
+
+    /// Ends every long-lived response (event streams), so a graceful shutdown is not held
+    /// open by clients that never hang up.
+    pub fn stop_streams(&self) {
+        self.inner.stopping.send_replace(true);
+    }
+
     /// The report archives.
     pub fn reports(&self) -> &Reports {
         &self.inner.reports
@@ -187,6 +201,7 @@ impl App {
     /// fixed evaluation (they stay pending, likewise), the pool's maintenance, and closes
     /// the store.
     pub async fn shutdown(&self) {
+        self.stop_streams();
         self.inner.jobs.shutdown(Duration::from_secs(10)).await;
         self.inner.fixed.shutdown(Duration::from_secs(5)).await;
         let _ = self.inner.stop_maintenance.send(true);

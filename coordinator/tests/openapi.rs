@@ -414,6 +414,7 @@ fn campaign_job(full: bool) -> proto::CampaignJobView {
         status: proto::JobStatus::Running,
         nfev: 3,
         fun: full.then_some(0.25),
+        paper_delta: full.then_some(0.592),
     }
 }
 

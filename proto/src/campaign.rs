@@ -55,6 +55,11 @@ pub struct CampaignJobView {
     #[serde(default)]
     #[cfg_attr(feature = "openapi", schema(required = true))]
     pub fun: Option<f64>,
+    /// The paper's `delta` for this search when the campaign file gives it
+    /// (`paper_delta`), else `null`: Table 1 side by side.
+    #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
+    pub paper_delta: Option<f64>,
 }
 
 /// One `[[fixed]]` entry of a campaign: one density vector evaluated once, no search.

@@ -71,6 +71,7 @@ map_only!(EvaluationRequest, EvaluationRequestDe);
 /// `energy[p * omega.len() + q]`, so `energy.len() == mu.len() * omega.len()`. Values are
 /// `S = |V|^2` (not multiplied by the cell area `dOmega dmu`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct SpectrumGrid {
     /// Wavenumbers in units of pi (as in every API, SPEC section 6): `mu_p / pi = 2 p / n_z`,
     /// `p = 0 ..= n_z / 2`.

@@ -462,6 +462,46 @@ pub struct EvaluationsQuery {
     pub limit: Option<u32>,
 }
 
+/// Query of `GET /v1/jobs?status=&name=&limit=&cursor=` and `GET /v1/campaigns?...`:
+/// newest first, one page; the next page's cursor comes in the response header
+/// `x-next-cursor` (absent on the last page).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::IntoParams),
+    into_params(parameter_in = Query)
+)]
+pub struct ListQuery {
+    /// Only this status (a job's: `queued`, `running`, `succeeded`, `failed`,
+    /// `cancelled`; a campaign's: `running`, `succeeded`, `failed`).
+    pub status: Option<String>,
+    /// Only names containing this text (case-sensitive).
+    pub name: Option<String>,
+    /// At most this many (default 100, at most 1000).
+    pub limit: Option<u32>,
+    /// The `x-next-cursor` of the previous page.
+    pub cursor: Option<String>,
+}
+
+/// `GET /v1/jobs/{id}/best`: the job's best point so far with its five stripe energies and
+/// its row of Θ (`L(X, Γk) / L(X0, Γk)`, `X0` the homogeneous column), from the stored
+/// simulations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct BestView {
+    /// Its normalised value δ.
+    pub fun: f64,
+    /// Its unknowns.
+    pub x: Vec<f64>,
+    /// Its densities.
+    pub densities: Vec<f64>,
+    /// `L(X, Γ1..Γ5)`; `null` where not stored or not finite.
+    pub stripes: Vec<Option<f64>>,
+    /// `Θ_k = L(X, Γk) / L(X0, Γk)`; `null` where either is missing.
+    pub theta: Vec<Option<f64>>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

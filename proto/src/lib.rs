@@ -58,8 +58,8 @@ pub use experiment::{
 };
 pub use fingerprint::FINGERPRINT_VERSION;
 pub use job::{
-    Best, EvaluationRow, EvaluationSource, EvaluationsQuery, Job, JobProgress, JobRequest,
-    JobResult, JobStatus, OptimizerMethod, OptimizerOptions, Phase, Phases, ScreenSummary,
-    StartSummary, Starts,
+    Best, BestView, EvaluationRow, EvaluationSource, EvaluationsQuery, Job, JobProgress,
+    JobRequest, JobResult, JobStatus, ListQuery, OptimizerMethod, OptimizerOptions, Phase, Phases,
+    ScreenSummary, StartSummary, Starts,
 };
 pub use workers::{WorkerInfo, WorkerRegistration, WorkerView};

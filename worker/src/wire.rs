@@ -48,9 +48,21 @@ macro_rules! same_enum {
 
 same_enum!(wave_from_wire, wave_to_wire, Wave { P, S });
 same_enum!(window_from_wire, window_to_wire, Window { Detector, Full });
-same_enum!(direction_from_wire, direction_to_wire, Direction { Forward, Backward, Both });
+same_enum!(
+    direction_from_wire,
+    direction_to_wire,
+    Direction {
+        Forward,
+        Backward,
+        Both
+    }
+);
 same_enum!(taper_from_wire, taper_to_wire, Taper { None, Hann });
-same_enum!(lateral_from_wire, lateral_to_wire, Lateral { Reduced, Full });
+same_enum!(
+    lateral_from_wire,
+    lateral_to_wire,
+    Lateral { Reduced, Full }
+);
 
 /// Converts and validates: the result always passes [`Experiment::validate`].
 pub fn experiment_from_wire(w: &proto::Experiment) -> Result<Experiment> {

@@ -31,7 +31,7 @@ mod submit;
 mod view;
 
 pub use submit::{Campaigns, RunSummary, Submitted};
-pub use view::{fixed_responses, view};
+pub use view::{fixed_responses, view, views};
 
 /// Which paper figure or table an entry belongs to (decides how the report shows it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]

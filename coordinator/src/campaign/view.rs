@@ -7,46 +7,70 @@ use crate::store::{CampaignRecord, Store};
 
 /// The campaign as `GET /v1/campaigns/{id}` shows it.
 pub async fn view(store: &Store, c: &CampaignRecord) -> Result<proto::CampaignView> {
-    let mut jobs = Vec::new();
-    for (entry, job_id) in store.campaign_jobs(&c.id).await? {
-        let rec = store
-            .job(&job_id)
-            .await?
-            .ok_or_else(|| Error::Corrupt(format!("campaign_jobs: no job {job_id}")))?;
-        let view = crate::jobs::view::stored_view(store, &rec).await?;
-        jobs.push(proto::CampaignJobView {
-            entry,
-            job_id,
-            status: view.status,
-            nfev: view.nfev,
-            fun: view.result.map(|r| r.fun),
+    let mut views = views(store, std::slice::from_ref(c)).await?;
+    views
+        .pop()
+        .ok_or_else(|| Error::Internal(format!("no view of campaign {}", c.id)))
+}
+
+/// The views of `campaigns`, in their order, from three statements whatever their number:
+/// their entries with their jobs, their fixed evaluations, and nothing per row.
+pub async fn views(
+    store: &Store,
+    campaigns: &[CampaignRecord],
+) -> Result<Vec<proto::CampaignView>> {
+    let ids: Vec<String> = campaigns.iter().map(|c| c.id.clone()).collect();
+    let entries = store.campaign_entries(&ids).await?;
+    let fixed = store.fixed_of_campaigns(&ids).await?;
+    let mut out = Vec::with_capacity(campaigns.len());
+    for c in campaigns {
+        // The paper's delta of each entry, from the file as submitted (a source that no
+        // longer parses shows none).
+        let parsed = Campaign::parse(&c.source).ok();
+        let paper = |entry: &str| {
+            parsed
+                .as_ref()
+                .and_then(|p| p.jobs.iter().find(|j| j.id == entry))
+                .and_then(|j| j.paper_delta)
+        };
+        let jobs: Vec<proto::CampaignJobView> = entries
+            .iter()
+            .filter(|(cid, ..)| *cid == c.id)
+            .map(|(_, entry, job, rows)| proto::CampaignJobView {
+                entry: entry.clone(),
+                job_id: job.id.clone(),
+                status: job.status,
+                nfev: job.result.as_ref().map_or(*rows, |r| r.nfev),
+                fun: job.result.as_ref().map(|r| r.fun),
+                paper_delta: paper(entry),
+            })
+            .collect();
+        let fixed: Vec<proto::FixedView> = fixed
+            .iter()
+            .filter(|f| f.campaign_id == c.id)
+            .map(|f| proto::FixedView {
+                entry: f.entry.clone(),
+                status: f.status,
+                error: f.error.clone(),
+            })
+            .collect();
+        let status = proto::CampaignStatus::of(
+            &jobs.iter().map(|j| j.status).collect::<Vec<_>>(),
+            &fixed.iter().map(|f| f.status).collect::<Vec<_>>(),
+        );
+        out.push(proto::CampaignView {
+            id: c.id.clone(),
+            name: c.name.clone(),
+            figure: c.figure.clone(),
+            description: c.description.clone(),
+            status,
+            created_at: c.created_at.clone(),
+            updated_at: c.updated_at.clone(),
+            jobs,
+            fixed,
         });
     }
-    let fixed: Vec<proto::FixedView> = store
-        .fixed_evaluations(&c.id)
-        .await?
-        .into_iter()
-        .map(|f| proto::FixedView {
-            entry: f.entry,
-            status: f.status,
-            error: f.error,
-        })
-        .collect();
-    let status = proto::CampaignStatus::of(
-        &jobs.iter().map(|j| j.status).collect::<Vec<_>>(),
-        &fixed.iter().map(|f| f.status).collect::<Vec<_>>(),
-    );
-    Ok(proto::CampaignView {
-        id: c.id.clone(),
-        name: c.name.clone(),
-        figure: c.figure.clone(),
-        description: c.description.clone(),
-        status,
-        created_at: c.created_at.clone(),
-        updated_at: c.updated_at.clone(),
-        jobs,
-        fixed,
-    })
+    Ok(out)
 }
 
 /// The stored answer of every fixed evaluation of `campaign` (in its order): the worker's

@@ -4,16 +4,20 @@
 
 use super::Jobs;
 use crate::error::Result;
-use crate::store::{JobRecord, Store};
+use crate::store::{EvaluationSummary, JobFilter, JobRecord, Store};
 
 /// The stored view of `job` (no progress: see [`Jobs::view`]).
 pub async fn stored_view(store: &Store, job: &JobRecord) -> Result<proto::Job> {
-    let summary = store.evaluation_summary(&job.id).await?;
+    Ok(view_of(job, store.evaluation_summary(&job.id).await?))
+}
+
+/// The view of `job` whose rows `summary` describes.
+pub fn view_of(job: &JobRecord, summary: EvaluationSummary) -> proto::Job {
     let (nfev, nit) = match &job.result {
         Some(r) => (r.nfev, r.nit),
         None => (summary.rows, 0),
     };
-    Ok(proto::Job {
+    proto::Job {
         id: job.id.clone(),
         name: job.name.clone(),
         status: job.status,
@@ -30,7 +34,7 @@ pub async fn stored_view(store: &Store, job: &JobRecord) -> Result<proto::Job> {
         result: job.result.clone(),
         error: job.error.clone(),
         progress: None,
-    })
+    }
 }
 
 impl Jobs {
@@ -39,5 +43,18 @@ impl Jobs {
         let mut view = stored_view(&self.inner.store, job).await?;
         view.progress = self.progress(&job.id);
         Ok(view)
+    }
+
+    /// One page of jobs as [`Store::job_page`] lists them, each with its progress.
+    pub async fn page(&self, filter: &JobFilter<'_>) -> Result<Vec<proto::Job>> {
+        let page = self.inner.store.job_page(filter).await?;
+        Ok(page
+            .into_iter()
+            .map(|(job, summary)| {
+                let mut view = view_of(&job, summary);
+                view.progress = self.progress(&job.id);
+                view
+            })
+            .collect())
     }
 }

@@ -16,7 +16,6 @@
 //!
 //! The drawing itself is the `plot` crate's, shared with the worker (one font).
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -27,6 +26,7 @@ use crate::store::{Store, MAX_PAGE};
 
 pub mod archive;
 pub mod campaign;
+pub mod csv;
 
 pub use archive::{tar_dir, Archive, Reports, CONCURRENT_REPORTS};
 
@@ -47,39 +47,20 @@ pub struct Report {
     pub spectrum: Option<PathBuf>,
 }
 
-/// The job's evaluations as CSV.
+/// The job's evaluations as CSV ([`csv::Columns`] without the stripes).
 pub async fn evaluations_csv(store: &Store, job_id: &str, dimension: usize) -> Result<String> {
-    let mut out = String::from("seq,source,worker,elapsed_s,band_energy,value");
-    for i in 0..dimension {
-        let _ = write!(out, ",x{i}");
-    }
-    for i in 0..dimension {
-        let _ = write!(out, ",d{i}");
-    }
-    out.push_str(",created_at,phase,start,step\n");
+    let columns = csv::Columns {
+        dimension,
+        stripes: false,
+    };
+    let mut out = columns.header();
     let mut after = None;
     loop {
         let page = store.evaluations(job_id, after, MAX_PAGE).await?;
         let Some(last) = page.last() else { break };
         after = Some(last.seq);
         for r in &page {
-            let source = match r.source {
-                proto::EvaluationSource::Worker => "worker",
-                proto::EvaluationSource::Cache => "cache",
-            };
-            let _ = write!(
-                out,
-                "{},{source},{},{:?},{:?},{:?}",
-                r.seq,
-                r.worker.as_deref().unwrap_or(""),
-                r.elapsed_s,
-                r.band_energy,
-                r.value
-            );
-            for v in r.x.iter().chain(&r.densities) {
-                let _ = write!(out, ",{v:?}");
-            }
-            let _ = writeln!(out, ",{},{},{},{}", r.created_at, r.phase, r.start, r.step);
+            columns.write_row(&mut out, r, &[]);
         }
     }
     Ok(out)

@@ -261,6 +261,80 @@ impl Store {
         rows.iter().map(Self::campaign_of).collect()
     }
 
+    /// One page of campaigns, newest first: names containing `name`, after (older than) the
+    /// campaign `after` (which must exist), at most `limit`.
+    pub async fn campaign_page(
+        &self,
+        name: Option<&str>,
+        after: Option<&str>,
+        limit: u32,
+    ) -> Result<Vec<CampaignRecord>> {
+        let rows = sqlx::query(
+            "SELECT * FROM campaigns
+             WHERE (?1 IS NULL OR instr(name, ?1) > 0)
+               AND (?2 IS NULL OR (created_at, rowid) <
+                    (SELECT created_at, rowid FROM campaigns WHERE id = ?2))
+             ORDER BY created_at DESC, rowid DESC LIMIT ?3",
+        )
+        .bind(name)
+        .bind(after)
+        .bind(i64::from(limit))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(Self::campaign_of).collect()
+    }
+
+    /// The `[[job]]` entries of campaigns `ids` in one statement: `(campaign id, entry,
+    /// its job, the job's stored rows)`, in each campaign's file order.
+    pub async fn campaign_entries(
+        &self,
+        ids: &[String],
+    ) -> Result<Vec<(String, String, JobRecord, u64)>> {
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let marks = vec!["?"; ids.len()].join(", ");
+        let sql = format!(
+            "SELECT cj.campaign_id AS cj_campaign, cj.entry AS cj_entry, j.*,
+                 (SELECT COUNT(*) FROM evaluations e WHERE e.job_id = j.id) AS cj_rows
+             FROM campaign_jobs cj JOIN jobs j ON j.id = cj.job_id
+             WHERE cj.campaign_id IN ({marks}) ORDER BY cj.campaign_id, cj.position"
+        );
+        let mut q = sqlx::query(&sql);
+        for id in ids {
+            q = q.bind(id);
+        }
+        let rows = q.fetch_all(&self.pool).await?;
+        rows.iter()
+            .map(|r| {
+                Ok((
+                    r.try_get("cj_campaign")?,
+                    r.try_get("cj_entry")?,
+                    Self::job_of(r)?,
+                    u64_of(r.try_get("cj_rows")?, "count")?,
+                ))
+            })
+            .collect()
+    }
+
+    /// The fixed evaluations of campaigns `ids` in one statement, in each one's file order.
+    pub async fn fixed_of_campaigns(&self, ids: &[String]) -> Result<Vec<FixedRecord>> {
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let marks = vec!["?"; ids.len()].join(", ");
+        let sql = format!(
+            "SELECT * FROM fixed_evaluations WHERE campaign_id IN ({marks})
+             ORDER BY campaign_id, position"
+        );
+        let mut q = sqlx::query(&sql);
+        for id in ids {
+            q = q.bind(id);
+        }
+        let rows = q.fetch_all(&self.pool).await?;
+        rows.iter().map(Self::fixed_of).collect()
+    }
+
     /// `(entry, job id)` of every `[[job]]` entry of the campaign, in file order.
     pub async fn campaign_jobs(&self, campaign_id: &str) -> Result<Vec<(String, String)>> {
         let rows = sqlx::query(

@@ -140,11 +140,18 @@ impl Store {
     pub(super) async fn commit_rows(&self, batch: Vec<PendingRow>) {
         match self.insert_rows(&batch).await {
             Ok(seqs) => {
+                let mut jobs: Vec<String> = Vec::new();
                 for (p, seq) in batch.into_iter().zip(seqs) {
                     if let Some((fingerprint, _)) = &p.simulation {
                         self.remember(fingerprint, &p.row.densities);
                     }
+                    if !jobs.contains(&p.row.job_id) {
+                        jobs.push(p.row.job_id.clone());
+                    }
                     let _ = p.reply.send(Ok(seq));
+                }
+                for j in &jobs {
+                    self.changed(j);
                 }
             }
             Err(e) => {
@@ -238,46 +245,54 @@ impl Store {
         after: Option<u64>,
         limit: u32,
     ) -> Result<Vec<EvaluationRow>> {
+        self.evaluation_page(job_id, after, limit)
+            .await?
+            .iter()
+            .map(row_of)
+            .collect()
+    }
+
+    /// [`Store::evaluations`] with every band energy each row's simulation answered (the
+    /// job's band and SPEC's five stripes; none for a failed simulation), as stored.
+    pub async fn evaluations_with_bands(
+        &self,
+        job_id: &str,
+        after: Option<u64>,
+        limit: u32,
+    ) -> Result<Vec<(EvaluationRow, Vec<(proto::Band, Option<f64>)>)>> {
+        self.evaluation_page(job_id, after, limit)
+            .await?
+            .iter()
+            .map(|r| {
+                let bands = match r.try_get::<Option<String>, _>("band_energies")? {
+                    None => Vec::new(),
+                    Some(text) => bands_of_json(&text)?,
+                };
+                Ok((row_of(r)?, bands))
+            })
+            .collect()
+    }
+
+    async fn evaluation_page(
+        &self,
+        job_id: &str,
+        after: Option<u64>,
+        limit: u32,
+    ) -> Result<Vec<SqliteRow>> {
         let after = match after {
             Some(a) => i64_of(a, "after")?,
             None => -1,
         };
-        let rows = sqlx::query(
-            "SELECT seq, x, densities, band_energy, value_bits, source, worker, elapsed_s,
-                 created_at, phase, start, step
+        Ok(sqlx::query(
+            "SELECT seq, x, densities, band_energy, band_energies, value_bits, source, worker,
+                 elapsed_s, created_at, phase, start, step
              FROM evaluations WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?",
         )
         .bind(job_id)
         .bind(after)
         .bind(i64::from(limit.min(MAX_PAGE)))
         .fetch_all(&self.pool)
-        .await?;
-        rows.iter()
-            .map(|r| {
-                Ok(EvaluationRow {
-                    seq: u64_of(r.try_get("seq")?, "evaluations.seq")?,
-                    x: bits::decode(&r.try_get::<Vec<u8>, _>("x")?, "evaluations.x")?,
-                    densities: bits::decode(
-                        &r.try_get::<Vec<u8>, _>("densities")?,
-                        "evaluations.densities",
-                    )?,
-                    band_energy: r
-                        .try_get::<Option<f64>, _>("band_energy")?
-                        .unwrap_or(f64::NAN),
-                    value: bits::decode_one(
-                        &r.try_get::<Vec<u8>, _>("value_bits")?,
-                        "evaluations.value_bits",
-                    )?,
-                    source: source_of(&r.try_get::<String, _>("source")?)?,
-                    worker: r.try_get("worker")?,
-                    elapsed_s: r.try_get("elapsed_s")?,
-                    created_at: r.try_get("created_at")?,
-                    phase: phase_of(&r.try_get::<String, _>("phase")?)?,
-                    start: u64_of(r.try_get("start")?, "evaluations.start")?,
-                    step: u64_of(r.try_get("step")?, "evaluations.step")?,
-                })
-            })
-            .collect()
+        .await?)
     }
 
     /// Stored evaluations per source, over every job.
@@ -307,4 +322,42 @@ impl Store {
         }
         Ok((out[0], out[1], out[2]))
     }
+}
+
+/// One evaluation row as the API shows it.
+fn row_of(r: &SqliteRow) -> Result<EvaluationRow> {
+    Ok(EvaluationRow {
+        seq: u64_of(r.try_get("seq")?, "evaluations.seq")?,
+        x: bits::decode(&r.try_get::<Vec<u8>, _>("x")?, "evaluations.x")?,
+        densities: bits::decode(
+            &r.try_get::<Vec<u8>, _>("densities")?,
+            "evaluations.densities",
+        )?,
+        band_energy: r
+            .try_get::<Option<f64>, _>("band_energy")?
+            .unwrap_or(f64::NAN),
+        value: bits::decode_one(
+            &r.try_get::<Vec<u8>, _>("value_bits")?,
+            "evaluations.value_bits",
+        )?,
+        source: source_of(&r.try_get::<String, _>("source")?)?,
+        worker: r.try_get("worker")?,
+        elapsed_s: r.try_get("elapsed_s")?,
+        created_at: r.try_get("created_at")?,
+        phase: phase_of(&r.try_get::<String, _>("phase")?)?,
+        start: u64_of(r.try_get("start")?, "evaluations.start")?,
+        step: u64_of(r.try_get("step")?, "evaluations.step")?,
+    })
+}
+
+/// The readable `band_energies` JSON back as bands and energies (`null`: not finite).
+fn bands_of_json(text: &str) -> Result<Vec<(proto::Band, Option<f64>)>> {
+    #[derive(serde::Deserialize)]
+    struct Entry {
+        band: proto::Band,
+        energy: Option<f64>,
+    }
+    let entries: Vec<Entry> =
+        serde_json::from_str(text).map_err(|e| corrupt("evaluations.band_energies", e))?;
+    Ok(entries.into_iter().map(|e| (e.band, e.energy)).collect())
 }

@@ -3,6 +3,19 @@
 
 use super::*;
 
+/// Which jobs [`Store::job_page`] lists.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JobFilter<'a> {
+    /// Only jobs in this status.
+    pub status: Option<JobStatus>,
+    /// Only jobs whose name contains this (case-sensitive).
+    pub name: Option<&'a str>,
+    /// Only jobs after (older than) this job, by id: the previous page's last.
+    pub after: Option<&'a str>,
+    /// At most this many.
+    pub limit: u32,
+}
+
 /// [`Store::evaluation_summary`] of one job.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EvaluationSummary {
@@ -154,6 +167,60 @@ impl Store {
         rows.iter().map(Self::job_of).collect()
     }
 
+    /// One page of jobs, newest first, each with the summary of its rows, in one statement
+    /// (the rows' counts and best are read for the page's jobs only, by the primary key).
+    /// `filter.after`: the id of the last job of the previous page; it must exist.
+    pub async fn job_page(
+        &self,
+        filter: &JobFilter<'_>,
+    ) -> Result<Vec<(JobRecord, EvaluationSummary)>> {
+        let rows = sqlx::query(
+            "WITH page AS (
+                 SELECT rowid AS r, * FROM jobs
+                 WHERE (?1 IS NULL OR status = ?1)
+                   AND (?2 IS NULL OR instr(name, ?2) > 0)
+                   AND (?3 IS NULL OR (created_at, rowid) <
+                        (SELECT created_at, rowid FROM jobs WHERE id = ?3))
+                 ORDER BY created_at DESC, rowid DESC LIMIT ?4)
+             SELECT page.*,
+                 (SELECT COUNT(*) FROM evaluations e WHERE e.job_id = page.id) AS summary_rows,
+                 (SELECT MAX(created_at) FROM evaluations e WHERE e.job_id = page.id)
+                     AS summary_last,
+                 b.x AS best_x, b.densities AS best_densities, b.value_bits AS best_value
+             FROM page LEFT JOIN evaluations b ON b.job_id = page.id AND b.seq = (
+                 SELECT seq FROM evaluations e WHERE e.job_id = page.id AND e.value IS NOT NULL
+                 ORDER BY e.value ASC, e.seq ASC LIMIT 1)
+             ORDER BY page.created_at DESC, page.r DESC",
+        )
+        .bind(filter.status.map(|s| s.as_str()))
+        .bind(filter.name)
+        .bind(filter.after)
+        .bind(i64::from(filter.limit))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let best = match r.try_get::<Option<Vec<u8>>, _>("best_value")? {
+                    None => None,
+                    Some(v) => Some(Best {
+                        fun: bits::decode_one(&v, "value_bits")?,
+                        x: bits::decode(&r.try_get::<Vec<u8>, _>("best_x")?, "evaluations.x")?,
+                        densities: bits::decode(
+                            &r.try_get::<Vec<u8>, _>("best_densities")?,
+                            "evaluations.densities",
+                        )?,
+                    }),
+                };
+                let summary = EvaluationSummary {
+                    rows: u64_of(r.try_get("summary_rows")?, "count")?,
+                    last_created_at: r.try_get("summary_last")?,
+                    best,
+                };
+                Ok((Self::job_of(r)?, summary))
+            })
+            .collect()
+    }
+
     /// Ids of jobs in any of `statuses`, oldest first.
     pub async fn job_ids_with_status(&self, statuses: &[JobStatus]) -> Result<Vec<String>> {
         let rows = sqlx::query("SELECT id, status FROM jobs ORDER BY created_at, rowid")
@@ -219,6 +286,7 @@ impl Store {
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
+        self.changed(id);
         Ok(true)
     }
 
@@ -250,6 +318,9 @@ impl Store {
         .bind(id)
         .execute(&self.pool)
         .await?;
+        if done.rows_affected() == 1 {
+            self.changed(id);
+        }
         Ok(done.rows_affected() == 1)
     }
 

@@ -40,7 +40,7 @@ mod workers;
 pub use campaigns::{CampaignRecord, FixedRecord, NewCampaign, SavedCampaign};
 use evaluations::PendingRow;
 pub use evaluations::{NewEvaluation, Replayed};
-pub use jobs::{EvaluationSummary, JobRecord};
+pub use jobs::{EvaluationSummary, JobFilter, JobRecord};
 pub use simulations::{bands_json, Simulation};
 pub use workers::StoredWorker;
 
@@ -60,7 +60,14 @@ pub struct Store {
     /// Per experiment fingerprint (loaded on first use), the density keys the simulation
     /// cache holds: a miss, the common case of a search, costs no query.
     known: Arc<std::sync::Mutex<HashMap<String, HashSet<Vec<u8>>>>>,
+    /// The id of every job whose rows or status a commit changed, sent after the commit
+    /// ([`Store::changes`]).
+    changes: tokio::sync::broadcast::Sender<Arc<str>>,
 }
+
+/// Changes a slow [`Store::changes`] receiver may fall behind by before it is told it
+/// lagged (it then reads the store again: nothing is lost, only the hint).
+const CHANGE_BACKLOG: usize = 4096;
 
 fn corrupt(what: &str, e: impl std::fmt::Display) -> Error {
     Error::Corrupt(format!("{what}: {e}"))
@@ -125,7 +132,20 @@ impl Store {
             write: Arc::new(tokio::sync::Mutex::new(())),
             pending: Arc::default(),
             known: Arc::default(),
+            changes: tokio::sync::broadcast::channel(CHANGE_BACKLOG).0,
         })
+    }
+
+    /// Job ids as their rows or status change, each sent once the change is committed (a
+    /// reader that then reads the store sees it). A hint, not a log: a receiver that lags
+    /// gets `RecvError::Lagged` and should read the store again.
+    pub fn changes(&self) -> tokio::sync::broadcast::Receiver<Arc<str>> {
+        self.changes.subscribe()
+    }
+
+    pub(super) fn changed(&self, job_id: &str) {
+        // No receiver is the common case; the error only says so.
+        let _ = self.changes.send(Arc::from(job_id));
     }
 
     /// Closes every connection.
@@ -343,8 +363,13 @@ mod tests {
         };
         let d = [1.0, 0.1 + 0.2];
         assert_eq!(s.spectrum("fp", &d).await.expect("get"), None);
-        s.put_spectrum("fp", &d, &answer, "http://w").await.expect("put");
-        assert_eq!(s.spectrum("fp", &d).await.expect("get"), Some(answer.clone()));
+        s.put_spectrum("fp", &d, &answer, "http://w")
+            .await
+            .expect("put");
+        assert_eq!(
+            s.spectrum("fp", &d).await.expect("get"),
+            Some(answer.clone())
+        );
         // Keyed on exact bits: 0.3 is not 0.1 + 0.2; another experiment is another key.
         assert_eq!(s.spectrum("fp", &[1.0, 0.3]).await.expect("get"), None);
         assert_eq!(s.spectrum("other", &d).await.expect("get"), None);
@@ -353,14 +378,22 @@ mod tests {
             elapsed_s: 9.0,
             ..answer.clone()
         };
-        s.put_spectrum("fp", &d, &second, "http://v").await.expect("put");
-        assert_eq!(s.spectrum("fp", &d).await.expect("get"), Some(answer.clone()));
+        s.put_spectrum("fp", &d, &second, "http://v")
+            .await
+            .expect("put");
+        assert_eq!(
+            s.spectrum("fp", &d).await.expect("get"),
+            Some(answer.clone())
+        );
         // An answer without its spectrum is refused.
         let bare = proto::EvaluationResponse {
             spectrum: None,
             ..answer
         };
-        assert!(s.put_spectrum("fp", &[2.0], &bare, "http://w").await.is_err());
+        assert!(s
+            .put_spectrum("fp", &[2.0], &bare, "http://w")
+            .await
+            .is_err());
     }
 
     #[tokio::test]

@@ -1,0 +1,136 @@
+//! Evaluation rows as CSV, one writer for the report's `evaluations.csv` and
+//! `GET /v1/jobs/{id}/evaluations.csv`. Floats are written shortest-round-trip (they parse
+//! back to the stored bits); a non-finite value is written `NaN`/`inf`, a missing one empty.
+
+use std::fmt::Write as _;
+
+use crate::spec::{same_band, stripes};
+
+/// The columns: `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},
+/// created_at,phase,start,step`, and with `stripes` `L_Gamma_1..L_Gamma_5` after them (each
+/// row's band energy of SPEC's five stripes, empty for a failed simulation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Columns {
+    /// `n`, the number of unknowns (and of crystal densities).
+    pub dimension: usize,
+    /// Whether the five stripes' energies follow.
+    pub stripes: bool,
+}
+
+impl Columns {
+    /// The header line.
+    pub fn header(&self) -> String {
+        let mut out = String::from("seq,source,worker,elapsed_s,band_energy,value");
+        for i in 0..self.dimension {
+            let _ = write!(out, ",x{i}");
+        }
+        for i in 0..self.dimension {
+            let _ = write!(out, ",d{i}");
+        }
+        out.push_str(",created_at,phase,start,step");
+        if self.stripes {
+            for k in 1..=5 {
+                let _ = write!(out, ",L_Gamma_{k}");
+            }
+        }
+        out.push('\n');
+        out
+    }
+
+    /// One row's line, appended to `out`; `bands`: the row's stored band energies.
+    pub fn write_row(
+        &self,
+        out: &mut String,
+        r: &proto::EvaluationRow,
+        bands: &[(proto::Band, Option<f64>)],
+    ) {
+        let source = match r.source {
+            proto::EvaluationSource::Worker => "worker",
+            proto::EvaluationSource::Cache => "cache",
+        };
+        let _ = write!(
+            out,
+            "{},{source},{},{:?},{:?},{:?}",
+            r.seq,
+            r.worker.as_deref().unwrap_or(""),
+            r.elapsed_s,
+            r.band_energy,
+            r.value
+        );
+        for v in r.x.iter().chain(&r.densities) {
+            let _ = write!(out, ",{v:?}");
+        }
+        let _ = write!(out, ",{},{},{},{}", r.created_at, r.phase, r.start, r.step);
+        if self.stripes {
+            for stripe in &stripes() {
+                match bands.iter().find(|(b, _)| same_band(b, stripe)) {
+                    Some((_, Some(e))) => {
+                        let _ = write!(out, ",{e:?}");
+                    }
+                    _ => out.push(','),
+                }
+            }
+        }
+        out.push('\n');
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row() -> proto::EvaluationRow {
+        proto::EvaluationRow {
+            seq: 3,
+            x: vec![0.1 + 0.2, -0.0],
+            densities: vec![1.5, f64::NAN],
+            band_energy: 1.25e-9,
+            value: f64::INFINITY,
+            source: proto::EvaluationSource::Cache,
+            worker: None,
+            elapsed_s: 0.0,
+            created_at: "2026-12-18T08:00:00.000000Z".into(),
+            phase: proto::Phase::Polish,
+            start: 1,
+            step: 7,
+        }
+    }
+
+    #[test]
+    fn a_row_reads_back_to_its_bits() {
+        let c = Columns {
+            dimension: 2,
+            stripes: true,
+        };
+        let header = c.header();
+        assert_eq!(
+            header,
+            "seq,source,worker,elapsed_s,band_energy,value,x0,x1,d0,d1,created_at,phase,start,\
+             step,L_Gamma_1,L_Gamma_2,L_Gamma_3,L_Gamma_4,L_Gamma_5\n"
+        );
+        let s = stripes();
+        let bands = vec![(s[1], Some(2.0e-10 / 3.0)), (s[0], None)];
+        let mut line = String::new();
+        c.write_row(&mut line, &row(), &bands);
+        let cells: Vec<&str> = line.trim_end().split(',').collect();
+        assert_eq!(cells.len(), header.trim_end().split(',').count());
+        assert_eq!(
+            cells[6].parse::<f64>().map(f64::to_bits),
+            Ok((0.1f64 + 0.2).to_bits())
+        );
+        assert_eq!(cells[7], "-0.0");
+        assert_eq!(cells[9], "NaN");
+        assert_eq!(cells[5], "inf");
+        assert_eq!(
+            &cells[10..14],
+            &["2026-12-18T08:00:00.000000Z", "polish", "1", "7"]
+        );
+        // Stripe 1 not finite: empty; stripe 2 exact; 3-5 not asked: empty.
+        assert_eq!(cells[14], "");
+        assert_eq!(
+            cells[15].parse::<f64>().map(f64::to_bits),
+            Ok((2.0e-10f64 / 3.0).to_bits())
+        );
+        assert_eq!(&cells[16..], &["", "", ""]);
+    }
+}
