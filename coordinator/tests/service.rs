@@ -654,7 +654,7 @@ ftol = 1e-9
         let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_coordinator"));
         c.arg("run")
             .arg(&job_file)
-            .args(["--local-workers", "1", "--quiet", "--db"])
+            .args(["--local-workers", "1", "--quiet", "--json", "--db"])
             .arg(&db)
             .arg("--report")
             .arg(dir.path().join("report"));

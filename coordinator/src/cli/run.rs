@@ -53,6 +53,10 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Print the job as JSON (`GET /v1/jobs/{id}`, result included) instead of the summary
+    /// (the report's `result.json` holds it either way).
+    #[arg(long)]
+    json: bool,
 }
 
 fn read_job(path: &Path) -> Result<proto::JobRequest, String> {
@@ -225,12 +229,12 @@ async fn drive(
     if replayed > 0 {
         eprintln!("replayed {replayed} stored evaluations");
     }
-    let code = finish(&app, &id, &report_dir).await;
+    let code = finish(&app, &id, &report_dir, args.json).await;
     app.shutdown().await;
     code
 }
 
-async fn finish(app: &App, id: &str, report_dir: &Path) -> ExitCode {
+async fn finish(app: &App, id: &str, report_dir: &Path, json: bool) -> ExitCode {
     let job = match app.store().job(id).await {
         Ok(Some(j)) => j,
         Ok(None) => {
@@ -249,9 +253,11 @@ async fn finish(app: &App, id: &str, report_dir: &Path) -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    match serde_json::to_string_pretty(&view) {
-        Ok(s) => println!("{s}"),
-        Err(e) => eprintln!("error: {e}"),
+    if json {
+        match serde_json::to_string_pretty(&view) {
+            Ok(s) => println!("{s}"),
+            Err(e) => eprintln!("error: {e}"),
+        }
     }
     if job.status != JobStatus::Succeeded {
         eprintln!(
@@ -263,7 +269,12 @@ async fn finish(app: &App, id: &str, report_dir: &Path) -> ExitCode {
     }
     match coordinator::report::write(app.store(), Some(app.pool()), id, report_dir).await {
         Ok(r) => {
-            eprintln!("report: {}", r.dir.display());
+            if !json {
+                let spec = JobSpec::from_stored(&job.spec).ok();
+                print!("{}", summary(&view, spec.as_ref(), &r.dir));
+            } else {
+                eprintln!("report: {}", r.dir.display());
+            }
             if r.spectrum.is_none() {
                 eprintln!("(spectrum.png could not be drawn; see the log)");
             }
@@ -274,6 +285,41 @@ async fn finish(app: &App, id: &str, report_dir: &Path) -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+/// What a person wants after a run: the result in three lines and where the rest is.
+fn summary(view: &proto::Job, spec: Option<&JobSpec>, report: &Path) -> String {
+    let Some(r) = &view.result else {
+        return format!("job {} {}\nreport: {}\n", view.id, view.status, report.display());
+    };
+    // The result's densities, d(x) of the point SciPy returns.
+    let densities = spec.map(|s| s.map.densities(&r.x));
+    let wall = match (
+        proto::timestamp::epoch_seconds(&view.created_at),
+        proto::timestamp::epoch_seconds(&view.updated_at),
+    ) {
+        (Some(a), Some(b)) => format!(", {:.1} s wall", b - a),
+        _ => String::new(),
+    };
+    let mut out = format!(
+        "job {} ({}) {}: delta = {:.6}, nfev {}, nit {}{wall}\n",
+        view.name, view.id, view.status, r.fun, r.nfev, r.nit
+    );
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|d| format!("{d:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    match densities {
+        Some(d) => out.push_str(&format!("densities: [{}]\n", list(&d))),
+        None => out.push_str(&format!("x: [{}]\n", list(&r.x))),
+    }
+    out.push_str(&format!(
+        "report: {} (result.json holds the whole job)\n",
+        report.display()
+    ));
+    out
 }
 
 async fn start_app(args: &Args, db: &Path, workers: Vec<String>) -> Result<App, ExitCode> {

@@ -9,6 +9,8 @@
 //!     `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},created_at,phase,start,step`
 //!     (floats written shortest-round-trip, so they parse back to the stored bits; a
 //!     non-finite value is written as `NaN`/`inf`);
+//!   - `job-NAME.png`: the density profile and the objective trace, as the campaign report
+//!     draws a job (Figs. 4/5 A, B);
 //!   - `spectrum.png`: the forward spectrum of the best point found (`best.densities`),
 //!     drawn from the stored answer ([`best_spectrum`]).
 //! - [`campaign`]: the campaign report (`coordinator report`): Markdown and PNG figures.
@@ -45,6 +47,9 @@ pub struct Report {
     pub evaluations: PathBuf,
     /// `spectrum.png`, when a best point exists and it could be drawn.
     pub spectrum: Option<PathBuf>,
+    /// `job-NAME.png`: the density profile and the objective trace (Figs. 4/5 A, B, as
+    /// `coordinator report` draws them), when it could be drawn.
+    pub figure: Option<PathBuf>,
 }
 
 /// The job's evaluations as CSV ([`csv::Columns`] without the stripes).
@@ -82,6 +87,7 @@ pub async fn write(store: &Store, pool: Option<&Pool>, job_id: &str, dir: &Path)
         &evaluations,
         evaluations_csv(store, job_id, spec.dimension).await?,
     )?;
+    let figure = job_figure(store, &job, &spec, &view, dir).await?;
     let mut spectrum = None;
     if let Some(best) = &view.best {
         if let Some(answer) = best_spectrum(store, pool, job_id, &spec, &best.densities).await? {
@@ -103,6 +109,60 @@ pub async fn write(store: &Store, pool: Option<&Pool>, job_id: &str, dir: &Path)
         result,
         evaluations,
         spectrum,
+        figure,
+    })
+}
+
+/// Draws `job-NAME.png` into `dir`: the result's densities (else the best so far's) and
+/// every value in seq order.
+async fn job_figure(
+    store: &Store,
+    job: &crate::store::JobRecord,
+    spec: &JobSpec,
+    view: &proto::Job,
+    dir: &Path,
+) -> Result<Option<PathBuf>> {
+    let mut values = Vec::new();
+    let mut after = None;
+    loop {
+        let page = store.evaluations(&job.id, after, MAX_PAGE).await?;
+        let Some(last) = page.last() else { break };
+        after = Some(last.seq);
+        values.extend(page.iter().map(|r| r.value));
+    }
+    let densities = match (&view.result, &view.best) {
+        (Some(r), _) => Some(spec.map.densities(&r.x)),
+        (None, Some(b)) => Some(b.densities.clone()),
+        (None, None) => None,
+    };
+    let path = dir.join(format!("job-{}.png", campaign::sanitize(&job.name)));
+    let experiment = &spec.request.experiment;
+    let c = experiment.column;
+    let range = experiment.density_range;
+    let (target, name) = (path.clone(), job.name.clone());
+    let drawn = tokio::task::spawn_blocking(move || {
+        if !plot::register_font() {
+            return Err("the embedded font did not load".to_owned());
+        }
+        plot::charts::job_figure(
+            &target,
+            &name,
+            c.n,
+            (1 + c.buffer)..(1 + c.buffer + c.crystal),
+            range,
+            densities.as_deref(),
+            &values,
+        )
+        .map_err(|e| e.to_string())
+    })
+    .await
+    .map_err(|e| Error::Internal(format!("figure thread: {e}")))?;
+    Ok(match drawn {
+        Ok(()) => Some(path),
+        Err(e) => {
+            tracing::warn!(error = %e, "job figure not written");
+            None
+        }
     })
 }
 
