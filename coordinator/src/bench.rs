@@ -104,9 +104,9 @@ pub struct ConcurrentReport {
     pub screen_s: f64,
 }
 
-/// A stand-in worker on loopback: answers every evaluation at once with
+/// A stand-in worker on loopback: answers every evaluation after `delay` with
 /// `L = 1e-9 (1 + sum (d - 1.1)^2)` for each band.
-async fn stand_in() -> Result<(String, tokio::task::JoinHandle<()>)> {
+async fn stand_in(delay: Duration) -> Result<(String, tokio::task::JoinHandle<()>)> {
     use axum::routing::{get, post};
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
     let url = format!("http://{}", listener.local_addr()?);
@@ -115,7 +115,10 @@ async fn stand_in() -> Result<(String, tokio::task::JoinHandle<()>)> {
         .route(
             "/v1/evaluate",
             post(
-                |axum::Json(req): axum::Json<proto::EvaluationRequest>| async move {
+                move |axum::Json(req): axum::Json<proto::EvaluationRequest>| async move {
+                    if !delay.is_zero() {
+                        tokio::time::sleep(delay).await;
+                    }
                     let l = 1e-9
                         * (1.0
                             + req
@@ -153,7 +156,7 @@ pub async fn run_concurrent(
     synchronous_full: bool,
 ) -> Result<ConcurrentReport> {
     let dir = tempfile::tempdir()?;
-    let (url, stand_in) = stand_in().await?;
+    let (url, stand_in) = stand_in(Duration::ZERO).await?;
     let app = App::start(Config {
         db: dir.path().join("bench.db"),
         synchronous_full,
@@ -281,5 +284,172 @@ pub async fn run(evaluations: usize, synchronous_full: bool) -> Result<BenchRepo
         median_wall_ms: quantile(&wall, 0.5),
         median_worker_ms: quantile(&worker, 0.5),
         total_s,
+    })
+}
+
+/// What [`run_watch`] measured: how late a row's event reaches a client of
+/// `GET /v1/jobs/{id}/events`, and what streaming the job's `evaluations.csv` costs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct WatchReport {
+    /// Evaluation events received (every row of the job).
+    pub events: usize,
+    /// Event latency, ms: receive time minus the row's `created_at` (taken when its commit
+    /// began, so the commit itself is counted), median.
+    pub event_latency_median_ms: f64,
+    /// Its 90th percentile.
+    pub event_latency_p90_ms: f64,
+    /// Its 99th percentile.
+    pub event_latency_p99_ms: f64,
+    /// Its maximum.
+    pub event_latency_max_ms: f64,
+    /// Rows of the CSV (header aside).
+    pub csv_rows: usize,
+    /// Its size, MB.
+    pub csv_mb: f64,
+    /// Wall time to stream it, s.
+    pub csv_s: f64,
+    /// Resident memory of this process before the CSV request, MB.
+    pub rss_before_mb: f64,
+    /// The highest resident memory sampled (every 5 ms) while it streamed, MB.
+    pub rss_peak_mb: f64,
+}
+
+/// Resident memory of this process, MB (Linux `/proc/self/status`; NaN elsewhere).
+fn rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn epoch_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// Serves a coordinator on loopback, runs a global job's exhaustive screen of `2^crystal`
+/// layouts against the stand-in worker (`in_flight` at once) while a client follows its
+/// events, then streams its `evaluations.csv` while sampling this process's memory.
+/// `delay`: how long the stand-in takes per evaluation (0: at once, the coordinator is the
+/// bottleneck; 25 ms: about a real worker's).
+pub async fn run_watch(crystal: u32, in_flight: usize, delay: Duration) -> Result<WatchReport> {
+    let dir = tempfile::tempdir()?;
+    let (worker, stand_in) = stand_in(delay).await?;
+    let app = App::start(Config {
+        db: dir.path().join("bench.db"),
+        synchronous_full: false,
+        workers: vec![worker],
+        static_slots: u32::try_from(in_flight.max(1)).unwrap_or(u32::MAX),
+        ..Config::default()
+    })
+    .await?;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let url = format!("http://{}", listener.local_addr()?);
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(crate::api::serve(listener, app.clone(), async move {
+        let _ = stopped.await;
+    }));
+    let request = proto::JobRequest {
+        name: Some("bench-watch".into()),
+        experiment: proto::Experiment {
+            column: proto::Column {
+                k: 2,
+                n: crystal + 6,
+                buffer: 1,
+                crystal,
+                detector: 3,
+            },
+            ..proto::Experiment::default()
+        },
+        band: crate::spec::stripes()[1],
+        optimizer: proto::OptimizerOptions {
+            method: proto::OptimizerMethod::Global,
+            screen_budget: Some(1u64 << crystal),
+            polish: Some(1),
+            maxfev: Some(1),
+            ..proto::OptimizerOptions::default()
+        },
+    };
+    let client = reqwest::Client::new();
+    let fail = |e: reqwest::Error| Error::Internal(format!("bench client: {e}"));
+    let id = app.jobs().create(request).await?;
+    let mut resp = client
+        .get(format!("{url}/v1/jobs/{id}/events"))
+        .send()
+        .await
+        .map_err(fail)?;
+    let mut latency = Vec::new();
+    let mut buf = String::new();
+    'read: while let Some(chunk) = resp.chunk().await.map_err(fail)? {
+        let now = epoch_now();
+        buf.push_str(&String::from_utf8_lossy(&chunk));
+        while let Some(end) = buf.find("\n\n") {
+            let block: String = buf.drain(..end + 2).collect();
+            let Some(data) = block.lines().find_map(|l| l.strip_prefix("data:")) else {
+                continue;
+            };
+            let v: serde_json::Value = serde_json::from_str(data.trim())
+                .map_err(|e| Error::Internal(format!("bench: event data: {e}")))?;
+            if block.contains("event: status") || block.contains("event:status") {
+                if v["status"] != "queued" && v["status"] != "running" {
+                    break 'read;
+                }
+            } else if let Some(t) = v["created_at"]
+                .as_str()
+                .and_then(proto::timestamp::epoch_seconds)
+            {
+                latency.push((now - t) * 1e3);
+            }
+        }
+    }
+    latency.sort_by(f64::total_cmp);
+    // The CSV, chunk by chunk, counted and dropped.
+    let rss_before_mb = rss_mb();
+    let peak = std::sync::Arc::new(std::sync::Mutex::new(rss_before_mb));
+    let sampling = {
+        let peak = std::sync::Arc::clone(&peak);
+        tokio::spawn(async move {
+            loop {
+                let r = rss_mb();
+                if let Ok(mut p) = peak.lock() {
+                    *p = p.max(r);
+                }
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        })
+    };
+    let started = Instant::now();
+    let mut csv = client
+        .get(format!("{url}/v1/jobs/{id}/evaluations.csv"))
+        .send()
+        .await
+        .map_err(fail)?;
+    let (mut bytes, mut lines) = (0usize, 0usize);
+    while let Some(chunk) = csv.chunk().await.map_err(fail)? {
+        bytes += chunk.len();
+        lines += chunk.iter().filter(|&&b| b == b'\n').count();
+    }
+    let csv_s = started.elapsed().as_secs_f64();
+    sampling.abort();
+    let rss_peak_mb = peak.lock().map_or(f64::NAN, |p| *p);
+    let _ = stop.send(());
+    let _ = server.await;
+    stand_in.abort();
+    Ok(WatchReport {
+        events: latency.len(),
+        event_latency_median_ms: quantile(&latency, 0.5),
+        event_latency_p90_ms: quantile(&latency, 0.9),
+        event_latency_p99_ms: quantile(&latency, 0.99),
+        event_latency_max_ms: latency.last().copied().unwrap_or(f64::NAN),
+        csv_rows: lines.saturating_sub(1),
+        csv_mb: bytes as f64 / 1e6,
+        csv_s,
+        rss_before_mb,
+        rss_peak_mb,
     })
 }

@@ -290,7 +290,12 @@ async fn finish(app: &App, id: &str, report_dir: &Path, json: bool) -> ExitCode 
 /// What a person wants after a run: the result in three lines and where the rest is.
 fn summary(view: &proto::Job, spec: Option<&JobSpec>, report: &Path) -> String {
     let Some(r) = &view.result else {
-        return format!("job {} {}\nreport: {}\n", view.id, view.status, report.display());
+        return format!(
+            "job {} {}\nreport: {}\n",
+            view.id,
+            view.status,
+            report.display()
+        );
     };
     // The result's densities, d(x) of the point SciPy returns.
     let densities = spec.map(|s| s.map.densities(&r.x));
