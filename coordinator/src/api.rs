@@ -158,6 +158,9 @@ pub enum Access {
     Open,
     /// The API's bearer token when one is configured ([`crate::Config::token`]).
     Token,
+    /// The registration credential ([`crate::Config::register_token`]) and nothing else,
+    /// when tokens are configured: `POST /v1/workers`.
+    Register,
 }
 
 /// One route of the API.
@@ -182,17 +185,20 @@ macro_rules! routes {
             path: $path,
         }),*];
 
-        /// The routes of [`ROUTES`] with their handlers: (open, token-guarded).
-        fn handlers() -> (Router<App>, Router<App>) {
-            let (mut open, mut guarded) = (Router::new(), Router::new());
+        /// The routes of [`ROUTES`] with their handlers: (open, token-guarded,
+        /// registration-guarded).
+        fn handlers() -> (Router<App>, Router<App>, Router<App>) {
+            let (mut open, mut guarded, mut register) =
+                (Router::new(), Router::new(), Router::new());
             $(
                 let route = axum::routing::$method($handler);
                 match Access::$access {
                     Access::Open => open = open.route($path, route),
                     Access::Token => guarded = guarded.route($path, route),
+                    Access::Register => register = register.route($path, route),
                 }
             )*
-            (open, guarded)
+            (open, guarded, register)
         }
     };
 }
@@ -217,15 +223,21 @@ routes! {
     Token get "/v1/campaigns/{id}" => get_campaign,
     Token get "/v1/campaigns/{id}/report" => campaign_report,
     Token get "/v1/workers" => list_workers,
-    Token post "/v1/workers" => register_worker,
+    Register post "/v1/workers" => register_worker,
+    Token delete "/v1/workers/{url}" => remove_worker,
 }
 
 /// The router: every route of API.md "Coordinator" ([`ROUTES`]) over `app`.
 pub fn router(app: App) -> Router {
     let max_body = app.config().max_body_bytes;
-    let (open, guarded) = handlers();
+    let (open, guarded, register) = handlers();
     let guarded = guarded.route_layer(middleware::from_fn_with_state(app.clone(), require_token));
+    let register = register.route_layer(middleware::from_fn_with_state(
+        app.clone(),
+        require_register_token,
+    ));
     open.merge(guarded)
+        .merge(register)
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(max_body))
@@ -245,6 +257,17 @@ async fn require_token(State(app): State<App>, req: Request, next: Next) -> Resp
         next.run(req).await
     } else {
         Error::Unauthorized.into_response()
+    }
+}
+
+/// Registration: with no token configured, open; else the registration token only (with
+/// `PCO_TOKEN` but no `PCO_REGISTER_TOKEN`, registration is closed).
+async fn require_register_token(State(app): State<App>, req: Request, next: Next) -> Response {
+    let config = app.config();
+    match (&config.token, &config.register_token) {
+        (None, None) => next.run(req).await,
+        (_, Some(r)) if worker::service::bearer_matches(req.headers(), r) => next.run(req).await,
+        _ => Error::Unauthorized.into_response(),
     }
 }
 
@@ -311,6 +334,12 @@ async fn list_evaluations(
 ) -> Result<Json<Vec<proto::EvaluationRow>>> {
     if app.store().job(&id).await?.is_none() {
         return Err(Error::NotFound(format!("no job {id}")));
+    }
+    if let Some(after) = q.after.filter(|&a| i64::try_from(a).is_err()) {
+        return Err(Error::InvalidRequest(format!(
+            "after: at most {} (a seq), got {after}",
+            i64::MAX
+        )));
     }
     let limit = q.limit.unwrap_or(DEFAULT_PAGE);
     if limit > crate::store::MAX_PAGE {
@@ -499,10 +528,17 @@ async fn register_worker(
     ApiJson(reg): ApiJson<proto::WorkerRegistration>,
 ) -> Result<Json<proto::WorkerView>> {
     let url = normalise_url(&reg.url).map_err(|e| Error::InvalidRequest(format!("url: {e}")))?;
-    if reg.slots == 0 {
-        return Err(Error::InvalidRequest(
-            "slots: must be at least 1, got 0".to_owned(),
-        ));
+    if reg.slots == 0 || reg.slots > crate::pool::MAX_SLOTS {
+        return Err(Error::InvalidRequest(format!(
+            "slots: must be 1 to {}, got {}",
+            crate::pool::MAX_SLOTS,
+            reg.slots
+        )));
+    }
+    if app.pool().is_static(&url) {
+        return Err(Error::Conflict(format!(
+            "url: {url} is a static worker (--worker); a registration does not change it"
+        )));
     }
     app.store().upsert_worker(&url, reg.slots, false).await?;
     app.pool().add(&url, reg.slots, false);
@@ -512,6 +548,45 @@ async fn register_worker(
         .find(|w| w.url == url)
         .map(Json)
         .ok_or_else(|| Error::Internal("registered worker vanished".to_owned()))
+}
+
+/// Query of `DELETE /v1/workers/{url}`.
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[serde(default, deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct RemoveQuery {
+    /// Also drop every cached simulation (and stored spectrum) the worker produced, so no
+    /// later job is served from them; rows of jobs that used them stay and name it.
+    pub purge: bool,
+}
+
+/// Remove a worker (its URL percent-encoded as the path segment): out of the pool at once
+/// (evaluations in flight finish) and out of the store; a static worker comes back at the
+/// next start, a registered one at its next heartbeat unless it stops.
+#[utoipa::path(delete, path = "/v1/workers/{url}", tag = "workers",
+    params(("url" = String, Path, description = "The worker's URL, percent-encoded"), RemoveQuery),
+    responses(
+        (status = 200, description = "Removed", body = proto::WorkerRemoval),
+        (status = 400, description = "Bad query", body = proto::ErrorBody),
+        (status = 404, description = "No such worker", body = proto::ErrorBody),
+    ))]
+async fn remove_worker(
+    State(app): State<App>,
+    Path(url): Path<String>,
+    ApiQuery(q): ApiQuery<RemoveQuery>,
+) -> Result<Json<proto::WorkerRemoval>> {
+    let url = url.trim_end_matches('/').to_owned();
+    let in_pool = app.pool().remove(&url);
+    let (stored, purged, jobs) = app.store().remove_worker(&url, q.purge).await?;
+    if !in_pool && !stored {
+        return Err(Error::NotFound(format!("no worker {url}")));
+    }
+    tracing::info!(%url, purge = q.purge, purged, "worker removed");
+    Ok(Json(proto::WorkerRemoval {
+        url,
+        purged_simulations: purged,
+        jobs,
+    }))
 }
 
 /// Liveness: 200 when the database answers.
@@ -544,7 +619,7 @@ async fn openapi() -> Json<utoipa::openapi::OpenApi> {
     paths(create_job, jobs::list_jobs, get_job, list_evaluations, jobs::evaluations_csv,
           jobs::job_events, jobs::job_best, jobs::job_spectrum, cancel_job, resume_job,
           job_report, create_campaign, list_campaigns, get_campaign, campaign_report,
-          list_workers, register_worker, healthz, metrics, openapi),
+          list_workers, register_worker, remove_worker, healthz, metrics, openapi),
     components(schemas(
         proto::BestView, proto::SpectrumGrid,
         proto::JobRequest, proto::Experiment, proto::Column, proto::Material, proto::Wave,
@@ -562,6 +637,9 @@ pub struct ApiDoc;
 
 /// Name of the bearer security scheme in the document.
 pub const BEARER: &str = "bearer";
+
+/// Name of the registration credential's scheme in the document.
+pub const REGISTER: &str = "register";
 
 /// Declares the bearer scheme and requires it, with its 401 answer, on every
 /// [`Access::Token`] route of [`ROUTES`].
@@ -581,8 +659,20 @@ impl utoipa::Modify for BearerAuth {
                     .scheme(HttpAuthScheme::Bearer)
                     .description(Some(
                         "The API's token (`PCO_TOKEN`), when the coordinator has one: every \
-                         route under /v1/, a worker's registration included (a worker sends \
-                         the coordinator's own token, `PCO_TOKEN` in its environment).",
+                         route under /v1/ but a worker's registration.",
+                    ))
+                    .build(),
+            ),
+        );
+        components.add_security_scheme(
+            REGISTER,
+            SecurityScheme::Http(
+                HttpBuilder::new()
+                    .scheme(HttpAuthScheme::Bearer)
+                    .description(Some(
+                        "The registration credential (`PCO_REGISTER_TOKEN`): with tokens \
+                         configured, the only token `POST /v1/workers` takes, and it grants \
+                         nothing else. A worker sends it from its own environment.",
                     ))
                     .build(),
             ),
@@ -596,7 +686,12 @@ impl utoipa::Modify for BearerAuth {
                     .build(),
             )
             .build();
-        for route in ROUTES.iter().filter(|r| r.access == Access::Token) {
+        for route in ROUTES.iter().filter(|r| r.access != Access::Open) {
+            let scheme = if route.access == Access::Register {
+                REGISTER
+            } else {
+                BEARER
+            };
             // A route missing from the document is the routes test's to report.
             let Some(op) = openapi
                 .paths
@@ -606,7 +701,7 @@ impl utoipa::Modify for BearerAuth {
             else {
                 continue;
             };
-            op.security = Some(vec![SecurityRequirement::new(BEARER, Vec::<String>::new())]);
+            op.security = Some(vec![SecurityRequirement::new(scheme, Vec::<String>::new())]);
             op.responses
                 .responses
                 .entry("401".to_owned())

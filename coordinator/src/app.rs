@@ -27,6 +27,9 @@ pub struct Config {
     pub static_slots: u32,
     /// Bearer token of the API (`PCO_TOKEN`); `None`: open.
     pub token: Option<String>,
+    /// The registration credential (`PCO_REGISTER_TOKEN`): with tokens configured, the one
+    /// token `POST /v1/workers` takes, granting nothing else.
+    pub register_token: Option<String>,
     /// The pool's settings (timeouts, attempts, expiry, `PCO_WORKER_TOKEN`).
     pub pool: PoolConfig,
     /// Searches running at once; more jobs wait `queued`.
@@ -47,6 +50,7 @@ impl Default for Config {
             workers: Vec::new(),
             static_slots: 1,
             token: None,
+            register_token: None,
             pool: PoolConfig::default(),
             max_running: 64,
             max_body_bytes: 1 << 20,

@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
-use coordinator::api::{Access, ApiDoc, BEARER, ROUTES};
+use coordinator::api::{Access, ApiDoc, BEARER, REGISTER, ROUTES};
 use coordinator::campaign::Figure;
 use coordinator::{App, Config};
 use serde::de::DeserializeOwned;
@@ -84,6 +84,16 @@ fn every_route_is_documented_with_its_access() {
                     r.path
                 );
             }
+            Access::Register => {
+                assert_eq!(
+                    op["security"],
+                    json!([{ REGISTER: [] }]),
+                    "{} {} takes the registration token",
+                    r.method,
+                    r.path
+                );
+                assert!(op["responses"]["401"].is_object());
+            }
             Access::Open => assert!(
                 op.get("security").is_none(),
                 "{} {} is open",
@@ -134,7 +144,21 @@ fn every_route_is_documented_with_its_access() {
             r.method,
             r.path
         );
-        assert_eq!(r.access == Access::Token, r.path.starts_with("/v1/"));
+        // Under /v1/ the token, but registration, which takes its own credential only.
+        assert_eq!(
+            r.access != Access::Open,
+            r.path.starts_with("/v1/"),
+            "{} {}",
+            r.method,
+            r.path
+        );
+        assert_eq!(
+            r.access == Access::Register,
+            (r.method, r.path) == ("post", "/v1/workers"),
+            "{} {}",
+            r.method,
+            r.path
+        );
     }
 }
 
@@ -146,13 +170,14 @@ async fn the_router_guards_exactly_the_token_routes() {
     let app = App::start(Config {
         db: dir.path().join("coordinator.db"),
         token: Some("s3cret".into()),
+        register_token: Some("join".into()),
         ..Config::default()
     })
     .await
     .expect("start");
     let router = coordinator::api::router(app.clone());
     for r in ROUTES {
-        let uri = r.path.replace("{id}", "x");
+        let uri = r.path.replace("{id}", "x").replace("{url}", "x");
         let request = Request::builder()
             .method(r.method.to_ascii_uppercase().as_str())
             .uri(&uri)
@@ -164,7 +189,9 @@ async fn the_router_guards_exactly_the_token_routes() {
             .await
             .expect("body");
         match r.access {
-            Access::Token => assert_eq!(status, StatusCode::UNAUTHORIZED, "{} {uri}", r.method),
+            Access::Token | Access::Register => {
+                assert_eq!(status, StatusCode::UNAUTHORIZED, "{} {uri}", r.method)
+            }
             Access::Open => {
                 assert_eq!(status, StatusCode::OK, "{} {uri}", r.method);
                 if r.path == "/openapi.json" {

@@ -338,6 +338,21 @@ async fn lists_filter_and_page_without_gaps() {
         let m = body["error"]["message"].as_str().unwrap_or("");
         assert!(m.starts_with(field), "{q}: {m}");
     }
+    // A seq beyond SQLite's integers is the caller's mistake, not ours (issue 17).
+    let (s, v) = t
+        .api
+        .get(&format!(
+            "/v1/jobs/{}/evaluations?after=9223372036854775808",
+            ids[0]
+        ))
+        .await;
+    assert_eq!(s, 400, "{v}");
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .is_some_and(|m| m.starts_with("after:")),
+        "{v}"
+    );
     let (s, v) = t.api.get("/v1/campaigns?status=done").await;
     assert_eq!(s, 400, "{v}");
     let (s, v) = t.api.get("/v1/campaigns?limit=5").await;

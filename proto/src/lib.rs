@@ -62,4 +62,4 @@ pub use job::{
     JobRequest, JobResult, JobStatus, ListQuery, OptimizerMethod, OptimizerOptions, Phase, Phases,
     ScreenSummary, StartSummary, Starts,
 };
-pub use workers::{WorkerInfo, WorkerRegistration, WorkerView};
+pub use workers::{WorkerInfo, WorkerRegistration, WorkerRemoval, WorkerView};

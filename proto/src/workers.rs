@@ -60,6 +60,18 @@ pub struct WorkerInfo {
     pub cores: u32,
 }
 
+/// The answer of `DELETE /v1/workers/{url}`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct WorkerRemoval {
+    /// The worker removed.
+    pub url: String,
+    /// Cached simulations dropped with it (`?purge=true`; else 0).
+    pub purged_simulations: u64,
+    /// Jobs with rows from this worker (their rows stay and name it).
+    pub jobs: Vec<String>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -60,6 +60,14 @@ fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
         .parse()
         .map_err(|e| format!("--listen: {e}: {:?}", args.listen))?;
     let token = super::env_token("PCO_TOKEN");
+    let register_token = super::env_token("PCO_REGISTER_TOKEN");
+    if register_token.is_some() && register_token == token {
+        return Err(
+            "PCO_REGISTER_TOKEN must differ from PCO_TOKEN: the registration \
+                    credential grants nothing else"
+                .to_owned(),
+        );
+    }
     if !listen.ip().is_loopback() && token.is_none() && !args.insecure {
         return Err(format!(
             "--listen {listen}: refusing a non-loopback address without PCO_TOKEN \
@@ -73,6 +81,7 @@ fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
             workers: args.workers.clone(),
             static_slots: args.worker_slots.max(1),
             token,
+            register_token,
             pool: PoolConfig {
                 eval_timeout: seconds("eval-timeout", args.eval_timeout)?,
                 max_attempts: args.attempts.max(1),

@@ -160,7 +160,17 @@ enum Attempt {
 /// Normalises a worker base URL: `http://host:port` with a path prefix allowed, no trailing
 /// slash, no query. Errors say why, for `url` in a registration.
 pub fn normalise_url(url: &str) -> Result<String, String> {
+    if url.len() > MAX_URL_LEN {
+        return Err(format!(
+            "at most {MAX_URL_LEN} bytes, got {} bytes",
+            url.len()
+        ));
+    }
     let parsed = reqwest::Url::parse(url).map_err(|e| format!("not a URL ({e}): {url:?}"))?;
+    if !parsed.username().is_empty() || parsed.password().is_some() {
+        // Stored and shown in clear: no credentials in a worker's address.
+        return Err("must not carry credentials (user:password@)".to_owned());
+    }
     if parsed.scheme() != "http" {
         return Err(format!(
             "must be an http:// URL (TLS is not built in), got {url:?}"
@@ -173,6 +183,12 @@ pub fn normalise_url(url: &str) -> Result<String, String> {
     }
     Ok(url.trim_end_matches('/').to_owned())
 }
+
+/// Longest worker URL taken (registration, `--worker`).
+pub const MAX_URL_LEN: usize = 2048;
+
+/// Most slots a worker may claim.
+pub const MAX_SLOTS: u32 = 1024;
 
 fn lock(m: &Mutex<State>) -> MutexGuard<'_, State> {
     // A panic while holding the lock leaves plain data behind; keep going with it.
@@ -200,13 +216,35 @@ impl Pool {
         })
     }
 
+    /// Takes worker `url` out of the pool (its evaluations in flight finish); whether it
+    /// was in it.
+    pub fn remove(&self, url: &str) -> bool {
+        let mut st = lock(&self.inner.state);
+        let before = st.members.len();
+        st.members.retain(|m| m.url != url);
+        before != st.members.len()
+    }
+
+    /// Whether `url` is a static (`--worker`) member.
+    pub fn is_static(&self, url: &str) -> bool {
+        lock(&self.inner.state)
+            .members
+            .iter()
+            .any(|m| m.url == url && m.is_static)
+    }
+
     /// Adds or refreshes a worker. A static worker starts out of rotation until its first
     /// health check passes; a registration is a heartbeat and puts the worker in rotation.
+    /// A registration never changes a static entry.
     pub fn add(&self, url: &str, slots: u32, is_static: bool) {
         let mut st = lock(&self.inner.state);
         let now = Instant::now();
         let wall = proto::timestamp::now();
         if let Some(m) = st.members.iter_mut().find(|m| m.url == url) {
+            if m.is_static && !is_static {
+                // A registration never changes a static (`--worker`) entry.
+                return;
+            }
             m.slots = slots.max(1);
             m.last_heartbeat = now;
             m.last_seen = wall;

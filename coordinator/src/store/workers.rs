@@ -16,6 +16,53 @@ pub struct StoredWorker {
 }
 
 impl Store {
+    /// Forgets worker `url`; with `purge`, also every cached simulation it produced (rows of
+    /// jobs that used them stay: they name the worker). Returns whether it was known, the
+    /// simulations dropped and the jobs whose rows came from it, in one transaction.
+    pub async fn remove_worker(&self, url: &str, purge: bool) -> Result<(bool, u64, Vec<String>)> {
+        let _w = self.write.lock().await;
+        let mut tx = self.pool.begin().await?;
+        let known = sqlx::query("DELETE FROM workers WHERE url = ?")
+            .bind(url)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+            == 1;
+        let jobs: Vec<String> = sqlx::query_scalar(
+            "SELECT DISTINCT job_id FROM evaluations WHERE worker = ? ORDER BY job_id",
+        )
+        .bind(url)
+        .fetch_all(&mut *tx)
+        .await?;
+        let purged = if purge {
+            let fingerprints: Vec<String> =
+                sqlx::query_scalar("SELECT DISTINCT fingerprint FROM simulations WHERE worker = ?")
+                    .bind(url)
+                    .fetch_all(&mut *tx)
+                    .await?;
+            let n = sqlx::query("DELETE FROM simulations WHERE worker = ?")
+                .bind(url)
+                .execute(&mut *tx)
+                .await?
+                .rows_affected();
+            sqlx::query("DELETE FROM spectra WHERE worker = ?")
+                .bind(url)
+                .execute(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            // The in-memory index of cache keys is reloaded for those experiments.
+            let mut known_keys = self.known();
+            for f in fingerprints {
+                known_keys.remove(&f);
+            }
+            n
+        } else {
+            tx.commit().await?;
+            0
+        };
+        Ok((known || !jobs.is_empty(), purged, jobs))
+    }
+
     /// Records a worker's registration (or a static worker at start).
     pub async fn upsert_worker(&self, url: &str, slots: u32, is_static: bool) -> Result<()> {
         let _w = self.write.lock().await;
@@ -23,7 +70,8 @@ impl Store {
         sqlx::query(
             "INSERT INTO workers (url, slots, static, first_seen, last_seen) VALUES (?, ?, ?, ?, ?)
              ON CONFLICT (url) DO UPDATE SET slots = excluded.slots, static = excluded.static,
-                 last_seen = excluded.last_seen",
+                 last_seen = excluded.last_seen
+             WHERE workers.static = 0 OR excluded.static = 1",
         )
         .bind(url)
         .bind(i64::from(slots))

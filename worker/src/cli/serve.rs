@@ -46,7 +46,7 @@ pub struct Args {
     #[arg(long)]
     cache_mb: Option<usize>,
     /// Coordinator to register with (POST URL/v1/workers), repeated as a heartbeat;
-    /// sends $PCO_TOKEN as its bearer token when set.
+    /// sends $PCO_REGISTER_TOKEN as its bearer token when set.
     #[arg(long)]
     coordinator: Option<String>,
     /// URL the coordinator should use for this worker [default: http://BOUND_ADDRESS].

@@ -32,14 +32,16 @@ pub(crate) async fn require_token(
     }
 }
 
-/// Whether the request carries `Authorization: Bearer <token>`, compared in constant time.
-/// The coordinator's API uses the same check.
+/// Whether the request carries `Authorization: Bearer <token>`, compared in constant time;
+/// the scheme's name is case-insensitive (RFC 9110, 11.1). The coordinator's API uses the
+/// same check.
 pub fn bearer_matches(headers: &HeaderMap, token: &str) -> bool {
     headers
         .get(AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .map(str::trim)
+        .and_then(|v| v.split_once(' '))
+        .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+        .map(|(_, credentials)| credentials.trim())
         .is_some_and(|p| constant_time_eq(p.as_bytes(), token.as_bytes()))
 }
 

@@ -3,8 +3,10 @@
 //! A failure is logged and retried at the next beat, never fatal: a worker is useful to
 //! anyone who knows its address, with or without a coordinator.
 //!
-//! The bearer token sent is the coordinator's own, `PCO_TOKEN` from the environment when set
-//! (the worker's `PCO_WORKER_TOKEN` guards the opposite direction).
+//! The bearer token sent is the registration credential, `PCO_REGISTER_TOKEN` from the
+//! environment when set: a coordinator with tokens configured takes it, and only it, on
+//! `POST /v1/workers`, and it grants nothing else (the worker's `PCO_WORKER_TOKEN` guards
+//! the opposite direction).
 
 use std::time::Duration;
 
@@ -21,7 +23,9 @@ pub(crate) async fn heartbeat(
     mut stop: watch::Receiver<bool>,
 ) {
     let endpoint = format!("{}/v1/workers", coordinator.trim_end_matches('/'));
-    let token = std::env::var("PCO_TOKEN").ok().filter(|t| !t.is_empty());
+    let token = std::env::var("PCO_REGISTER_TOKEN")
+        .ok()
+        .filter(|t| !t.is_empty());
     let client = match reqwest::Client::builder().timeout(REQUEST_TIMEOUT).build() {
         Ok(c) => c,
         Err(e) => {

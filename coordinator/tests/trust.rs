@@ -1,0 +1,164 @@
+//! Trust boundaries (issue 17): registration takes its own credential and nothing else,
+//! never rewrites a static worker, refuses addresses with credentials and absurd sizes; a
+//! worker can be removed with the cache entries it produced.
+
+mod support;
+
+use std::time::Duration;
+
+use serde_json::{json, Value};
+use support::{stripe, tiny, Api, TestApp};
+
+const LONG: Duration = Duration::from_secs(120);
+
+fn job(name: &str, maxfev: u64) -> Value {
+    json!({"name": name, "experiment": tiny(), "band": stripe(4),
+           "optimizer": {"maxfev": maxfev, "xtol": 1e-3, "ftol": 1e-3}})
+}
+
+fn registration(url: &str, slots: u64) -> Value {
+    json!({"url": url, "slots": slots})
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn registration_takes_its_own_token_and_grants_nothing_else() {
+    let t = TestApp::spawn(&["http://127.0.0.1:9".to_owned()], |c| {
+        c.token = Some("user-token".into());
+        c.register_token = Some("join-token".into());
+        c.static_slots = 2;
+    })
+    .await;
+    let user = Api::new(&t.api.url).with_token("user-token");
+    let joiner = Api::new(&t.api.url).with_token("join-token");
+    // The user's token does not register; the registration token does not read.
+    let (s, _) = user
+        .post("/v1/workers", &registration("http://127.0.0.1:8", 1))
+        .await;
+    assert_eq!(s, 401);
+    let (s, _) = joiner.get("/v1/jobs").await;
+    assert_eq!(s, 401);
+    let (s, _) = joiner.post("/v1/jobs", &job("planted", 3)).await;
+    assert_eq!(s, 401);
+    let (s, v) = joiner
+        .post("/v1/workers", &registration("http://127.0.0.1:8", 1))
+        .await;
+    assert_eq!(s, 200, "{v}");
+    // A registration never changes a static worker.
+    let (s, v) = joiner
+        .post("/v1/workers", &registration("http://127.0.0.1:9", 64))
+        .await;
+    assert_eq!(s, 409, "{v}");
+    let (_, ws) = user.get("/v1/workers").await;
+    let fixed = ws
+        .as_array()
+        .expect("workers")
+        .iter()
+        .find(|w| w["url"] == "http://127.0.0.1:9")
+        .cloned()
+        .expect("the static worker");
+    assert_eq!(fixed["slots"], 2);
+    // Addresses and sizes.
+    for (body, field) in [
+        (registration("http://user:pw@127.0.0.1:7", 1), "url"),
+        (
+            registration(&format!("http://127.0.0.1:7/{}", "a".repeat(3000)), 1),
+            "url",
+        ),
+        (registration("http://127.0.0.1:7", 1025), "slots"),
+        (registration("http://127.0.0.1:7", 0), "slots"),
+    ] {
+        let (s, v) = joiner.post("/v1/workers", &body).await;
+        assert_eq!(s, 400, "{body}: {v}");
+        let m = v["error"]["message"].as_str().unwrap_or("");
+        assert!(m.starts_with(field), "{m}");
+    }
+    // The scheme's name is case-insensitive.
+    let r = reqwest::Client::new()
+        .get(format!("{}/v1/jobs", t.api.url))
+        .header("authorization", "bearer user-token")
+        .send()
+        .await
+        .expect("send");
+    assert_eq!(r.status(), 200);
+    t.stop().await;
+
+    // PCO_TOKEN without PCO_REGISTER_TOKEN: registration is closed.
+    let t = TestApp::spawn(&[], |c| c.token = Some("user-token".into())).await;
+    let user = Api::new(&t.api.url).with_token("user-token");
+    let (s, _) = user
+        .post("/v1/workers", &registration("http://127.0.0.1:8", 1))
+        .await;
+    assert_eq!(s, 401);
+    t.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_removed_worker_takes_its_cache_entries_with_it() {
+    let w = support::worker().await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let first = t.api.create_job(&job("before", 6)).await;
+    assert_eq!(t.api.wait_done(&first, LONG).await["status"], "succeeded");
+    let sims = support::simulations(&w.url).await;
+    // The same job again is served from the cache: nothing simulated.
+    let again = t.api.create_job(&job("cached", 6)).await;
+    assert_eq!(t.api.wait_done(&again, LONG).await["status"], "succeeded");
+    assert_eq!(support::simulations(&w.url).await, sims);
+
+    let encoded: String = w
+        .url
+        .bytes()
+        .map(|b| match b {
+            b'a'..=b'z' | b'A'..=b'Z' | b'0'..=b'9' | b'.' | b'-' | b'_' => (b as char).to_string(),
+            _ => format!("%{b:02X}"),
+        })
+        .collect();
+    let client = reqwest::Client::new();
+    let r = client
+        .delete(format!("{}/v1/workers/{encoded}?purge=true", t.api.url))
+        .send()
+        .await
+        .expect("delete");
+    assert_eq!(r.status(), 200);
+    let removed: Value = r.json().await.expect("json");
+    assert_eq!(removed["url"], json!(w.url));
+    assert!(
+        removed["purged_simulations"]
+            .as_u64()
+            .is_some_and(|n| n > 0),
+        "{removed}"
+    );
+    let jobs = removed["jobs"].as_array().expect("jobs");
+    assert!(jobs.contains(&json!(first)), "{removed}");
+    // The jobs keep their rows, naming the worker.
+    let rows = t.api.evaluations(&first).await;
+    assert!(rows.iter().any(|r| r["worker"] == json!(w.url)));
+    let (_, ws) = t.api.get("/v1/workers").await;
+    assert_eq!(ws, json!([]));
+    // Unknown worker; bad query.
+    let (s, v) = t.api.get("/v1/workers").await;
+    assert_eq!(s, 200, "{v}");
+    let r = client
+        .delete(format!(
+            "{}/v1/workers/http%3A%2F%2F127.0.0.1%3A1",
+            t.api.url
+        ))
+        .send()
+        .await
+        .expect("delete");
+    assert_eq!(r.status(), 404);
+    let r = client
+        .delete(format!("{}/v1/workers/{encoded}?purge=maybe", t.api.url))
+        .send()
+        .await
+        .expect("delete");
+    assert_eq!(r.status(), 400);
+
+    // Back in the pool, the purged points are simulated again, not served from the cache.
+    let (s, _) = t.api.post("/v1/workers", &registration(&w.url, 1)).await;
+    assert_eq!(s, 200);
+    let third = t.api.create_job(&job("after", 6)).await;
+    assert_eq!(t.api.wait_done(&third, LONG).await["status"], "succeeded");
+    assert!(support::simulations(&w.url).await > sims);
+    t.stop().await;
+    w.stop().await;
+}
