@@ -1,0 +1,583 @@
+"""The HTTP client of the coordinator's REST API (API.md, "Coordinator")."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import sys
+import tarfile
+import time
+from pathlib import Path
+from typing import Any, Dict, Iterable, Iterator, List, NamedTuple, Optional, Union
+from urllib.parse import quote
+
+import requests
+
+from . import __version__
+from ._errors import ApiError, UnsafeArchive, WaitTimeout, from_response
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python < 3.11 only
+    import tomli as tomllib
+
+__all__ = ["Client", "Event", "load_job", "extract_tar", "parse_sse", "TERMINAL"]
+
+Job = Dict[str, Any]
+JobRef = Union[str, Dict[str, Any]]
+PathLike = Union[str, "os.PathLike[str]"]
+
+#: Job statuses after which nothing changes unless the job is resumed.
+TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
+
+#: Most rows one ``GET /v1/jobs/{id}/evaluations`` page may ask for (the server's cap).
+MAX_EVALUATIONS_PAGE = 10_000
+
+
+def _job_id(job: JobRef) -> str:
+    """The id of a job given as its id or as a job dict (as returned by every method)."""
+    if isinstance(job, dict):
+        try:
+            return str(job["id"])
+        except KeyError:
+            raise ValueError("a job dict without an 'id' (pass the job as returned by the "
+                             "client, or its id)") from None
+    return str(job)
+
+
+def load_job(path: PathLike) -> Dict[str, Any]:
+    """Reads a job file, the body of ``POST /v1/jobs`` as JSON (``.json``) or TOML
+    (``.toml``, like ``examples/quick.toml``), into a dict.
+
+    Raises ``ValueError`` for another extension, and for a campaign file (one with
+    ``[[job]]`` or ``[[fixed]]`` entries: submit those with
+    :meth:`Client.submit_campaign`).
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".json":
+        with p.open("rb") as f:
+            body = json.load(f)
+    elif suffix == ".toml":
+        with p.open("rb") as f:
+            body = tomllib.load(f)
+    else:
+        raise ValueError(f"{p}: a job file is .json or .toml, not {suffix or 'without extension'!r}")
+    if not isinstance(body, dict):
+        raise ValueError(f"{p}: a job is a JSON object, not {type(body).__name__}")
+    if "job" in body or "fixed" in body:
+        raise ValueError(f"{p} is a campaign file ([[job]] / [[fixed]] entries): "
+                         "submit it with Client.submit_campaign")
+    return body
+
+
+class Client:
+    """A client of one coordinator.
+
+    Args:
+        url: the coordinator's base URL, e.g. ``"http://127.0.0.1:7070"``.
+        token: the API's bearer token (the coordinator's ``PCO_TOKEN``), sent as
+            ``Authorization: Bearer <token>`` on every request; ``None`` sends none (the
+            environment is not read: pass ``os.environ["PCO_TOKEN"]`` to use it).
+        timeout: seconds allowed for one ordinary request (connect and each read);
+            reports get :attr:`report_timeout`.
+        session: a ``requests.Session`` to use (proxies, TLS settings, retries); a new
+            one by default.
+
+    Every method that takes a job takes its id or the job dict itself. An error answer
+    raises :class:`pco.ApiError` (a subclass per status, e.g. :class:`pco.NotFound`)
+    with the server's ``code`` and ``message``; a failure to connect raises ``requests``'
+    own ``requests.ConnectionError``.
+    """
+
+    #: Seconds allowed for a report: the first report of a job may ask a worker for the
+    #: best point's spectrum (the coordinator waits up to five minutes for it).
+    report_timeout: float = 360.0
+
+    def __init__(self, url: str, token: Optional[str] = None, *, timeout: float = 60.0,
+                 session: Optional[requests.Session] = None) -> None:
+        if not re.match(r"^https?://", url):
+            raise ValueError(f"url: expected http://HOST:PORT or https://..., got {url!r}")
+        self.url = url.rstrip("/")
+        self.token = token
+        self.timeout = timeout
+        self._session = session if session is not None else requests.Session()
+        self._session.headers.setdefault("User-Agent", f"pco-client/{__version__}")
+        if token is not None:
+            self._session.headers["Authorization"] = f"Bearer {token}"
+
+    def __repr__(self) -> str:
+        return f"pco.Client({self.url!r}{', token=...' if self.token else ''})"
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Closes the HTTP session's connections."""
+        self._session.close()
+
+    # -- HTTP ------------------------------------------------------------------------
+
+    def _request(self, method: str, path: str, *, timeout: Optional[float] = None,
+                 **kwargs: Any) -> requests.Response:
+        """One request; a non-2xx answer raises its :class:`ApiError`."""
+        resp = self._session.request(method, self.url + path,
+                                     timeout=timeout if timeout is not None else self.timeout,
+                                     **kwargs)
+        if resp.status_code >= 400:
+            text = resp.text
+            try:
+                parsed = resp.json()
+            except ValueError:
+                parsed = None
+            raise from_response(resp.status_code, text, parsed)
+        return resp
+
+    def _json(self, method: str, path: str, **kwargs: Any) -> Any:
+        return self._request(method, path, **kwargs).json()
+
+    @staticmethod
+    def _path(job: JobRef, tail: str = "") -> str:
+        return f"/v1/jobs/{quote(_job_id(job), safe='')}{tail}"
+
+    # -- jobs ------------------------------------------------------------------------
+
+    def submit(self, job: Union[Dict[str, Any], PathLike]) -> Job:
+        """Creates a job and starts its search: ``POST /v1/jobs``.
+
+        Args:
+            job: the request as a dict (``{"name", "experiment", "band", "optimizer"}``,
+                API.md), or the path of a ``.json`` or ``.toml`` job file (see
+                :func:`load_job`).
+
+        Returns:
+            The new job (status ``queued`` or ``running``); its ``"id"`` is what the other
+            methods take (as does the dict itself).
+
+        Raises:
+            pco.BadRequest: invalid request; ``.message`` names the field.
+        """
+        body = job if isinstance(job, dict) else load_job(job)
+        return self._json("POST", "/v1/jobs", json=body)
+
+    def iter_jobs(self, status: Optional[str] = None, name: Optional[str] = None,
+                  page_size: Optional[int] = None) -> Iterator[Job]:
+        """Jobs newest first, one page at a time (``GET /v1/jobs``), following the
+        ``x-next-cursor`` header until the last page (which has none)."""
+        params: Dict[str, Any] = {}
+        if status is not None:
+            params["status"] = status
+        if name is not None:
+            params["name"] = name
+        if page_size is not None:
+            params["limit"] = page_size
+        seen = set()
+        while True:
+            resp = self._request("GET", "/v1/jobs", params=params)
+            page = resp.json()
+            for j in page:
+                yield j
+            cursor = resp.headers.get("x-next-cursor")
+            if not cursor or not page:
+                return
+            if cursor in seen:  # a server bug would otherwise loop forever
+                raise RuntimeError(f"GET /v1/jobs: the server repeated the cursor {cursor!r}")
+            seen.add(cursor)
+            params["cursor"] = cursor
+
+    def jobs(self, status: Optional[str] = None, name: Optional[str] = None,
+             limit: Optional[int] = None, page_size: Optional[int] = None) -> List[Job]:
+        """Jobs, newest first: ``GET /v1/jobs``, every page.
+
+        Args:
+            status: only jobs of this status (``queued``, ``running``, ``succeeded``,
+                ``failed``, ``cancelled``).
+            name: only jobs of this name.
+            limit: at most this many jobs (all when ``None``).
+            page_size: jobs per request (the server's default when ``None``, or ``limit``
+                when that is smaller).
+        """
+        if limit is not None and limit <= 0:
+            return []
+        if page_size is None and limit is not None:
+            page_size = limit
+        out: List[Job] = []
+        for j in self.iter_jobs(status=status, name=name, page_size=page_size):
+            out.append(j)
+            if limit is not None and len(out) >= limit:
+                break
+        return out
+
+    def job(self, job: JobRef) -> Job:
+        """One job: ``GET /v1/jobs/{id}``. Raises :class:`pco.NotFound` when unknown."""
+        return self._json("GET", self._path(job))
+
+    def cancel(self, job: JobRef) -> Job:
+        """Cancels a queued or running job (``POST /v1/jobs/{id}/cancel``; the server
+        waits for its search to stop) and returns it, ``cancelled``. Its evaluations stay:
+        :meth:`resume` continues from them. Raises :class:`pco.Conflict` when the job has
+        already finished."""
+        return self._json("POST", self._path(job, "/cancel"))
+
+    def resume(self, job: JobRef) -> Job:
+        """Resumes a failed or cancelled job from its stored evaluations
+        (``POST /v1/jobs/{id}/resume``) and returns it, queued or running again. Raises
+        :class:`pco.Conflict` when the job is not failed or cancelled."""
+        return self._json("POST", self._path(job, "/resume"))
+
+    def wait(self, job: JobRef, progress: bool = True, timeout: Optional[float] = None,
+             interval: float = 0.5, retry_for: float = 30.0) -> Job:
+        """Waits for a job to finish, polling ``GET /v1/jobs/{id}``, and returns the job.
+
+        A job that ends ``failed`` or ``cancelled`` is returned like a ``succeeded`` one,
+        without raising: look at ``job["status"]`` (and ``job["error"]`` for why it
+        failed).
+
+        Args:
+            progress: write a progress line (status, nfev, best value so far, phase) to
+                stderr, rewritten in place on a terminal or in a notebook.
+            timeout: give up after this many seconds, raising :class:`pco.WaitTimeout`
+                (the job itself goes on); ``None`` waits for ever.
+            interval: seconds between polls.
+            retry_for: a coordinator that cannot be reached or answers 502/503/504 (a
+                restart, say: its jobs resume by themselves) is asked again for up to this
+                many seconds in a row before the error is raised.
+
+        Raises:
+            pco.WaitTimeout: ``timeout`` passed first.
+            pco.NotFound: no such job.
+        """
+        job_id = _job_id(job)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        line = _ProgressLine(sys.stderr) if progress else None
+        failing_since: Optional[float] = None
+        last: Job = job if isinstance(job, dict) else {"id": job_id}
+        try:
+            while True:
+                try:
+                    last = self.job(job_id)
+                    failing_since = None
+                except (requests.ConnectionError, requests.Timeout, ApiError) as e:
+                    if isinstance(e, ApiError) and e.status not in (502, 503, 504):
+                        raise
+                    now = time.monotonic()
+                    failing_since = failing_since or now
+                    if now - failing_since > retry_for:
+                        raise
+                else:
+                    if line is not None:
+                        line.show(_progress_text(last))
+                    if last.get("status") in TERMINAL:
+                        return last
+                if deadline is not None:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        raise WaitTimeout(
+                            f"job {job_id} still {last.get('status', 'unknown')} after "
+                            f"{timeout} s", last)
+                    time.sleep(min(interval, remaining))
+                else:
+                    time.sleep(interval)
+        finally:
+            if line is not None:
+                line.end()
+
+    # -- evaluations -----------------------------------------------------------------
+
+    def iter_evaluations(self, job: JobRef, after: Optional[int] = None,
+                         page_size: int = MAX_EVALUATIONS_PAGE) -> Iterator[Dict[str, Any]]:
+        """Evaluation rows in ``seq`` order, fetched a page at a time.
+
+        ``seq`` starts at 0 and the server answers the rows with ``seq > after``, so the
+        first page is asked for *without* ``after`` (``after=0`` would skip row 0), each
+        later one with ``after`` = the last ``seq`` received, until a page comes back
+        shorter than ``page_size``.
+        """
+        if not 1 <= page_size <= MAX_EVALUATIONS_PAGE:
+            raise ValueError(f"page_size: 1 to {MAX_EVALUATIONS_PAGE}, got {page_size}")
+        path = self._path(job, "/evaluations")
+        while True:
+            params: Dict[str, Any] = {"limit": page_size}
+            if after is not None:
+                params["after"] = after
+            page = self._json("GET", path, params=params)
+            for row in page:
+                yield row
+            if len(page) < page_size:
+                return
+            after = page[-1]["seq"]
+
+    def evaluations(self, job: JobRef, after: Optional[int] = None,
+                    page_size: int = MAX_EVALUATIONS_PAGE) -> List[Dict[str, Any]]:
+        """Every evaluated point of a job, in ``seq`` order (``GET
+        /v1/jobs/{id}/evaluations``, all pages), as dicts: ``seq``, ``x``, ``densities``,
+        ``band_energy``, ``value`` (the normalised objective; ``None`` when not finite),
+        ``source`` (``"worker"`` or ``"cache"``), ``worker``, ``elapsed_s``,
+        ``created_at``, ``phase``, ``start``, ``step``.
+
+        Args:
+            after: only rows with ``seq > after`` (all when ``None``).
+            page_size: rows per request (at most 10 000).
+        """
+        return list(self.iter_evaluations(job, after=after, page_size=page_size))
+
+    def evaluations_frame(self, job: JobRef) -> "Any":
+        """Every evaluated point of a job as a ``pandas.DataFrame``, one row per
+        evaluation in ``seq`` order.
+
+        Read from ``GET /v1/jobs/{id}/evaluations.csv`` with ``pandas.read_csv`` rather
+        than built from :meth:`evaluations`: the server streams the CSV in one response,
+        and pandas parses it in C, where the JSON path would page through 10 000-row
+        pages and build a Python dict per row (100 000 rows: one request and a few
+        hundred milliseconds instead of ten requests and a million dict entries).
+        Columns: ``seq, phase, start, step, source, worker, elapsed_s, created_at, value,
+        band_energy, x0..x{n-1}, d0..d{n-1}, L_Gamma_1..L_Gamma_5`` (the server's CSV
+        header), ``created_at`` parsed as UTC datetimes; a non-finite value is NaN.
+
+        Needs pandas (``pip install 'pco-client[pandas]'``); the rest of the client does
+        not.
+        """
+        pd = _pandas()
+        resp = self._request("GET", self._path(job, "/evaluations.csv"), stream=True)
+        try:
+            resp.raw.decode_content = True
+            frame = pd.read_csv(resp.raw)
+        finally:
+            resp.close()
+        if "created_at" in frame.columns:
+            frame["created_at"] = pd.to_datetime(frame["created_at"], utc=True)
+        return frame
+
+    def events(self, job: JobRef, last_event_id: Optional[Union[int, str]] = None,
+               read_timeout: Optional[float] = None) -> Iterator["Event"]:
+        """The job's server-sent events, ``GET /v1/jobs/{id}/events``, as they come:
+        ``Event("evaluation", id=SEQ, data=<evaluation row dict>)`` per stored evaluation
+        and ``Event("status", id=..., data=<job dict>)`` per status change. The iterator
+        ends when the server closes the stream; ``break`` out of it to stop earlier.
+
+        Args:
+            last_event_id: continue after this event id (sent as ``Last-Event-ID``, as a
+                browser does on reconnecting).
+            read_timeout: seconds without a byte (event or keep-alive) before
+                ``requests.ReadTimeout``; ``None`` waits for ever.
+        """
+        headers = {"Accept": "text/event-stream"}
+        if last_event_id is not None:
+            headers["Last-Event-ID"] = str(last_event_id)
+        resp = self._request("GET", self._path(job, "/events"), headers=headers,
+                             stream=True, timeout=(self.timeout, read_timeout))
+        try:
+            yield from parse_sse(resp.iter_lines(decode_unicode=True))
+        finally:
+            resp.close()
+
+    # -- reports and campaigns -------------------------------------------------------
+
+    def report(self, job: JobRef, folder: PathLike) -> Path:
+        """Downloads a job's report (``GET /v1/jobs/{id}/report``, a tar archive) and
+        extracts it into ``folder`` (created if missing): ``README.md``, ``result.json``,
+        ``evaluations.csv``, the PNGs. Works at any state of the job (an unfinished one
+        shows what is stored). Returns the folder's path.
+
+        Raises:
+            pco.UnsafeArchive: a member with an absolute path, a ``..`` component, or
+                that is a link or device; nothing is extracted then.
+        """
+        return self._extract(self._path(job, "/report"), folder)
+
+    def submit_campaign(self, path: PathLike) -> Dict[str, Any]:
+        """Submits a campaign file (TOML, ``examples/README.md``) as ``POST /v1/campaigns``
+        with ``Content-Type: application/toml``, and returns the campaign: ``id``,
+        ``name``, ``status``, ``jobs`` (each with its ``job_id``) and ``fixed``.
+
+        A campaign is identified by its ``name``: submitting the same name again updates
+        that campaign (same ``id``, same jobs) and simulates nothing already stored.
+
+        Raises:
+            pco.BadRequest: the file is invalid; ``.message`` names the entry and field.
+        """
+        text = Path(path).read_bytes()
+        return self._json("POST", "/v1/campaigns", data=text,
+                          headers={"Content-Type": "application/toml"})
+
+    def campaigns(self) -> List[Dict[str, Any]]:
+        """Every campaign, newest first: ``GET /v1/campaigns``."""
+        return self._json("GET", "/v1/campaigns")
+
+    def campaign(self, campaign: JobRef) -> Dict[str, Any]:
+        """One campaign: ``GET /v1/campaigns/{id}``. Raises :class:`pco.NotFound`."""
+        return self._json("GET", f"/v1/campaigns/{quote(_job_id(campaign), safe='')}")
+
+    def campaign_report(self, campaign: JobRef, folder: PathLike) -> Path:
+        """Like :meth:`report`, for a campaign: ``GET /v1/campaigns/{id}/report``."""
+        return self._extract(f"/v1/campaigns/{quote(_job_id(campaign), safe='')}/report",
+                             folder)
+
+    def workers(self) -> List[Dict[str, Any]]:
+        """The worker pool: ``GET /v1/workers``."""
+        return self._json("GET", "/v1/workers")
+
+    def _extract(self, path: str, folder: PathLike) -> Path:
+        resp = self._request("GET", path, timeout=self.report_timeout)
+        return extract_tar(resp.content, folder)
+
+
+# -- helpers -------------------------------------------------------------------------
+
+
+class Event(NamedTuple):
+    """One server-sent event: its ``event`` name (``"message"`` when the server gave
+    none), its ``id`` (``None`` when none), and its ``data``, parsed as JSON when it is
+    JSON, else the text."""
+
+    event: str
+    id: Optional[str]
+    data: Any
+
+
+def parse_sse(lines: Iterable[str]) -> Iterator[Event]:
+    """Events of a ``text/event-stream`` given line by line (the WHATWG rules: ``field:
+    value`` lines, one leading space of the value dropped, ``data`` lines joined by
+    newlines, a blank line ending an event, ``:`` lines comments; the id carries over to
+    later events until a new one is given)."""
+    event, ident, data = "", None, []  # type: str, Optional[str], List[str]
+    for line in lines:
+        if line is None:
+            continue
+        if line == "":
+            if data:
+                text = "\n".join(data)
+                try:
+                    value: Any = json.loads(text)
+                except ValueError:
+                    value = text
+                yield Event(event or "message", ident, value)
+            event, data = "", []
+            continue
+        if line.startswith(":"):
+            continue
+        field, _, value = line.partition(":")
+        if value.startswith(" "):
+            value = value[1:]
+        if field == "event":
+            event = value
+        elif field == "data":
+            data.append(value)
+        elif field == "id" and "\0" not in value:
+            ident = value
+    # An event cut off before its blank line is dropped, as the WHATWG rules say.
+
+
+def _pandas() -> Any:
+    try:
+        import pandas
+    except ImportError as e:
+        raise ImportError(
+            "pco.Client.evaluations_frame needs pandas: pip install 'pco-client[pandas]' "
+            "(or pip install pandas); Client.evaluations returns the same rows as dicts "
+            "without it") from e
+    return pandas
+
+
+def _unsafe_reason(member: tarfile.TarInfo) -> Optional[str]:
+    name = member.name
+    if not name:
+        return "an empty name"
+    if name.startswith(("/", "\\")) or re.match(r"^[A-Za-z]:", name) or os.path.isabs(name):
+        return "an absolute path"
+    if ".." in re.split(r"[/\\]+", name):
+        return "a '..' component"
+    if not (member.isfile() or member.isdir()):
+        return "neither a file nor a folder (a link or device)"
+    return None
+
+
+def extract_tar(data: bytes, folder: PathLike) -> Path:
+    """Extracts a tar archive (bytes) into ``folder``, created if missing, after checking
+    every member: an absolute path, a ``..`` component, or a member that is not a plain
+    file or folder raises :class:`pco.UnsafeArchive` and nothing is extracted. Returns the
+    folder's path."""
+    dest = Path(folder)
+    with tarfile.open(fileobj=io.BytesIO(data), mode="r:*") as tar:
+        members = tar.getmembers()
+        for m in members:
+            reason = _unsafe_reason(m)
+            if reason is not None:
+                raise UnsafeArchive(f"report archive member {m.name!r}: {reason}; "
+                                    "nothing extracted")
+        dest.mkdir(parents=True, exist_ok=True)
+        if hasattr(tarfile, "data_filter"):
+            tar.extractall(dest, members=members, filter="data")
+        else:  # pragma: no cover - Pythons before the extraction filters
+            tar.extractall(dest, members=members)
+    return dest
+
+
+def _progress_text(job: Job) -> str:
+    parts = [f"job {str(job.get('id', ''))[:8]}"]
+    if job.get("name") and job.get("name") != job.get("id"):
+        parts[0] += f" {job['name']}"
+    parts.append(str(job.get("status", "?")))
+    parts.append(f"nfev {job.get('nfev', 0)}")
+    best = job.get("best") or {}
+    fun = best.get("fun") if isinstance(best, dict) else None
+    if fun is not None:
+        parts.append(f"best {fun:.6g}")
+    prog = job.get("progress")
+    if isinstance(prog, dict) and prog.get("phase"):
+        phase = str(prog["phase"])
+        if phase == "screen" and prog.get("screen_total"):
+            phase += f" {prog.get('screen_done', 0)}/{prog['screen_total']}"
+        elif prog.get("starts_total"):
+            phase += f" {prog.get('starts_done', 0)}/{prog['starts_total']} done"
+        parts.append(phase)
+    if job.get("status") == "failed" and job.get("error"):
+        parts.append(f"error: {job['error']}")
+    return ", ".join(parts)
+
+
+class _ProgressLine:
+    """One status line on a stream: rewritten in place (``\\r``) on a terminal or in a
+    notebook; elsewhere (a log file) a new line when the text changes, at most every five
+    seconds, and the last one always."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        isatty = getattr(stream, "isatty", lambda: False)
+        self.inplace = bool(isatty()) or "ipykernel" in sys.modules
+        self.shown = ""
+        self.pending = ""
+        self.width = 0
+        self.last_write = 0.0
+
+    def show(self, text: str) -> None:
+        if text == self.shown:
+            return
+        if self.inplace:
+            self.stream.write("\r" + text.ljust(self.width))
+            self.width = len(text)
+            self.stream.flush()
+            self.shown = text
+        elif time.monotonic() - self.last_write >= 5.0:
+            self._line(text)
+        else:
+            self.pending = text
+
+    def _line(self, text: str) -> None:
+        self.stream.write(text + "\n")
+        self.stream.flush()
+        self.shown, self.pending = text, ""
+        self.last_write = time.monotonic()
+
+    def end(self) -> None:
+        if self.inplace:
+            if self.shown:
+                self.stream.write("\n")
+                self.stream.flush()
+        elif self.pending:
+            self._line(self.pending)

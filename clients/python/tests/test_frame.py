@@ -1,0 +1,75 @@
+"""`evaluations_frame` (from `GET /v1/jobs/{id}/evaluations.csv`) and the README's
+notebook example."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+
+from conftest import ROOT, tiny_job, unique
+
+pd = pytest.importorskip("pandas")
+
+CSV_MISSING = "GET /v1/jobs/{id}/evaluations.csv is not on main yet"
+
+
+@pytest.mark.skip(reason=CSV_MISSING)
+def test_the_frame_has_one_row_per_evaluation_with_the_jsons_values(client, done_job):
+    rows = client.evaluations(done_job)
+    df = client.evaluations_frame(done_job)
+    assert len(df) == len(rows) == done_job["nfev"]
+    assert list(df["seq"]) == list(range(done_job["nfev"]))
+    for r, value, be in zip(rows, df["value"], df["band_energy"]):
+        if r["value"] is None:
+            assert math.isnan(value)
+        else:
+            assert value == r["value"]  # the same f64, printed and parsed exactly
+        assert be == r["band_energy"]
+    assert list(df["x0"]) == [r["x"][0] for r in rows]
+    assert list(df["d1"]) == [r["densities"][1] for r in rows]
+    assert list(df["source"]) == [r["source"] for r in rows]
+    head = list(df.columns)
+    assert head[:10] == ["seq", "phase", "start", "step", "source", "worker", "elapsed_s",
+                         "created_at", "value", "band_energy"]
+    assert head[10:] == ["x0", "x1", "d0", "d1"] + [f"L_Gamma_{i}" for i in range(1, 6)]
+    assert str(df["created_at"].dtype).startswith("datetime64")
+
+
+def readme_example() -> str:
+    text = (ROOT / "clients" / "python" / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks, "no ```python block in clients/python/README.md"
+    return blocks[0]
+
+
+def test_the_readme_example_is_five_lines():
+    assert len(readme_example().strip().splitlines()) == 5
+
+
+@pytest.mark.skip(reason=CSV_MISSING)
+def test_the_readme_example_runs_and_plots_the_objective(stack, tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    code = readme_example()
+    url = re.search(r'pco\.Client\("([^"]+)"\)', code).group(1)
+    job_file = re.search(r'submit\("([^"]+)"\)', code).group(1)
+    assert job_file == "examples/quick.toml" and (ROOT / job_file).is_file()
+    # The same lines against the test coordinator, on a tiny job instead of quick.toml
+    # (a minute of simulation).
+    (tmp_path / "examples").mkdir()
+    import json
+    (tmp_path / "examples" / "quick.json").write_text(json.dumps(tiny_job(unique("readme"))))
+    code = code.replace(url, stack.url).replace(job_file, "examples/quick.json")
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    ax = plt.gca()
+    line = ax.get_lines()[0]
+    assert len(line.get_ydata()) == scope["df"].shape[0] > 0
+    assert ax.get_yscale() == "log"
+    plt.close("all")
