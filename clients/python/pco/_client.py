@@ -400,8 +400,19 @@ class Client:
 
         Raises:
             pco.BadRequest: the file is invalid; ``.message`` names the entry and field.
+            ValueError: the file has neither ``[[job]]`` nor ``[[fixed]]`` entries (a plain
+                job file: :meth:`submit` takes it); nothing is sent.
         """
         text = Path(path).read_bytes()
+        try:
+            parsed = tomllib.loads(text.decode("utf-8"))
+        except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+            parsed = None  # the server says what is wrong, naming the line
+        if isinstance(parsed, dict) and "job" not in parsed and "fixed" not in parsed:
+            # The server would store an empty campaign, "succeeded" at once.
+            raise ValueError(f"{path}: no [[job]] or [[fixed]] entry: a campaign file has "
+                             "some (examples/README.md); a plain job file is submitted "
+                             "with Client.submit")
         return self._json("POST", "/v1/campaigns", data=text,
                           headers={"Content-Type": "application/toml"})
 

@@ -344,3 +344,22 @@ def test_an_unknown_status_filter_is_a_bad_request(client):
     with pytest.raises(pco.BadRequest) as e:
         client.jobs(status="finished")
     assert "status" in e.value.message
+
+
+def test_a_plain_job_file_given_to_submit_campaign_is_refused_naming_submit(client, tmp_path):
+    from conftest import ROOT
+    with pytest.raises(ValueError, match="Client.submit"):
+        client.submit_campaign(ROOT / "examples" / "quick.toml")
+    empty = tmp_path / "empty.toml"
+    empty.write_text(f'name = "{unique("empty")}"\n[experiment]\nwave = "S"\n')
+    with pytest.raises(ValueError, match="no \\[\\[job\\]\\]"):
+        client.submit_campaign(empty)
+    assert all(c["name"] != "quick" for c in client.campaigns())
+
+
+def test_a_campaign_toml_syntax_error_is_the_servers_to_name(client, tmp_path):
+    path = tmp_path / "broken.toml"
+    path.write_text('name = "broken"\n[[job]\n')
+    with pytest.raises(pco.BadRequest) as e:
+        client.submit_campaign(path)
+    assert e.value.code == "invalid_request" and "line 2" in e.value.message
