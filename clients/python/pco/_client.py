@@ -35,6 +35,9 @@ TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
 #: Most rows one ``GET /v1/jobs/{id}/evaluations`` page may ask for (the server's cap).
 MAX_EVALUATIONS_PAGE = 10_000
 
+#: Most jobs or campaigns one ``GET /v1/jobs`` or ``GET /v1/campaigns`` page may ask for.
+MAX_LIST_PAGE = 1_000
+
 
 def _job_id(job: JobRef) -> str:
     """The id of a job given as its id or as a job dict (as returned by every method)."""
@@ -165,53 +168,70 @@ class Client:
         body = job if isinstance(job, dict) else load_job(job)
         return self._json("POST", "/v1/jobs", json=body)
 
-    def iter_jobs(self, status: Optional[str] = None, name: Optional[str] = None,
-                  page_size: Optional[int] = None) -> Iterator[Job]:
-        """Jobs newest first, one page at a time (``GET /v1/jobs``), following the
-        ``x-next-cursor`` header until the last page (which has none)."""
+    def _pages(self, path: str, status: Optional[str], name: Optional[str],
+               page_size: Optional[int]) -> Iterator[Dict[str, Any]]:
+        """The elements of a filtered, paged list (``GET /v1/jobs``, ``GET
+        /v1/campaigns``), following the ``x-next-cursor`` header to the last page, which
+        has none."""
         params: Dict[str, Any] = {}
         if status is not None:
             params["status"] = status
         if name is not None:
             params["name"] = name
         if page_size is not None:
+            if not 1 <= page_size <= MAX_LIST_PAGE:
+                raise ValueError(f"page_size: 1 to {MAX_LIST_PAGE}, got {page_size}")
             params["limit"] = page_size
         seen = set()
         while True:
-            resp = self._request("GET", "/v1/jobs", params=params)
+            resp = self._request("GET", path, params=params)
             page = resp.json()
-            for j in page:
-                yield j
+            yield from page
             cursor = resp.headers.get("x-next-cursor")
             if not cursor or not page:
                 return
-            if cursor in seen:  # a server bug would otherwise loop forever
-                raise RuntimeError(f"GET /v1/jobs: the server repeated the cursor {cursor!r}")
+            if cursor in seen:  # a server bug would otherwise loop for ever
+                raise RuntimeError(f"GET {path}: the server repeated the cursor {cursor!r}")
             seen.add(cursor)
             params["cursor"] = cursor
 
-    def jobs(self, status: Optional[str] = None, name: Optional[str] = None,
-             limit: Optional[int] = None, page_size: Optional[int] = None) -> List[Job]:
-        """Jobs, newest first: ``GET /v1/jobs``, every page.
-
-        Args:
-            status: only jobs of this status (``queued``, ``running``, ``succeeded``,
-                ``failed``, ``cancelled``).
-            name: only jobs of this name.
-            limit: at most this many jobs (all when ``None``).
-            page_size: jobs per request (the server's default when ``None``, or ``limit``
-                when that is smaller).
-        """
+    @staticmethod
+    def _collect(items: Iterator[Dict[str, Any]], limit: Optional[int]) -> List[Dict[str, Any]]:
+        out: List[Dict[str, Any]] = []
         if limit is not None and limit <= 0:
-            return []
-        if page_size is None and limit is not None:
-            page_size = limit
-        out: List[Job] = []
-        for j in self.iter_jobs(status=status, name=name, page_size=page_size):
-            out.append(j)
+            return out
+        for item in items:
+            out.append(item)
             if limit is not None and len(out) >= limit:
                 break
         return out
+
+    @staticmethod
+    def _page_size(limit: Optional[int], page_size: Optional[int]) -> Optional[int]:
+        if page_size is None and limit is not None and limit > 0:
+            return min(limit, MAX_LIST_PAGE)
+        return page_size
+
+    def iter_jobs(self, status: Optional[str] = None, name: Optional[str] = None,
+                  page_size: Optional[int] = None) -> Iterator[Job]:
+        """:meth:`jobs`, lazily: one request per page, as the iterator gets there."""
+        return self._pages("/v1/jobs", status, name, page_size)
+
+    def jobs(self, status: Optional[str] = None, name: Optional[str] = None,
+             limit: Optional[int] = None, page_size: Optional[int] = None) -> List[Job]:
+        """Jobs, newest first: ``GET /v1/jobs``, every page (the server answers at most
+        ``page_size`` per request and the next page's cursor in ``x-next-cursor``).
+
+        Args:
+            status: only jobs of this status (``queued``, ``running``, ``succeeded``,
+                ``failed``, ``cancelled``; another is a :class:`pco.BadRequest`).
+            name: only jobs whose name contains this text (case-sensitive).
+            limit: at most this many jobs (all when ``None``).
+            page_size: jobs per request, 1 to 1000 (the server's default, 100, when
+                ``None``, or ``limit`` when that is smaller).
+        """
+        return self._collect(
+            self.iter_jobs(status, name, self._page_size(limit, page_size)), limit)
 
     def job(self, job: JobRef) -> Job:
         """One job: ``GET /v1/jobs/{id}``. Raises :class:`pco.NotFound` when unknown."""
@@ -333,11 +353,17 @@ class Client:
         Read from ``GET /v1/jobs/{id}/evaluations.csv`` with ``pandas.read_csv`` rather
         than built from :meth:`evaluations`: the server streams the CSV in one response,
         and pandas parses it in C, where the JSON path would page through 10 000-row
-        pages and build a Python dict per row (100 000 rows: one request and a few
-        hundred milliseconds instead of ten requests and a million dict entries).
-        Columns: ``seq, phase, start, step, source, worker, elapsed_s, created_at, value,
-        band_energy, x0..x{n-1}, d0..d{n-1}, L_Gamma_1..L_Gamma_5`` (the server's CSV
-        header), ``created_at`` parsed as UTC datetimes; a non-finite value is NaN.
+        pages and build a Python dict per row (100 000 rows: one request instead of ten,
+        and no million-entry dicts). Every float has the same bits as in
+        :meth:`evaluations` (the server writes them shortest-round-trip; pandas before 3
+        is asked for ``float_precision="round_trip"``, its default parser may differ in
+        the last digit; pandas 3 parses exactly and deprecates the option).
+
+        Columns, as the server writes them: ``seq, source, worker, elapsed_s,
+        band_energy, value, x0..x{n-1}, d0..d{n-1}, created_at, phase, start, step,
+        L_Gamma_1..L_Gamma_5`` (the band energies of SPEC's five stripes; NaN where not
+        stored). ``created_at`` is parsed as UTC datetimes; a non-finite ``value`` is NaN
+        or inf (JSON's ``null``), a cache hit's ``worker`` NaN.
 
         Needs pandas (``pip install 'pco-client[pandas]'``); the rest of the client does
         not.
@@ -346,33 +372,60 @@ class Client:
         resp = self._request("GET", self._path(job, "/evaluations.csv"), stream=True)
         try:
             resp.raw.decode_content = True
-            frame = pd.read_csv(resp.raw)
+            frame = pd.read_csv(resp.raw, **_exact_floats(pd))
         finally:
             resp.close()
         if "created_at" in frame.columns:
             frame["created_at"] = pd.to_datetime(frame["created_at"], utc=True)
         return frame
 
+    def best(self, job: JobRef) -> Dict[str, Any]:
+        """The job's best point so far, ``GET /v1/jobs/{id}/best``: ``fun``, ``x``,
+        ``densities``, ``stripes`` (its band energies in SPEC's five stripes Gamma_1..5)
+        and ``theta`` (each over the homogeneous column's). Raises :class:`pco.NotFound`
+        when the job has no finite value yet."""
+        return self._json("GET", self._path(job, "/best"))
+
     def events(self, job: JobRef, last_event_id: Optional[Union[int, str]] = None,
+               until_done: bool = True,
                read_timeout: Optional[float] = None) -> Iterator["Event"]:
-        """The job's server-sent events, ``GET /v1/jobs/{id}/events``, as they come:
-        ``Event("evaluation", id=SEQ, data=<evaluation row dict>)`` per stored evaluation
-        and ``Event("status", id=..., data=<job dict>)`` per status change. The iterator
-        ends when the server closes the stream; ``break`` out of it to stop earlier.
+        """The job's server-sent events, ``GET /v1/jobs/{id}/events``, as they come.
+
+        The server sends first a ``status`` event (``data``: the job, as :meth:`job`
+        answers it; no ``id``), then an ``evaluation`` event for every stored row
+        (``id``: its ``seq``; ``data``: the row, as :meth:`evaluations` gives it), then,
+        live, each new row and a ``status`` event at every change of status. It never
+        closes the stream itself, so with ``until_done`` (the default) the iterator ends
+        once the job has a final status (``succeeded``, ``failed``, ``cancelled``) and
+        every one of its ``nfev`` rows has been yielded; ``until_done=False`` follows for
+        ever (a cancelled job may be resumed): ``break`` out of the loop to stop.
 
         Args:
-            last_event_id: continue after this event id (sent as ``Last-Event-ID``, as a
-                browser does on reconnecting).
-            read_timeout: seconds without a byte (event or keep-alive) before
-                ``requests.ReadTimeout``; ``None`` waits for ever.
+            last_event_id: continue after this evaluation's ``seq`` (sent as
+                ``Last-Event-ID``, as a browser does on reconnecting); the status event
+                still comes first.
+            until_done: end once the job has finished and all its rows were yielded.
+            read_timeout: seconds without a byte (an event, or the server's keep-alive
+                comment every 15 s) before the iterator raises
+                ``requests.ConnectionError`` (read timed out); ``None`` waits for ever.
         """
         headers = {"Accept": "text/event-stream"}
         if last_event_id is not None:
             headers["Last-Event-ID"] = str(last_event_id)
         resp = self._request("GET", self._path(job, "/events"), headers=headers,
                              stream=True, timeout=(self.timeout, read_timeout))
+        # Rows seen: the seq of the last one (-1: none yet).
+        last_seq = -1 if last_event_id is None else int(last_event_id)
+        final: Optional[Dict[str, Any]] = None
         try:
-            yield from parse_sse(resp.iter_lines(decode_unicode=True))
+            for ev in parse_sse(resp.iter_lines(decode_unicode=True)):
+                yield ev
+                if ev.event == "evaluation" and isinstance(ev.data, dict):
+                    last_seq = max(last_seq, int(ev.data.get("seq", last_seq)))
+                elif ev.event == "status" and isinstance(ev.data, dict):
+                    final = ev.data if ev.data.get("status") in TERMINAL else None
+                if until_done and final is not None and last_seq + 1 >= int(final.get("nfev", 0)):
+                    return
         finally:
             resp.close()
 
@@ -416,9 +469,18 @@ class Client:
         return self._json("POST", "/v1/campaigns", data=text,
                           headers={"Content-Type": "application/toml"})
 
-    def campaigns(self) -> List[Dict[str, Any]]:
-        """Every campaign, newest first: ``GET /v1/campaigns``."""
-        return self._json("GET", "/v1/campaigns")
+    def iter_campaigns(self, status: Optional[str] = None, name: Optional[str] = None,
+                       page_size: Optional[int] = None) -> Iterator[Dict[str, Any]]:
+        """:meth:`campaigns`, lazily."""
+        return self._pages("/v1/campaigns", status, name, page_size)
+
+    def campaigns(self, status: Optional[str] = None, name: Optional[str] = None,
+                  limit: Optional[int] = None,
+                  page_size: Optional[int] = None) -> List[Dict[str, Any]]:
+        """Campaigns, newest first: ``GET /v1/campaigns``, every page; the arguments as
+        :meth:`jobs`' (a campaign's status is ``running``, ``succeeded`` or ``failed``)."""
+        return self._collect(
+            self.iter_campaigns(status, name, self._page_size(limit, page_size)), limit)
 
     def campaign(self, campaign: JobRef) -> Dict[str, Any]:
         """One campaign: ``GET /v1/campaigns/{id}``. Raises :class:`pco.NotFound`."""
@@ -493,6 +555,15 @@ def _pandas() -> Any:
             "(or pip install pandas); Client.evaluations returns the same rows as dicts "
             "without it") from e
     return pandas
+
+
+def _exact_floats(pd: Any) -> Dict[str, Any]:
+    """``read_csv`` arguments that parse every float to the bits it was printed from."""
+    try:
+        major = int(str(pd.__version__).split(".")[0])
+    except ValueError:
+        major = 0
+    return {} if major >= 3 else {"float_precision": "round_trip"}
 
 
 def _unsafe_reason(member: tarfile.TarInfo) -> Optional[str]:

@@ -12,10 +12,7 @@ from conftest import ROOT, tiny_job, unique
 
 pd = pytest.importorskip("pandas")
 
-CSV_MISSING = "GET /v1/jobs/{id}/evaluations.csv is not on main yet"
 
-
-@pytest.mark.skip(reason=CSV_MISSING)
 def test_the_frame_has_one_row_per_evaluation_with_the_jsons_values(client, done_job):
     rows = client.evaluations(done_job)
     df = client.evaluations_frame(done_job)
@@ -23,18 +20,30 @@ def test_the_frame_has_one_row_per_evaluation_with_the_jsons_values(client, done
     assert list(df["seq"]) == list(range(done_job["nfev"]))
     for r, value, be in zip(rows, df["value"], df["band_energy"]):
         if r["value"] is None:
-            assert math.isnan(value)
+            assert not math.isfinite(value)
         else:
-            assert value == r["value"]  # the same f64, printed and parsed exactly
+            assert value == r["value"]  # the same bits: printed shortest, parsed round trip
         assert be == r["band_energy"]
     assert list(df["x0"]) == [r["x"][0] for r in rows]
+    assert list(df["x1"]) == [r["x"][1] for r in rows]
     assert list(df["d1"]) == [r["densities"][1] for r in rows]
     assert list(df["source"]) == [r["source"] for r in rows]
-    head = list(df.columns)
-    assert head[:10] == ["seq", "phase", "start", "step", "source", "worker", "elapsed_s",
-                         "created_at", "value", "band_energy"]
-    assert head[10:] == ["x0", "x1", "d0", "d1"] + [f"L_Gamma_{i}" for i in range(1, 6)]
+    assert list(df["phase"]) == [r["phase"] for r in rows]
+    assert list(df["step"]) == [r["step"] for r in rows]
+    assert list(df.columns) == (
+        ["seq", "source", "worker", "elapsed_s", "band_energy", "value",
+         "x0", "x1", "d0", "d1", "created_at", "phase", "start", "step"]
+        + [f"L_Gamma_{i}" for i in range(1, 6)])
     assert str(df["created_at"].dtype).startswith("datetime64")
+    assert list(df["created_at"]) == list(pd.to_datetime([r["created_at"] for r in rows], utc=True))
+    # Gamma_2 is the job's band (conftest.BAND): its stripe column is the band energy.
+    assert list(df["L_Gamma_2"]) == list(df["band_energy"])
+
+
+def test_the_frame_of_an_unknown_job_is_not_found(client):
+    import pco
+    with pytest.raises(pco.NotFound):
+        client.evaluations_frame("no-such-job")
 
 
 def readme_example() -> str:
@@ -48,7 +57,6 @@ def test_the_readme_example_is_five_lines():
     assert len(readme_example().strip().splitlines()) == 5
 
 
-@pytest.mark.skip(reason=CSV_MISSING)
 def test_the_readme_example_runs_and_plots_the_objective(stack, tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
     import matplotlib

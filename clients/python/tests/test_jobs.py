@@ -293,6 +293,8 @@ experiment = {{ column = {{ crystal = 2, detector = 3 }} }}
     assert again["jobs"][0]["job_id"] == job_id
     assert client.campaign(campaign["id"])["id"] == campaign["id"]
     assert campaign["id"] in [c["id"] for c in client.campaigns()]
+    folder = client.campaign_report(campaign, tmp_path / "campaign-report")
+    assert (folder / "README.md").is_file()
 
 
 def test_a_bad_campaign_is_refused_naming_the_entry(client, tmp_path):
@@ -303,10 +305,6 @@ def test_a_bad_campaign_is_refused_naming_the_entry(client, tmp_path):
     assert "P-G9" in e.value.message and "Gamma_9" in e.value.message
 
 
-FILTERS_MISSING = "GET /v1/jobs?status=&name=&limit=&cursor= (x-next-cursor) is not on main yet"
-
-
-@pytest.mark.skip(reason=FILTERS_MISSING)
 def test_jobs_filtered_by_status_and_name(client, done_job):
     running = client.submit(tiny_job(unique("filter-running"), maxfev=400,
                                      experiment=slow_experiment(confining_stress=1.4e5)))
@@ -323,7 +321,6 @@ def test_jobs_filtered_by_status_and_name(client, done_job):
     assert running["id"] in [j["id"] for j in client.jobs(status="cancelled")]
 
 
-@pytest.mark.skip(reason=FILTERS_MISSING)
 def test_jobs_follow_the_next_cursor_across_pages(client, stack):
     name = unique("paged")
     made = [client.submit(tiny_job(name, maxfev=3)) for _ in range(5)]
@@ -339,11 +336,38 @@ def test_jobs_follow_the_next_cursor_across_pages(client, stack):
     assert len(last.json()) == 5 and "x-next-cursor" not in last.headers
 
 
-@pytest.mark.skip(reason=FILTERS_MISSING)
 def test_an_unknown_status_filter_is_a_bad_request(client):
     with pytest.raises(pco.BadRequest) as e:
         client.jobs(status="finished")
-    assert "status" in e.value.message
+    assert e.value.message.startswith("status:") and "succeeded" in e.value.message
+
+
+def test_list_limits_are_checked_and_clamped(client, done_job):
+    with pytest.raises(ValueError):
+        client.jobs(page_size=1001)
+    with pytest.raises(ValueError):
+        client.jobs(page_size=0)
+    assert client.jobs(limit=0) == []
+    # A limit over the server's page cap is asked for in pages of at most 1000.
+    assert done_job["id"] in [j["id"] for j in client.jobs(limit=5000)]
+
+
+def test_campaigns_filtered_and_paged(client, tmp_path):
+    name = unique("camp-list")
+    ids = []
+    for i in range(3):
+        path = tmp_path / f"c{i}.toml"
+        path.write_text(f"""
+name = "{name}-{i}"
+[[fixed]]
+id = "h"
+experiment = {{ column = {{ k = 2, n = 8, buffer = 1, crystal = 2, detector = 3 }} }}
+""")
+        ids.append(client.submit_campaign(path)["id"])
+    assert [c["id"] for c in client.campaigns(name=name, page_size=2)] == ids[::-1]
+    assert [c["id"] for c in client.campaigns(name=name, limit=1)] == ids[-1:]
+    with pytest.raises(pco.BadRequest):
+        client.campaigns(status="queued")
 
 
 def test_a_plain_job_file_given_to_submit_campaign_is_refused_naming_submit(client, tmp_path):
@@ -363,3 +387,12 @@ def test_a_campaign_toml_syntax_error_is_the_servers_to_name(client, tmp_path):
     with pytest.raises(pco.BadRequest) as e:
         client.submit_campaign(path)
     assert e.value.code == "invalid_request" and "line 2" in e.value.message
+
+
+def test_best_is_the_jobs_best_row_with_its_stripes(client, done_job):
+    best = client.best(done_job)
+    assert best["fun"] == done_job["best"]["fun"]
+    assert best["x"] == done_job["best"]["x"]
+    assert len(best["stripes"]) == len(best["theta"]) == 5
+    # Gamma_2 is the job's band: its stripe over the baseline is the normalised value.
+    assert best["stripes"][1] / done_job["baseline"] == pytest.approx(best["fun"], rel=1e-12)
