@@ -48,6 +48,7 @@ async fn netns_hosts_or_skip() {
         "0.2",
     ])
     .env("PCO_TOKEN", "api-secret")
+    .env("PCO_REGISTER_TOKEN", "join-secret")
     .env("PCO_WORKER_TOKEN", "worker-secret");
     let c = Proc::spawn(cmd);
     let api = c.api.clone().with_token("api-secret");
@@ -68,7 +69,8 @@ async fn netns_hosts_or_skip() {
             ])
             .arg(&token_file)
             .args(["--coordinator", &c.url])
-            .env("PCO_TOKEN", "api-secret");
+            // The registration credential: a worker never holds the user's token.
+            .env("PCO_REGISTER_TOKEN", "join-secret");
         let w = Proc::spawn(cmd);
         assert!(w.url.contains(addr.as_str()), "{} vs {addr}", w.url);
         workers.push(w);
