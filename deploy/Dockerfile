@@ -59,5 +59,7 @@ STOPSIGNAL SIGTERM
 HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 \
     CMD curl -fsS -o /dev/null "http://127.0.0.1:${PCO_HEALTH_PORT}/healthz" || exit 1
 # Listening beyond loopback needs PCO_TOKEN (or --insecure): without it the coordinator
-# refuses to start, by design.
+# refuses to start, by design. Workers register with PCO_REGISTER_TOKEN (set it on the
+# coordinator too, different from PCO_TOKEN) and never get PCO_TOKEN; a worker container
+# (`worker serve ...` as the command) needs PCO_WORKER_TOKEN beyond loopback.
 CMD ["coordinator", "serve", "--listen", "0.0.0.0:8080", "--db", "/data/coordinator.db"]

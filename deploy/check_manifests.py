@@ -6,7 +6,7 @@
   the health check, the ports and the /data volume;
 - docker-compose.yml: a coordinator whose named volume holds the --db file, a worker service
   that scales (no fixed name, hostname or host port), registers under its own address with
-  the coordinator's port, and whose shell command parses; tokens from the env file;
+  the coordinator's port, and whose shell command parses; tokens from the env files;
 - Kubernetes: kustomization files list existing resources and every base manifest; the
   coordinator StatefulSet of one mounts its claim where --db points; probes hit /healthz on
   the port --listen binds; Services select the pods and reach their ports; workers register
@@ -15,9 +15,15 @@
 - systemd units: the settings that matter, then `systemd-analyze verify` (in a scratch root
   with stub binaries, so a missing /usr/local/bin/worker is not an error) and the exposure
   score of `systemd-analyze security --offline`, when systemd-analyze is available;
+- tokens, least privilege: every coordinator (compose, k8s, systemd) receives PCO_TOKEN,
+  PCO_REGISTER_TOKEN and PCO_WORKER_TOKEN; every worker PCO_REGISTER_TOKEN and
+  PCO_WORKER_TOKEN and never PCO_TOKEN (the users' API token);
 - every flag the manifests pass exists in `worker serve --help` / `coordinator serve --help`,
   when built binaries are at hand ($PCO_BIN_DIR, else target/release or target/debug);
-- example token files hold no token.
+- example token files hold no token;
+- smoke (with the binaries): the manifests' command lines on loopback, each worker given the
+  tokens its manifest gives it; registration refused with PCO_TOKEN, taken with
+  PCO_REGISTER_TOKEN, which opens nothing else.
 
 Prints one line per check and, last, `N passed, M failed, K skipped`; exits 1 on any failure.
 Usage: python3 deploy/check_manifests.py
@@ -56,7 +62,14 @@ ROOT = DEPLOY.parent
 
 IMAGE = "pco-optimizer"  # the image name compose builds and the k8s base refers to
 UID = 10001
-SECRET_KEYS = ("PCO_TOKEN", "PCO_WORKER_TOKEN")
+SECRET_KEYS = ("PCO_TOKEN", "PCO_REGISTER_TOKEN", "PCO_WORKER_TOKEN")
+# Least privilege: the coordinator holds all three; a worker the registration credential and
+# its own bearer token, never the users' API token (it reads and submits jobs).
+COORDINATOR_KEYS = SECRET_KEYS
+WORKER_KEYS = ("PCO_REGISTER_TOKEN", "PCO_WORKER_TOKEN")
+WORKER_FORBIDDEN = ("PCO_TOKEN",)
+# File names real tokens live in (git-ignored; only their *.example are committed).
+TOKEN_FILES = ("tokens.env", "tokens", "worker-tokens.env", "worker-tokens")
 WORKER_SHUTDOWN_S = 60  # worker serve --shutdown-timeout-s default
 COORDINATOR_SHUTDOWN_S = 10  # the coordinator's search shutdown wait
 
@@ -90,6 +103,9 @@ class Results:
 R = Results()
 # (source, binary, args) of every command line the manifests run, for the flag check.
 COMMANDS: list[tuple[str, str, list[str]]] = []
+# source (as in COMMANDS) -> the token variables that manifest gives the process; the smoke
+# test starts each worker with exactly those.
+TOKEN_ENV: dict[str, set[str]] = {}
 
 
 def section(title: str):
@@ -206,6 +222,16 @@ def env_file_values(path: Path) -> dict[str, str]:
         k, _, v = line.partition("=")
         out[k.strip()] = v.strip()
     return out
+
+
+def token_keys_check(where: str, role: str, got: set[str], how: str) -> None:
+    """The tokens a workload receives: all three for the coordinator; for a worker the
+    registration and worker tokens, and never PCO_TOKEN."""
+    want = COORDINATOR_KEYS if role == "coordinator" else WORKER_KEYS
+    R.ok(f"{where}: {role} receives {', '.join(want)} ({how})", set(want) <= got, f"receives {sorted(got)}")
+    if role == "worker":
+        bad = sorted(got & set(WORKER_FORBIDDEN))
+        R.ok(f"{where}: worker does not receive {', '.join(WORKER_FORBIDDEN)} (least privilege; {how})", not bad, f"receives {bad}")
 
 
 def cpu_quantity(v) -> float | None:
@@ -456,15 +482,37 @@ def check_compose() -> None:
     cpus = (((work.get("deploy") or {}).get("resources") or {}).get("limits") or {}).get("cpus")
     R.ok("compose: worker CPU limit = --slots", cpus is not None and slots is not None and float(cpus) == float(slots), f"cpus {cpus}, slots {slots}")
 
-    # Tokens: from the env file, never --insecure beyond loopback.
+    # Tokens: from the env files (the coordinator's three, the workers' two), never
+    # --insecure beyond loopback. What a service receives is the keys of its env files'
+    # committed examples plus its `environment`.
     example = DEPLOY / "tokens.env.example"
-    for name, svc, args in (("coordinator", coord, cargs), ("worker", work, wargs)):
+    wexample = DEPLOY / "worker-tokens.env.example"
+    for name, svc, args, want_file, source in (
+        ("coordinator", coord, cargs, "tokens.env", "compose coordinator"),
+        ("worker", work, wargs, "worker-tokens.env", "compose worker"),
+    ):
         files = [f if isinstance(f, str) else f.get("path") for f in (svc.get("env_file") or [])]
-        R.ok(f"compose: {name} reads tokens.env", "tokens.env" in files, str(files))
+        R.ok(f"compose: {name} reads {want_file}", want_file in files, str(files))
         R.ok(f"compose: {name} is not --insecure", "--insecure" not in args)
+        got: set[str] = set()
+        for f in files:
+            ex = DEPLOY / f"{f}.example"
+            if R.ok(f"compose: {name}'s env file {f} has its example {rel(ex)}", ex.exists()):
+                got |= set(env_file_values(ex)) & set(SECRET_KEYS)
+        env = svc.get("environment") or {}
+        names = set(env) if isinstance(env, dict) else {str(e).partition("=")[0] for e in env}
+        got |= names & set(SECRET_KEYS)
+        token_keys_check("compose", name, got, "env_file and environment")
+        TOKEN_ENV[source] = got
     R.ok("compose: tokens.env.example sits beside it", example.exists())
+    R.ok("compose: worker-tokens.env.example sits beside it", wexample.exists())
+    if example.exists() and wexample.exists():
+        keys, wkeys = set(env_file_values(example)), set(env_file_values(wexample))
+        R.ok(f"tokens.env.example has keys {', '.join(SECRET_KEYS)}", set(SECRET_KEYS) <= keys, str(sorted(keys)))
+        R.ok("worker-tokens.env.example is tokens.env.example without PCO_TOKEN (same other keys)", wkeys == keys - set(WORKER_FORBIDDEN), f"{sorted(wkeys)} vs {sorted(keys)}")
     ignored = (DEPLOY / ".gitignore").read_text(encoding="utf-8").split() if (DEPLOY / ".gitignore").exists() else []
     R.ok("deploy/.gitignore ignores tokens.env", "tokens.env" in ignored)
+    R.ok("deploy/.gitignore ignores worker-tokens.env", "worker-tokens.env" in ignored)
 
 
 @section("docker compose config")
@@ -482,6 +530,7 @@ def check_compose_config() -> None:
         shutil.copy(DEPLOY / "docker-compose.yml", d)
         shutil.copy(DEPLOY / "Dockerfile", d)
         shutil.copy(DEPLOY / "tokens.env.example", d / "tokens.env")
+        shutil.copy(DEPLOY / "worker-tokens.env.example", d / "worker-tokens.env")
         p = subprocess.run([docker, "compose", "-f", str(d / "docker-compose.yml"), "config", "-q"], capture_output=True, text=True, timeout=60)
         R.ok(f"compose: `docker compose config` ({v.stdout.strip()}) validates it", p.returncode == 0, (p.stdout + p.stderr).strip()[:500])
 
@@ -530,6 +579,37 @@ def secret_refs(container: dict) -> dict[str, tuple[str, str]]:
     return out
 
 
+def k8s_token_keys(pod: dict, container: dict) -> set[str]:
+    """The token variables a container can get: env entries named after one or reading one
+    from a Secret, envFrom a pco-tokens Secret (all of its keys), and a mounted volume of it
+    (its items, else all keys)."""
+    def ours(name) -> bool:
+        return str(name or "").startswith("pco-tokens")
+
+    got = set()
+    for e in container.get("env", []):
+        if e.get("name") in SECRET_KEYS:
+            got.add(e["name"])
+        ref = ((e.get("valueFrom") or {}).get("secretKeyRef")) or {}
+        if ref.get("key") in SECRET_KEYS:
+            got.add(ref["key"])
+    for e in container.get("envFrom", []):
+        if "secretRef" in e and ours(e["secretRef"].get("name")):
+            got |= set(SECRET_KEYS)
+    mounted = {m.get("name") for m in container.get("volumeMounts", [])}
+    for v in pod.get("volumes", []):
+        if v.get("name") not in mounted:
+            continue
+        sources = [v["secret"] | {"name": v["secret"].get("secretName")}] if "secret" in v else [
+            src["secret"] for src in (v.get("projected") or {}).get("sources", []) if "secret" in src
+        ]
+        for src in sources:
+            if ours(src.get("name")):
+                items = [i.get("key") for i in src.get("items", [])]
+                got |= set(items) & set(SECRET_KEYS) if items else set(SECRET_KEYS)
+    return got
+
+
 @section("Kubernetes base")
 def check_k8s_base() -> dict:
     base = K8S / "base"
@@ -574,8 +654,11 @@ def check_k8s_base() -> dict:
             csc.get("allowPrivilegeEscalation") is False and csc.get("readOnlyRootFilesystem") is True and csc.get("capabilities", {}).get("drop") == ["ALL"],
         )
         refs = secret_refs(c)
-        for key in SECRET_KEYS:
+        for key in COORDINATOR_KEYS if label == "coordinator" else WORKER_KEYS:
             R.ok(f"k8s: {label} env {key} from Secret pco-tokens/{key}", refs.get(key) == ("pco-tokens", key), str(refs.get(key)))
+        got = k8s_token_keys(obj["spec"]["template"]["spec"], c)
+        token_keys_check("k8s", label, got, "env, envFrom, Secret volumes")
+        TOKEN_ENV[f"k8s {label}"] = got
         args = c.get("args", [])
         R.ok(f"k8s: {label} is not --insecure", "--insecure" not in args + c.get("command", []))
         COMMANDS.append((f"k8s {label}", c.get("command", [""])[0], args))
@@ -720,7 +803,7 @@ def check_k8s_build(overlay: Path, name: str) -> None:
     if not secrets:
         return
     sname = secrets[0]["metadata"]["name"]
-    R.ok(f"{name} (built): the Secret has both keys", set(SECRET_KEYS) <= set((secrets[0].get("data") or {})))
+    R.ok(f"{name} (built): the Secret has the keys {', '.join(SECRET_KEYS)}", set(SECRET_KEYS) <= set((secrets[0].get("data") or {})))
     image = kz.get("images", [{}])[0]
     want = f"{image.get('newName', IMAGE)}:{image.get('newTag')}"
     for d in docs:
@@ -730,6 +813,8 @@ def check_k8s_build(overlay: Path, name: str) -> None:
             refs = {n for n, _ in secret_refs(c).values()}
             R.ok(f"{name} (built): {d['kind']}/{d['metadata']['name']} reads the generated Secret", refs == {sname}, str(refs))
             R.ok(f"{name} (built): {d['kind']}/{d['metadata']['name']} image {want}", c.get("image") == want, c.get("image"))
+            role = "coordinator" if d["kind"] == "StatefulSet" else "worker"
+            token_keys_check(f"{name} (built) {d['kind']}/{d['metadata']['name']}", role, k8s_token_keys(d["spec"]["template"]["spec"], c), "env, envFrom, Secret volumes")
     reps = {r["name"]: r["count"] for r in kz.get("replicas", [])}
     for d in docs:
         if d["kind"] == "Deployment" and d["metadata"]["name"] in reps:
@@ -800,6 +885,28 @@ def expand_exec(cmdline: str, env: dict[str, str], instance: str) -> list[str]:
     return words
 
 
+# The committed example of each file the units read (what an installation puts there).
+UNIT_ENV_EXAMPLES = {
+    "/etc/pco/tokens": DEPLOY / "tokens.env.example",
+    "/etc/pco/worker-tokens": DEPLOY / "worker-tokens.env.example",
+    "/etc/pco/coordinator.env": DEPLOY / "systemd/coordinator.env.example",
+    "/etc/pco/worker.env": DEPLOY / "systemd/worker.env.example",
+}
+
+
+def unit_token_keys(unit: dict) -> tuple[set[str], set[str]]:
+    """(token variables the process gets, UnsetEnvironment names): Environment= and the
+    examples of its EnvironmentFile= files, minus UnsetEnvironment= (applied last)."""
+    svc = unit.get("Service", {})
+    got = set(unit_env(unit)) & set(SECRET_KEYS)
+    for f in svc.get("EnvironmentFile", []):
+        ex = UNIT_ENV_EXAMPLES.get(f.lstrip("-"))
+        if ex is not None and ex.exists():
+            got |= set(env_file_values(ex)) & set(SECRET_KEYS)
+    unset = {w for e in svc.get("UnsetEnvironment", []) for w in shlex.split(e) if "=" not in w}
+    return got - unset, unset
+
+
 @section("systemd units")
 def check_systemd_units() -> None:
     sd = DEPLOY / "systemd"
@@ -816,7 +923,20 @@ def check_systemd_units() -> None:
             drain = worker_drain(words)
         R.ok(f"systemd {n}: ExecStart runs /usr/local/bin/{binary} serve", words[:2] == [f"/usr/local/bin/{binary}", "serve"], str(words[:2]))
         COMMANDS.append((f"systemd {n}", binary, words[1:]))
-        R.ok(f"systemd {n}: EnvironmentFile=/etc/pco/tokens (required, no '-')", "/etc/pco/tokens" in svc.get("EnvironmentFile", []))
+        # The coordinator reads /etc/pco/tokens (all three); a worker /etc/pco/worker-tokens
+        # (no PCO_TOKEN), never the coordinator's file.
+        tokens_file = "/etc/pco/tokens" if binary == "coordinator" else "/etc/pco/worker-tokens"
+        files = svc.get("EnvironmentFile", [])
+        R.ok(f"systemd {n}: EnvironmentFile={tokens_file} (required, no '-')", tokens_file in files)
+        for f in files:
+            if not f.startswith("-"):
+                R.ok(f"systemd {n}: required EnvironmentFile={f} has a committed example", f in UNIT_ENV_EXAMPLES and UNIT_ENV_EXAMPLES[f].exists())
+        got, unset = unit_token_keys(u)
+        token_keys_check(f"systemd {n}", binary, got, "Environment=, EnvironmentFile= examples, UnsetEnvironment=")
+        TOKEN_ENV[f"systemd {n}"] = got
+        if binary == "worker":
+            R.ok(f"systemd {n}: does not read /etc/pco/tokens (the coordinator's file, with PCO_TOKEN)", not any(f.lstrip("-") == "/etc/pco/tokens" for f in files), str(files))
+            R.ok(f"systemd {n}: UnsetEnvironment=PCO_TOKEN (a misplaced copy of the coordinator's file gives it none)", set(WORKER_FORBIDDEN) <= unset, str(sorted(unset)))
         R.ok(f"systemd {n}: DynamicUser=yes or a dedicated User=", last(u, "Service", "DynamicUser") == "yes" or bool(last(u, "Service", "User")))
         R.ok(f"systemd {n}: ProtectSystem=strict", last(u, "Service", "ProtectSystem") == "strict")
         R.ok(f"systemd {n}: NoNewPrivileges=yes", last(u, "Service", "NoNewPrivileges") == "yes")

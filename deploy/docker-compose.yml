@@ -1,7 +1,9 @@
 # One coordinator and N self-registering workers on one Docker host.
 #
 #   cd deploy
-#   cp tokens.env.example tokens.env     # then fill in both tokens (README.md, "Tokens")
+#   # the tokens (README.md, "Tokens"): the coordinator's three, the workers' two
+#   printf 'PCO_TOKEN=%s\nPCO_REGISTER_TOKEN=%s\nPCO_WORKER_TOKEN=%s\n' "$(openssl rand -hex 32)" "$(openssl rand -hex 32)" "$(openssl rand -hex 32)" > tokens.env
+#   grep -v '^PCO_TOKEN=' tokens.env > worker-tokens.env
 #   docker compose up --build -d --scale worker=8
 #   curl -H "Authorization: Bearer $PCO_TOKEN" http://127.0.0.1:8080/v1/workers
 #
@@ -30,8 +32,10 @@ services:
       - 0.0.0.0:8080
       - --db
       - /data/coordinator.db
-    # PCO_TOKEN guards the API (users and worker registration); PCO_WORKER_TOKEN is sent to
-    # the workers. A non-loopback --listen without PCO_TOKEN refuses to start.
+    # tokens.env: PCO_TOKEN guards the API (users only), PCO_REGISTER_TOKEN worker
+    # registration (and nothing else), PCO_WORKER_TOKEN is sent to the workers. A
+    # non-loopback --listen without PCO_TOKEN refuses to start; without PCO_REGISTER_TOKEN
+    # registration is closed (401).
     env_file:
       - tokens.env
     environment:
@@ -75,9 +79,11 @@ services:
           --slots 1 \
           --coordinator http://coordinator:8080 \
           --advertise-url "http://$${1:?cannot resolve this container's address}:8081"
-    # PCO_WORKER_TOKEN guards this worker's /v1/*; PCO_TOKEN is sent when registering.
+    # worker-tokens.env (tokens.env without PCO_TOKEN: a worker never holds the user
+    # token): PCO_WORKER_TOKEN guards this worker's /v1/*; PCO_REGISTER_TOKEN is sent when
+    # registering.
     env_file:
-      - tokens.env
+      - worker-tokens.env
     environment:
       RUST_LOG: info
       PCO_HEALTH_PORT: "8081"

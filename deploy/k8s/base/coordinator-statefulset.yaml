@@ -51,13 +51,20 @@ spec:
             - --db
             - /data/coordinator.db
           env:
-            # Bearer token of the API (users, worker registration). Required: without it
-            # a non-loopback --listen refuses to start.
+            # Bearer token of the API (users only). Required: without it a non-loopback
+            # --listen refuses to start.
             - name: PCO_TOKEN
               valueFrom:
                 secretKeyRef:
                   name: pco-tokens
                   key: PCO_TOKEN
+            # The workers' registration credential (POST /v1/workers and nothing else);
+            # must differ from PCO_TOKEN. Without it registration is closed (401).
+            - name: PCO_REGISTER_TOKEN
+              valueFrom:
+                secretKeyRef:
+                  name: pco-tokens
+                  key: PCO_REGISTER_TOKEN
             # Sent to the workers as their bearer token.
             - name: PCO_WORKER_TOKEN
               valueFrom:

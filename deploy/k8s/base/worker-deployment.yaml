@@ -1,6 +1,6 @@
 # Workers: stateless, any number, on any node. Each registers itself with the coordinator
-# through its Service (POST /v1/workers, repeated as a heartbeat every 5 s) under its pod
-# IP, so the coordinator dispatches straight to the pod; a pod that stops heartbeating
+# through its Service (POST /v1/workers with PCO_REGISTER_TOKEN, repeated as a heartbeat
+# every 5 s) under its pod IP, so the coordinator dispatches straight to the pod; a pod that stops heartbeating
 # leaves the pool after --worker-expiry (15 s). Slots = CPUs: keep `--slots` equal to the
 # CPU request and limit (a slot runs one evaluation on all cores / slots threads).
 apiVersion: apps/v1
@@ -78,12 +78,13 @@ spec:
                 secretKeyRef:
                   name: pco-tokens
                   key: PCO_WORKER_TOKEN
-            # Sent as the bearer token when registering with the coordinator.
-            - name: PCO_TOKEN
+            # Sent as the bearer token when registering with the coordinator. Never give a
+            # worker PCO_TOKEN (the users' token: it reads and submits jobs).
+            - name: PCO_REGISTER_TOKEN
               valueFrom:
                 secretKeyRef:
                   name: pco-tokens
-                  key: PCO_TOKEN
+                  key: PCO_REGISTER_TOKEN
             - name: RUST_LOG
               value: info
           ports:

@@ -2,7 +2,8 @@
 #  - set `namespace`, the image (`images`) and the worker counts below;
 #  - write the tokens into tokens.env beside it (git-ignored; never commit it) and point the
 #    secretGenerator at it instead of tokens.env.example, whose empty values make both
-#    services refuse to start beyond loopback (fail closed).
+#    services refuse to start beyond loopback (fail closed). Three tokens:
+#      printf 'PCO_TOKEN=%s\nPCO_REGISTER_TOKEN=%s\nPCO_WORKER_TOKEN=%s\n' "$(openssl rand -hex 32)" "$(openssl rand -hex 32)" "$(openssl rand -hex 32)" > tokens.env
 #   kubectl apply -k deploy/k8s/overlays/<yours>
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
@@ -30,9 +31,10 @@ patches:
       - op: replace
         path: /spec/maxReplicas
         value: 16
-# The `pco-tokens` Secret read by both workloads (keys PCO_TOKEN, PCO_WORKER_TOKEN).
-# Kustomize appends a content hash to its name and rewrites the references, so a token
-# change rolls both workloads.
+# The `pco-tokens` Secret read by both workloads (keys PCO_TOKEN, PCO_REGISTER_TOKEN,
+# PCO_WORKER_TOKEN): the coordinator takes all three, the workers only PCO_REGISTER_TOKEN
+# and PCO_WORKER_TOKEN (never PCO_TOKEN, the users' token). Kustomize appends a content
+# hash to its name and rewrites the references, so a token change rolls both workloads.
 secretGenerator:
   - name: pco-tokens
     type: Opaque
