@@ -47,6 +47,7 @@ import threading
 import time
 import traceback
 import urllib.error
+import urllib.parse
 import urllib.request
 from pathlib import Path, PurePosixPath
 
@@ -1071,18 +1072,18 @@ def check_no_tokens() -> None:
     files = deploy_files()
     if files is None:
         R.skip("no token file would be committed", "not a git work tree")
-        files = [p for p in DEPLOY.rglob("*") if p.is_file() and p.name not in ("tokens.env", "tokens")]
+        files = [p for p in DEPLOY.rglob("*") if p.is_file() and p.name not in TOKEN_FILES]
     else:
-        real = [rel(p) for p in files if p.name in ("tokens.env", "tokens")]
-        R.ok("no token file (tokens.env, tokens) would be committed (git ignores them)", not real, str(real))
-    pattern = re.compile(r"(PCO_(?:WORKER_)?TOKEN)\s*[=:]\s*['\"]?([A-Za-z0-9+/_-]{16,})")
+        real = [rel(p) for p in files if p.name in TOKEN_FILES]
+        R.ok(f"no token file ({', '.join(TOKEN_FILES)}) would be committed (git ignores them)", not real, str(real))
+    pattern = re.compile(r"(PCO_(?:WORKER_|REGISTER_)?TOKEN)\s*[=:]\s*['\"]?([A-Za-z0-9+/_-]{16,})")
     hits = []
     for p in files:
         if "__pycache__" in p.parts:
             continue
         for m in pattern.finditer(p.read_text(encoding="utf-8", errors="replace")):
             hits.append(f"{rel(p)}: {m.group(1)}")
-    R.ok("no token-like literal assigned to PCO_TOKEN / PCO_WORKER_TOKEN in deploy/", not hits, str(hits))
+    R.ok("no token-like literal assigned to PCO_TOKEN / PCO_REGISTER_TOKEN / PCO_WORKER_TOKEN in deploy/", not hits, str(hits))
 
 
 # ---------------------------------------------------------------------------------------
@@ -1095,8 +1096,13 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def http_get(url: str, token: str | None = None, timeout: float = 3.0) -> tuple[int, str]:
-    req = urllib.request.Request(url, headers={"Authorization": f"Bearer {token}"} if token else {})
+def http_get(url: str, token: str | None = None, timeout: float = 3.0, method: str = "GET", body: dict | None = None) -> tuple[int, str]:
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    data = None
+    if body is not None:
+        data = json.dumps(body).encode()
+        headers["Content-Type"] = "application/json"
+    req = urllib.request.Request(url, data=data, headers=headers, method=method)
     try:
         with urllib.request.urlopen(req, timeout=timeout) as r:
             return r.status, r.read().decode()
@@ -1173,7 +1179,7 @@ def check_smoke(info: dict) -> None:
             ("coordinator", ["serve", "--listen", "0.0.0.0:0", "--db", str(Path(tmp) / "refused.db")], "PCO_TOKEN"),
             ("worker", ["serve", "--listen", "0.0.0.0:0"], "PCO_WORKER_TOKEN"),
         ):
-            env = dict(base_env, PCO_TOKEN="", PCO_WORKER_TOKEN="")
+            env = dict(base_env, PCO_TOKEN="", PCO_REGISTER_TOKEN="", PCO_WORKER_TOKEN="")
             p = subprocess.Popen([str(d / binary), *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
             try:
                 _, err = p.communicate(timeout=20)
@@ -1181,9 +1187,21 @@ def check_smoke(info: dict) -> None:
                 stop(p, 5)
                 err = "(it started serving)"
             R.ok(f"smoke: {binary} with empty tokens refuses a non-loopback --listen (exit 2, names {var})", p.returncode == 2 and var in err, f"exit {p.returncode}: {err.strip()[:200]}")
+        # The registration credential must differ from the API token, even on loopback.
+        same = secrets.token_hex(16)
+        env = dict(base_env, PCO_TOKEN=same, PCO_REGISTER_TOKEN=same, PCO_WORKER_TOKEN=secrets.token_hex(16))
+        p = subprocess.Popen([str(d / "coordinator"), "serve", "--listen", "127.0.0.1:0", "--db", str(Path(tmp) / "same.db")], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            _, err = p.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            stop(p, 5)
+            err = "(it started serving)"
+        R.ok("smoke: coordinator with PCO_REGISTER_TOKEN = PCO_TOKEN refuses to start (exit 2, names PCO_REGISTER_TOKEN)", p.returncode == 2 and "PCO_REGISTER_TOKEN" in err, f"exit {p.returncode}: {err.strip()[:200]}")
 
-    tokens = {"PCO_TOKEN": secrets.token_hex(16), "PCO_WORKER_TOKEN": secrets.token_hex(16)}
-    env = dict(base_env, **tokens)
+    tokens = {k: secrets.token_hex(16) for k in SECRET_KEYS}
+    # The coordinator gets all three (as every coordinator manifest gives it, checked above);
+    # each worker exactly the tokens its manifest gives it (TOKEN_ENV).
+    env = dict(base_env, **{k: tokens[k] for k in COORDINATOR_KEYS})
     procs: list[tuple[str, subprocess.Popen]] = []
     with tempfile.TemporaryDirectory(prefix="pco-smoke-") as tmp:
         try:
@@ -1202,12 +1220,33 @@ def check_smoke(info: dict) -> None:
             status, _ = http_get(f"{curl}/v1/workers")
             R.ok("smoke: coordinator /v1/workers answers 401 without PCO_TOKEN", status == 401, str(status))
 
+            # Registration takes PCO_REGISTER_TOKEN and no other; that token opens nothing else.
+            probe_url = f"http://127.0.0.1:{free_port()}"
+            reg = {"url": probe_url, "slots": 1}
+            for label, tok in (("no token", None), ("PCO_TOKEN", tokens["PCO_TOKEN"]), ("PCO_WORKER_TOKEN", tokens["PCO_WORKER_TOKEN"])):
+                status, _ = http_get(f"{curl}/v1/workers", tok, method="POST", body=reg)
+                R.ok(f"smoke: coordinator refuses a registration with {label} (401)", status == 401, str(status))
+            status, body = http_get(f"{curl}/v1/workers", tokens["PCO_REGISTER_TOKEN"], method="POST", body=reg)
+            R.ok("smoke: coordinator accepts a registration with PCO_REGISTER_TOKEN (200)", status == 200 and json.loads(body or "{}").get("url") == probe_url, f"{status}: {body[:200]}")
+            for path in ("/v1/workers", "/v1/jobs"):
+                status, _ = http_get(f"{curl}{path}", tokens["PCO_REGISTER_TOKEN"])
+                R.ok(f"smoke: coordinator GET {path} answers 401 with PCO_REGISTER_TOKEN (it grants nothing else)", status == 401, str(status))
+            gone = f"{curl}/v1/workers/{urllib.parse.quote(probe_url, safe='')}"
+            status, _ = http_get(gone, tokens["PCO_REGISTER_TOKEN"], method="DELETE")
+            R.ok("smoke: coordinator DELETE /v1/workers/{url} answers 401 with PCO_REGISTER_TOKEN", status == 401, str(status))
+            status, _ = http_get(gone, tokens["PCO_TOKEN"], method="DELETE")
+            R.ok("smoke: coordinator DELETE /v1/workers/{url} with PCO_TOKEN removes the probe registration", status == 200, str(status))
+
             want = {}
             for source, binary, args in COMMANDS:
                 if binary != "worker" and not binary.endswith("/worker"):
                     continue
                 port = free_port()
                 wargs = localise(args, port, curl)
+                keys = TOKEN_ENV.get(source)
+                if not R.ok(f"smoke: {source}: the tokens its manifest gives the worker are known", keys is not None, "its static checks did not record them"):
+                    keys = set(WORKER_KEYS)
+                wenv = dict(base_env, **{k: tokens[k] for k in sorted(keys)})
                 if source == "compose worker":
                     # The compose script itself, run by sh as the container would (HOSTNAME
                     # resolves to loopback here).
@@ -1217,10 +1256,9 @@ def check_smoke(info: dict) -> None:
                     script = re.sub(r":\d+\"", f':{port}"', script)
                     script = re.sub(r"http://coordinator:\d+", curl, script)
                     argv = ["sh", "-ec", script]
-                    wenv = dict(env, HOSTNAME="localhost")
+                    wenv = dict(wenv, HOSTNAME="localhost")
                 else:
                     argv = [str(d / "worker"), *wargs]
-                    wenv = env
                 w = subprocess.Popen(argv, env=wenv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
                 procs.append((source, w))
                 line = wait_line(w, "listening on http://", 30)
@@ -1253,7 +1291,7 @@ def check_smoke(info: dict) -> None:
 def check_readme() -> None:
     p = DEPLOY / "README.md"
     text = p.read_text(encoding="utf-8") if p.exists() else ""
-    for needle in ("PCO_TOKEN", "PCO_WORKER_TOKEN", "--insecure", "--scale worker=", "kubectl apply -k", "systemctl enable", "RUSTFLAGS", "only one coordinator"):
+    for needle in ("PCO_TOKEN", "PCO_REGISTER_TOKEN", "PCO_WORKER_TOKEN", "worker-tokens.env", "--insecure", "--scale worker=", "kubectl apply -k", "systemctl enable", "RUSTFLAGS", "only one coordinator"):
         R.ok(f"deploy/README.md mentions {needle}", needle.lower() in text.lower())
 
 

@@ -57,6 +57,10 @@ pub struct Args {
     /// (the report's `result.json` holds it either way).
     #[arg(long)]
     json: bool,
+    /// Seconds to wait for a first worker to answer its health check; then the run fails
+    /// with every worker tried and why.
+    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
+    worker_wait: f64,
 }
 
 fn read_job(path: &Path) -> Result<proto::JobRequest, String> {
@@ -187,8 +191,20 @@ async fn drive(
     let mut replayed = 0u64;
     let signal = super::shutdown_signal();
     tokio::pin!(signal);
+    let ready = await_workers(&app, args);
+    tokio::pin!(ready);
+    let mut workers_ready = false;
     loop {
         tokio::select! {
+            r = &mut ready, if !workers_ready => {
+                workers_ready = true;
+                if let Err(why) = r {
+                    pb.abandon();
+                    eprintln!("error: {why}");
+                    app.shutdown().await;
+                    return ExitCode::from(1);
+                }
+            }
             () = &mut signal => {
                 pb.abandon_with_message(format!("{best:.6e} (interrupted)"));
                 app.shutdown().await;
@@ -327,6 +343,50 @@ fn summary(view: &proto::Job, spec: Option<&JobSpec>, report: &Path) -> String {
     out
 }
 
+/// Waits until some worker of the pool passes its health check, at most `--worker-wait`;
+/// else the error names every worker and why it did not answer.
+async fn await_workers(app: &App, args: &Args) -> Result<(), String> {
+    let wait = Duration::try_from_secs_f64(args.worker_wait)
+        .map_err(|_| format!("--worker-wait: not a duration: {}", args.worker_wait))?;
+    let started = std::time::Instant::now();
+    loop {
+        let views = app.pool().views();
+        if views.iter().any(|w| w.healthy) {
+            return Ok(());
+        }
+        if started.elapsed() >= wait {
+            let client = reqwest::Client::builder()
+                .timeout(Duration::from_secs(2))
+                .build()
+                .map_err(|e| e.to_string())?;
+            let mut why = format!(
+                "no worker answered within {:.0} s (--worker-wait):",
+                wait.as_secs_f64()
+            );
+            if views.is_empty() {
+                why.push_str("\n  no worker at all: pass --local-workers N or --worker URL");
+            }
+            for w in views {
+                let reason = match client.get(format!("{}/healthz", w.url)).send().await {
+                    Ok(r) => format!("answered {}", r.status()),
+                    Err(e) => {
+                        let mut msg = e.to_string();
+                        let mut source = std::error::Error::source(&e);
+                        while let Some(s) = source {
+                            msg = format!("{msg}: {s}");
+                            source = s.source();
+                        }
+                        msg
+                    }
+                };
+                why.push_str(&format!("\n  {}: {reason}", w.url));
+            }
+            return Err(why);
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
 async fn start_app(args: &Args, db: &Path, workers: Vec<String>) -> Result<App, ExitCode> {
     App::start(Config {
         db: db.to_owned(),
@@ -400,7 +460,12 @@ async fn run_campaign(args: Args) -> ExitCode {
                 }
             };
             let signal = super::shutdown_signal();
+            let ready = await_workers(&app, &args);
             let code = tokio::select! {
+                Err(why) = ready => {
+                    eprintln!("error: {why}");
+                    ExitCode::from(1)
+                }
                 () = signal => {
                     eprintln!(
                         "interrupted; every evaluation so far is stored in {}: run the same \
