@@ -218,6 +218,9 @@ routes! {
 pub fn router(app: App) -> Router {
     let max_body = app.config().max_body_bytes;
     let (open, guarded) = handlers();
+    let open = open
+        .route("/", axum::routing::get(crate::dashboard::index))
+        .route("/assets/{name}", axum::routing::get(crate::dashboard::asset));
     let guarded = guarded.route_layer(middleware::from_fn_with_state(app.clone(), require_token));
     open.merge(guarded)
         .fallback(not_found)

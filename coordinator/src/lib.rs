@@ -41,6 +41,7 @@ pub mod app;
 pub mod bench;
 pub mod bits;
 pub mod campaign;
+pub mod dashboard;
 pub mod error;
 pub mod fixed;
 pub mod jobs;

@@ -1,0 +1,450 @@
+"""The dashboard (GET /) in a real browser: headless Chromium driven by Selenium against the
+real release binaries (`worker serve`, `coordinator serve` with PCO_TOKEN set).
+
+Checked: a wrong token is refused with the server's message and the right one is kept for
+the tab; the jobs list shows a job; the job page's trace grows while the job runs (events
+arrive and are drawn) and each event reaches the page within 200 ms of its row's
+`created_at`; the best delta shown equals the API's `best.fun`; cancel works; a server
+error's message is shown, not a blank page; the job page of a job with >= 10,000
+evaluations paints in under 1 s. The job view is saved to docs/dashboard-job.png.
+
+Run with tests/browser/run.sh (it installs selenium and pytest into the CI venv).
+Environment: PCO_BIN_DIR (default target/release), CHROMIUM (default: chromium on PATH),
+CHROMEDRIVER (default: chromedriver on PATH), PCO_BROWSER_BIG=0 skips the 10,000-row job.
+"""
+
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import tempfile
+import threading
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.by import By
+from selenium.webdriver.support.ui import WebDriverWait
+
+from conftest import REPORT  # measured figures, printed at the end of the run
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("PCO_BIN_DIR", ROOT / "target" / "release"))
+TOKEN = "browser-test-token"
+SCREENSHOT = ROOT / "docs" / "dashboard-job.png"
+
+# Gamma_2, the band with cells on the small columns (tests/src/lib.rs `band()`).
+BAND = {"omega": [0.0, 2.0], "mu_over_pi": [0.2, 0.4]}
+# About 0.1 s per evaluation (tests/src/lib.rs `slow()`): a search one can watch grow.
+SLOW = {"column": {"k": 2, "n": 20, "buffer": 1, "crystal": 2, "detector": 15}, "lateral": "full"}
+# 14 crystal layers on a short column: 2^14 = 16384 screen layouts, milliseconds each.
+WIDE = {"column": {"k": 2, "n": 20, "buffer": 1, "crystal": 14, "detector": 3}}
+
+
+
+# ---------------------------------------------------------------------------------------
+# Processes and the API.
+
+
+class Proc:
+    """A child serving HTTP; its `listening on URL` line gives the URL. Killed at close."""
+
+    def __init__(self, args, env=None):
+        e = dict(os.environ)
+        e.pop("PCO_TOKEN", None)
+        e.pop("PCO_WORKER_TOKEN", None)
+        e.setdefault("RUST_LOG", "warn")
+        e.update(env or {})
+        self.p = subprocess.Popen(
+            [str(a) for a in args], stdout=subprocess.PIPE, stderr=None, env=e, text=True
+        )
+        found = threading.Event()
+        self.url = None
+
+        def drain():
+            for line in self.p.stdout:
+                if not found.is_set() and line.strip().startswith("listening on "):
+                    self.url = line.strip()[len("listening on "):]
+                    found.set()
+            found.set()
+
+        threading.Thread(target=drain, daemon=True).start()
+        if not found.wait(60) or self.url is None:
+            self.close()
+            raise RuntimeError(f"{args[0]} printed no `listening on` line")
+
+    def close(self):
+        if self.p.poll() is None:
+            self.p.kill()
+        self.p.wait()
+
+
+class Api:
+    def __init__(self, url, token=None):
+        self.url = url
+        self.token = token
+
+    def call(self, method, path, body=None):
+        data = None if body is None else json.dumps(body).encode()
+        req = urllib.request.Request(self.url + path, data=data, method=method)
+        if data is not None:
+            req.add_header("Content-Type", "application/json")
+        if self.token:
+            req.add_header("Authorization", f"Bearer {self.token}")
+        try:
+            with urllib.request.urlopen(req, timeout=60) as r:
+                return r.status, json.loads(r.read() or b"null")
+        except urllib.error.HTTPError as e:
+            return e.code, json.loads(e.read() or b"null")
+
+    def get(self, path):
+        status, v = self.call("GET", path)
+        assert status == 200, (path, status, v)
+        return v
+
+    def submit(self, body):
+        status, v = self.call("POST", "/v1/jobs", body)
+        assert status == 201, (status, v)
+        return v
+
+    def wait(self, job_id, until, timeout=300):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            j = self.get(f"/v1/jobs/{job_id}")
+            if until(j):
+                return j
+            time.sleep(0.1)
+        raise AssertionError(f"job {job_id}: condition not met in {timeout} s: {j}")
+
+
+def terminal(j):
+    return j["status"] in ("succeeded", "failed", "cancelled")
+
+
+def start_services(tmp, slots=1, extra=()):
+    worker = Proc([BIN / "worker", "serve", "--listen", "127.0.0.1:0", "--slots", slots,
+                   "--threads-per-slot", "1"])
+    try:
+        coord = Proc([BIN / "coordinator", "serve", "--listen", "127.0.0.1:0", "--db",
+                      Path(tmp) / "coordinator.db", "--worker", worker.url,
+                      "--health-interval", "0.2", *extra], env={"PCO_TOKEN": TOKEN})
+    except Exception:
+        worker.close()
+        raise
+    return worker, coord
+
+
+@pytest.fixture(scope="module")
+def service():
+    for b in ("worker", "coordinator"):
+        assert (BIN / b).exists(), f"{BIN / b} missing: cargo build --release -p coordinator -p worker"
+    tmp = tempfile.mkdtemp(prefix="pco-browser-")
+    worker, coord = start_services(tmp)
+    api = Api(coord.url, TOKEN)
+    # Wait until the pool sees the worker healthy.
+    deadline = time.time() + 30
+    while not any(w["healthy"] for w in api.get("/v1/workers")):
+        assert time.time() < deadline, "the worker never became healthy"
+        time.sleep(0.1)
+    yield api
+    coord.close()
+    worker.close()
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ---------------------------------------------------------------------------------------
+# The browser.
+
+
+@pytest.fixture(scope="module")
+def browser():
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = os.environ.get("CHROMIUM") or shutil.which("chromium") or "chromium"
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--disable-gpu",
+              "--window-size=1280,1500", "--force-device-scale-factor=1"):
+        opts.add_argument(a)
+    # Console errors of the page, to show when a test fails.
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver_path = os.environ.get("CHROMEDRIVER") or shutil.which("chromedriver")
+    d = webdriver.Chrome(service=Service(driver_path), options=opts)
+    d.set_script_timeout(30)
+    yield d
+    d.quit()
+
+
+def wait(d, cond, timeout=30, what="condition"):
+    try:
+        return WebDriverWait(d, timeout, poll_frequency=0.02).until(lambda _: cond())
+    except Exception as e:
+        logs = []
+        try:
+            logs = [l["message"] for l in d.get_log("browser")]
+        except Exception:
+            pass
+        raise AssertionError(f"timed out waiting for {what}; page console: {logs}; "
+                             f"page text: {d.find_element(By.TAG_NAME, 'body').text[:2000]!r}") from e
+
+
+def js(d, script, *args):
+    return d.execute_script(script, *args)
+
+
+def open_page(d, url, fragment):
+    """A full load of the dashboard at `#fragment` (not a hash change of the open page)."""
+    d.get("about:blank")
+    d.get(f"{url}/#{fragment}")
+
+
+def login(d, url):
+    """Puts the token in this tab's sessionStorage, as the login form does."""
+    open_page(d, url, "/workers")
+    js(d, "sessionStorage.setItem('pco.token', arguments[0])", TOKEN)
+
+
+def num(s):
+    """A number the page wrote with String(x) (exact: shortest round trip); "" is None."""
+    return None if s in ("", None) else float(s)
+
+
+def text_of(d, css):
+    els = d.find_elements(By.CSS_SELECTOR, css)
+    return els[0].text if els else ""
+
+
+def job_state(d):
+    return js(d, "return window.pcoDash && window.pcoDash.job && {points: window.pcoDash.job.seq.length,"
+                 " stream: window.pcoDash.job.stream, transport: window.pcoDash.job.transport, events: window.pcoDash.job.events,"
+                 " firstPaintMs: window.pcoDash.job.firstPaintMs,"
+                 " firstPaintSinceRouteMs: window.pcoDash.job.firstPaintSinceRouteMs}")
+
+
+# ---------------------------------------------------------------------------------------
+# Tests, in file order (one coordinator, one tab).
+
+
+def test_the_page_is_served_offline_with_a_strict_policy(service):
+    with urllib.request.urlopen(service.url + "/") as r:
+        assert r.headers["Content-Type"] == "text/html; charset=utf-8"
+        csp = r.headers["Content-Security-Policy"]
+        assert "default-src 'self'" in csp and "script-src 'self'" in csp
+        html = r.read().decode()
+    assert "/assets/app.js" in html
+    for name, ty in (("app.js", "text/javascript"), ("style.css", "text/css")):
+        with urllib.request.urlopen(f"{service.url}/assets/{name}") as r:
+            assert r.headers["Content-Type"].startswith(ty)
+            assert r.headers["Cache-Control"] == "no-cache"
+    try:
+        urllib.request.urlopen(f"{service.url}/assets/nope.js")
+        raise AssertionError("a missing asset was served")
+    except urllib.error.HTTPError as e:
+        assert e.code == 404
+        assert json.loads(e.read())["error"]["code"] == "not_found"
+
+
+def test_a_wrong_token_is_refused_and_the_right_one_kept(service, browser):
+    d = browser
+    open_page(d, service.url, "/jobs")
+    js(d, "sessionStorage.clear()")
+    open_page(d, service.url, "/jobs")
+    wait(d, lambda: d.find_elements(By.ID, "login"), what="the login form")
+    # The server's own message, before any token.
+    assert "missing or wrong bearer token" in text_of(d, "#login .error")
+    d.find_element(By.ID, "token").send_keys("not-the-token")
+    d.find_element(By.CSS_SELECTOR, "#login button[type=submit]").click()
+    wait(d, lambda: "refused the token" in text_of(d, "#login"), what="the refusal")
+    assert "unauthorized" in text_of(d, "#login .error")
+    assert "missing or wrong bearer token" in text_of(d, "#login .error")
+    tok = d.find_element(By.ID, "token")
+    tok.clear()
+    tok.send_keys(TOKEN)
+    d.find_element(By.CSS_SELECTOR, "#login button[type=submit]").click()
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "table#jobs"), what="the jobs table")
+    assert js(d, "return sessionStorage.getItem('pco.token')") == TOKEN
+    # No cookie: nothing a cross-site request could carry.
+    assert js(d, "return document.cookie") == ""
+
+
+def test_a_server_error_shows_its_message(service, browser):
+    d = browser
+    login(d, service.url)
+    status, body = service.call("GET", "/v1/jobs/nonexistent")
+    assert status == 404
+    open_page(d, service.url, "/jobs/nonexistent")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#main .error"), what="the error")
+    shown = text_of(d, "#main .error")
+    assert body["error"]["message"] in shown and "not_found" in shown, shown
+    open_page(d, service.url, "/campaigns/nonexistent")
+    wait(d, lambda: "not_found" in text_of(d, "#main .error"), what="the campaign error")
+
+
+def test_a_running_job_live(service, browser):
+    d = browser
+    login(d, service.url)
+    job = service.submit({"name": "browser-live", "experiment": SLOW, "band": BAND,
+                          "optimizer": {"maxfev": 80, "xtol": 1e-8, "ftol": 1e-10}})
+    jid = job["id"]
+
+    # The jobs list shows it.
+    open_page(d, service.url, "/jobs")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, f"table#jobs tr[data-id='{jid}']"), what="the job row")
+    row = d.find_element(By.CSS_SELECTOR, f"table#jobs tr[data-id='{jid}']")
+    assert "browser-live" in row.text
+    # Filtering by name keeps it, by another status hides it.
+    d.find_element(By.ID, "name-filter").send_keys("live")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, f"tr[data-id='{jid}']") and "name=live" in d.current_url,
+         what="the name filter")
+    d.find_element(By.CSS_SELECTOR, f"tr[data-id='{jid}'] a").click()
+
+    # The job page: the trace grows while the job runs.
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#trace[data-first-paint-ms]"), what="the first paint")
+    seen = []
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        n = int(d.find_element(By.ID, "trace").get_attribute("data-points"))
+        status = text_of(d, "#job-status")
+        if status == "running" and (not seen or n != seen[-1]):
+            seen.append(n)
+        if status in ("succeeded", "failed", "cancelled"):
+            break
+        time.sleep(0.05)
+    assert len(seen) >= 3 and seen == sorted(seen) and seen[-1] > seen[0], seen
+    final = service.wait(jid, terminal, timeout=120)
+    assert final["status"] == "succeeded", final
+    wait(d, lambda: text_of(d, "#job-status") == "succeeded", what="the succeeded badge")
+
+    # Every evaluation is drawn, and the best delta shown is the API's, to the bit.
+    rows = service.get(f"/v1/jobs/{jid}/evaluations?limit=10000")
+    wait(d, lambda: d.find_element(By.ID, "trace").get_attribute("data-points") == str(len(rows)),
+         what="every point drawn")
+    wait(d, lambda: num(d.find_element(By.ID, "job-best").get_attribute("data-best")) == final["best"]["fun"],
+         timeout=10, what=f"best {final['best']['fun']!r} shown")
+    REPORT["best delta (page = API)"] = final["best"]["fun"]
+
+    # Events came over the stream, each within 200 ms of its row's commit time.
+    st = job_state(d)
+    assert st["transport"] == "events", f"no event stream: {st['stream']}"
+    events = [e for e in st["events"] if not e.get("polled")]
+    assert len(events) >= 10, f"only {len(events)} live events"
+    lat = []
+    for e in events:
+        created = js(d, "return Date.parse(arguments[0])", e["created_at"])
+        lat.append(e["received"] - created)
+    REPORT["event latency ms (median / p95 / max, n)"] = (
+        statistics.median(lat), sorted(lat)[int(0.95 * (len(lat) - 1))], max(lat), len(lat))
+    assert max(lat) <= 200, f"event latencies (ms): {sorted(lat)[-10:]}"
+
+    # The profile and stripes of the best point; the spectrum if the pool answers.
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#profile svg"), what="the density profile")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#stripes table") or d.find_elements(By.CSS_SELECTOR, "#stripes p"),
+         what="the stripes")
+    best = service.get(f"/v1/jobs/{jid}/best")
+    shown = [c.get_attribute("data-theta") for c in d.find_elements(By.CSS_SELECTOR, "#stripes td[data-theta]")]
+    assert [num(t) for t in shown] == best["theta"], (shown, best["theta"])
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#spectrum[data-grid]"), timeout=60, what="the spectrum")
+    time.sleep(0.3)
+    SCREENSHOT.parent.mkdir(exist_ok=True)
+    d.save_screenshot(str(SCREENSHOT))
+
+
+def test_cancel_from_the_page(service, browser):
+    d = browser
+    login(d, service.url)
+    job = service.submit({"name": "browser-cancel", "experiment": SLOW, "band": BAND,
+                          "optimizer": {"maxfev": 5000, "xtol": 1e-6, "ftol": 1e-6}})
+    jid = job["id"]
+    open_page(d, service.url, f"/jobs/{jid}")
+    wait(d, lambda: int(d.find_element(By.ID, "trace").get_attribute("data-points") or 0) >= 2,
+         timeout=60, what="the job running")
+    assert d.find_element(By.ID, "resume").get_attribute("disabled") is not None
+    d.find_element(By.ID, "cancel").click()
+    j = service.wait(jid, terminal, timeout=60)
+    assert j["status"] == "cancelled", j
+    wait(d, lambda: text_of(d, "#job-status") == "cancelled", what="the cancelled badge")
+    assert d.find_element(By.ID, "cancel").get_attribute("disabled") is not None
+    assert d.find_element(By.ID, "resume").get_attribute("disabled") is None
+    # A second cancel is refused by the server (409): its message is shown, the page stays.
+    status, body = service.call("POST", f"/v1/jobs/{jid}/cancel")
+    assert status == 409
+    js(d, "document.getElementById('cancel').disabled = false")
+    d.find_element(By.ID, "cancel").click()
+    wait(d, lambda: body["error"]["message"] in text_of(d, "#banner"), what="the 409 message")
+    assert d.find_elements(By.ID, "trace")
+
+
+def test_workers_and_campaigns_views(service, browser):
+    d = browser
+    login(d, service.url)
+    open_page(d, service.url, "/workers")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "table#workers tr[data-url]"), what="the worker row")
+    w = service.get("/v1/workers")[0]
+    row = d.find_element(By.CSS_SELECTOR, "table#workers tr[data-url]")
+    assert w["url"] in row.text and "healthy" in row.text
+    toml = "\n".join([
+        'name = "browser-campaign"', 'figure = "table1"', 'description = "two tiny searches"',
+        "[experiment]", 'column = { k = 2, n = 8, buffer = 1, crystal = 2, detector = 3 }',
+        "[optimizer]", "maxfev = 20", "xtol = 1e-3", "ftol = 1e-3",
+        "[[job]]", 'id = "coarse"', 'group = "tiny"', "paper_delta = 0.5", 'band = "Gamma_2"',
+        "[[job]]", 'id = "fine"', 'group = "tiny"', 'band = "Gamma_2"', 'optimizer = { xtol = 1e-4 }', ""])
+    req = urllib.request.Request(service.url + "/v1/campaigns", data=toml.encode(), method="POST",
+                                 headers={"Content-Type": "application/toml", "Authorization": f"Bearer {TOKEN}"})
+    with urllib.request.urlopen(req) as r:
+        c = json.loads(r.read())
+    for j in c["jobs"]:
+        service.wait(j["job_id"], terminal, timeout=120)
+    open_page(d, service.url, "/campaigns")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, f"table#campaigns tr[data-id='{c['id']}']"), what="the campaign row")
+    d.find_element(By.CSS_SELECTOR, f"tr[data-id='{c['id']}'] a").click()
+    wait(d, lambda: len(d.find_elements(By.CSS_SELECTOR, "table#table1 tbody tr")) == 2, what="the Table 1 rows")
+    view = service.get(f"/v1/campaigns/{c['id']}")
+    expected = [service.get(f"/v1/jobs/{j['job_id']}/best")["theta"] for j in view["jobs"]]
+    wait(d, lambda: [[num(t.get_attribute("data-theta")) for t in r.find_elements(By.CSS_SELECTOR, "td.theta")]
+                     for r in d.find_elements(By.CSS_SELECTOR, ".theta-matrix tbody tr")] == expected,
+         timeout=30, what=f"the Theta matrix {expected}")
+    assert "0.5" in d.find_element(By.CSS_SELECTOR, f"table#table1 tr[data-job='{view['jobs'][0]['job_id']}']").text
+    for j in view["jobs"]:
+        tr = d.find_element(By.CSS_SELECTOR, f"table#table1 tr[data-job='{j['job_id']}']")
+        assert num(tr.find_element(By.CSS_SELECTOR, "td[data-fun]").get_attribute("data-fun")) == j["fun"]
+
+
+@pytest.mark.skipif(os.environ.get("PCO_BROWSER_BIG") == "0", reason="PCO_BROWSER_BIG=0")
+def test_first_paint_of_a_10000_evaluation_job(browser):
+    """A job of >= 10,000 evaluations on its own coordinator (--no-fsync, two slots): the
+    exhaustive screen of a 14-layer crystal. Its page must paint in under 1 s."""
+    d = browser
+    tmp = tempfile.mkdtemp(prefix="pco-browser-big-")
+    worker, coord = start_services(tmp, slots=2, extra=("--no-fsync",))
+    try:
+        api = Api(coord.url, TOKEN)
+        t0 = time.time()
+        job = api.submit({"name": "browser-10k", "experiment": WIDE, "band": BAND,
+                          "optimizer": {"method": "global", "screen_budget": 16384, "polish": 1,
+                                        "maxfev": 50, "xtol": 1e-2, "ftol": 1e-2}})
+        jid = job["id"]
+        j = api.wait(jid, lambda j: j["nfev"] >= 10000 or terminal(j), timeout=600)
+        REPORT["10k job: seconds to 10,000 rows"] = round(time.time() - t0, 1)
+        if not terminal(j):
+            api.call("POST", f"/v1/jobs/{jid}/cancel")
+        j = api.wait(jid, terminal, timeout=120)
+        n = len(api.get(f"/v1/jobs/{jid}/evaluations?limit=10000"))
+        assert n >= 10000, n
+        login(d, coord.url)
+        paints = []
+        for _ in range(3):
+            open_page(d, coord.url, f"/jobs/{jid}")
+            wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#trace[data-first-paint-ms]"), timeout=30,
+                 what="the first paint")
+            st = job_state(d)
+            assert st["points"] >= 10000, st["points"]
+            paints.append((round(st["firstPaintMs"], 1), round(st["firstPaintSinceRouteMs"], 1)))
+        REPORT["10k job first paint ms (since navigation, since route) x3"] = paints
+        REPORT["10k job rows"] = n
+        assert statistics.median(p[0] for p in paints) < 1000, paints
+    finally:
+        coord.close()
+        worker.close()
+        shutil.rmtree(tmp, ignore_errors=True)
