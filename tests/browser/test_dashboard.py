@@ -29,7 +29,7 @@ import pytest
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.by import By
-from selenium.webdriver.support.ui import WebDriverWait
+from selenium.webdriver.support.ui import Select, WebDriverWait
 
 from conftest import REPORT  # measured figures, printed at the end of the run
 
@@ -170,11 +170,17 @@ def browser():
         opts.add_argument(a)
     # Console errors of the page, to show when a test fails.
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    downloads = tempfile.mkdtemp(prefix="pco-browser-downloads-")
+    opts.add_experimental_option("prefs", {"download.default_directory": downloads,
+                                           "download.prompt_for_download": False})
     driver_path = os.environ.get("CHROMEDRIVER") or shutil.which("chromedriver")
     d = webdriver.Chrome(service=Service(driver_path), options=opts)
     d.set_script_timeout(30)
+    d.execute_cdp_cmd("Browser.setDownloadBehavior", {"behavior": "allow", "downloadPath": downloads})
+    d.downloads = Path(downloads)
     yield d
     d.quit()
+    shutil.rmtree(downloads, ignore_errors=True)
 
 
 def wait(d, cond, timeout=30, what="condition"):
@@ -218,7 +224,7 @@ def text_of(d, css):
 
 def job_state(d):
     return js(d, "return window.pcoDash && window.pcoDash.job && {points: window.pcoDash.job.seq.length,"
-                 " stream: window.pcoDash.job.stream, transport: window.pcoDash.job.transport, events: window.pcoDash.job.events,"
+                 " stream: window.pcoDash.job.stream, transport: window.pcoDash.job.transport, connectedAt: window.pcoDash.job.connectedAt, events: window.pcoDash.job.events,"
                  " firstPaintMs: window.pcoDash.job.firstPaintMs,"
                  " firstPaintSinceRouteMs: window.pcoDash.job.firstPaintSinceRouteMs}")
 
@@ -298,6 +304,11 @@ def test_a_running_job_live(service, browser):
     d.find_element(By.ID, "name-filter").send_keys("live")
     wait(d, lambda: d.find_elements(By.CSS_SELECTOR, f"tr[data-id='{jid}']") and "name=live" in d.current_url,
          what="the name filter")
+    Select(d.find_element(By.ID, "status-filter")).select_by_value("failed")
+    wait(d, lambda: not d.find_elements(By.CSS_SELECTOR, f"tr[data-id='{jid}']") and "status=failed" in d.current_url,
+         what="the status filter hiding the job")
+    Select(d.find_element(By.ID, "status-filter")).select_by_value("")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, f"tr[data-id='{jid}']"), what="the job back")
     d.find_element(By.CSS_SELECTOR, f"tr[data-id='{jid}'] a").click()
 
     # The job page: the trace grows while the job runs.
@@ -328,15 +339,24 @@ def test_a_running_job_live(service, browser):
     # Events came over the stream, each within 200 ms of its row's commit time.
     st = job_state(d)
     assert st["transport"] == "events", f"no event stream: {st['stream']}"
-    events = [e for e in st["events"] if not e.get("polled")]
-    assert len(events) >= 10, f"only {len(events)} live events"
+    # Rows committed before the stream answered are its catch-up (after the paged history),
+    # not live: only rows committed after it count.
     lat = []
-    for e in events:
+    for e in st["events"]:
         created = js(d, "return Date.parse(arguments[0])", e["created_at"])
-        lat.append(e["received"] - created)
+        if created >= st["connectedAt"]:
+            lat.append(e["received"] - created)
+    assert len(lat) >= 10, f"only {len(lat)} live events"
     REPORT["event latency ms (median / p95 / max, n)"] = (
         statistics.median(lat), sorted(lat)[int(0.95 * (len(lat) - 1))], max(lat), len(lat))
     assert max(lat) <= 200, f"event latencies (ms): {sorted(lat)[-10:]}"
+
+    # The CSV link downloads every row (fetched with the bearer, saved from a Blob URL).
+    d.find_element(By.ID, "csv").click()
+    target = d.downloads / "browser-live-evaluations.csv"
+    wait(d, lambda: target.exists() and target.read_text().count("\n") == len(rows) + 1, timeout=20,
+         what="the CSV download")
+    assert target.read_text().startswith("seq,")
 
     # The profile and stripes of the best point; the spectrum if the pool answers.
     wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#profile svg"), what="the density profile")
@@ -346,9 +366,13 @@ def test_a_running_job_live(service, browser):
     shown = [c.get_attribute("data-theta") for c in d.find_elements(By.CSS_SELECTOR, "#stripes td[data-theta]")]
     assert [num(t) for t in shown] == best["theta"], (shown, best["theta"])
     wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#spectrum[data-grid]"), timeout=60, what="the spectrum")
-    time.sleep(0.3)
+    # The whole job view in the picture.
+    height = js(d, "return document.documentElement.scrollHeight")
+    d.set_window_size(1280, max(1500, height + 160))
+    time.sleep(0.5)
     SCREENSHOT.parent.mkdir(exist_ok=True)
     d.save_screenshot(str(SCREENSHOT))
+    d.set_window_size(1280, 1500)
 
 
 def test_cancel_from_the_page(service, browser):
@@ -430,8 +454,8 @@ def test_first_paint_of_a_10000_evaluation_job(browser):
         if not terminal(j):
             api.call("POST", f"/v1/jobs/{jid}/cancel")
         j = api.wait(jid, terminal, timeout=120)
-        n = len(api.get(f"/v1/jobs/{jid}/evaluations?limit=10000"))
-        assert n >= 10000, n
+        n = j["nfev"]
+        assert len(api.get(f"/v1/jobs/{jid}/evaluations?limit=10000")) == 10000, n
         login(d, coord.url)
         paints = []
         for _ in range(3):
@@ -439,7 +463,7 @@ def test_first_paint_of_a_10000_evaluation_job(browser):
             wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#trace[data-first-paint-ms]"), timeout=30,
                  what="the first paint")
             st = job_state(d)
-            assert st["points"] >= 10000, st["points"]
+            assert st["points"] == n, (st["points"], n)
             paints.append((round(st["firstPaintMs"], 1), round(st["firstPaintSinceRouteMs"], 1)))
         REPORT["10k job first paint ms (since navigation, since route) x3"] = paints
         REPORT["10k job rows"] = n

@@ -341,56 +341,42 @@
   }
 
   // ---------------------------------------------------------------------------------
-  // A paged list (jobs, campaigns): the API pages with `limit` and the response header
-  // x-next-cursor; a coordinator that answers everything at once is paged here.
+  // A paged list (jobs, campaigns): `limit` and `cursor`, the next page's cursor in the
+  // response header x-next-cursor (absent on the last page).
 
   function pagedList(view, opts) {
-    // opts: path, params() -> URLSearchParams, filter(row) -> bool, renderRows(rows), pager el
-    const state = { stack: [], cursor: null, next: null, local: null, offset: 0 };
+    // opts: path, params() -> URLSearchParams, renderRows(rows), pager (an element)
+    const state = { stack: [], cursor: null, next: null };
 
     async function load() {
       const q = opts.params();
       q.set('limit', String(PAGE));
       if (state.cursor) q.set('cursor', state.cursor);
       const resp = await request(`${opts.path}?${q}`, { signal: view.signal });
-      let rows = await resp.json();
+      const rows = await resp.json();
+      if (view.dead) return;
       state.next = resp.headers.get('x-next-cursor');
-      rows = rows.filter(opts.filter);
-      if (!state.next && rows.length > PAGE) {
-        // Not paged by the server: page here.
-        state.local = rows;
-        rows = rows.slice(state.offset, state.offset + PAGE);
-      } else {
-        state.local = null;
-      }
       opts.renderRows(rows);
-      drawPager();
-    }
-
-    function drawPager() {
-      const hasPrev = state.local ? state.offset > 0 : state.stack.length > 0;
-      const hasNext = state.local ? state.offset + PAGE < state.local.length : Boolean(state.next);
-      const page = state.local ? state.offset / PAGE + 1 : state.stack.length + 1;
       opts.pager.replaceChildren(
-        el('button', { type: 'button', text: '← Newer', disabled: !hasPrev, onclick: prev }),
-        el('span', { class: 'muted small', text: `page ${page}` }),
-        el('button', { type: 'button', text: 'Older →', disabled: !hasNext, onclick: next }));
+        el('button', { type: 'button', text: '← Newer', disabled: state.stack.length === 0, onclick: prev }),
+        el('span', { class: 'muted small', text: `page ${state.stack.length + 1}` }),
+        el('button', { type: 'button', text: 'Older →', disabled: !state.next, onclick: next }));
     }
 
     function next() {
-      if (state.local) state.offset += PAGE;
-      else { state.stack.push(state.cursor); state.cursor = state.next; }
+      state.stack.push(state.cursor);
+      state.cursor = state.next;
       load().catch((e) => view.fail(e));
     }
 
     function prev() {
-      if (state.local) state.offset = Math.max(0, state.offset - PAGE);
-      else state.cursor = state.stack.pop() || null;
+      state.cursor = state.stack.pop() || null;
       load().catch((e) => view.fail(e));
     }
 
     function reset() {
-      state.stack = []; state.cursor = null; state.offset = 0;
+      state.stack = [];
+      state.cursor = null;
       return load();
     }
 
@@ -428,11 +414,6 @@
         if (status.value) q.set('status', status.value);
         if (name.value.trim()) q.set('name', name.value.trim());
         return q;
-      },
-      filter(j) {
-        const n = name.value.trim().toLowerCase();
-        return (!status.value || j.status === status.value) &&
-          (!n || String(j.name).toLowerCase().includes(n));
       },
       renderRows(rows) {
         tbody.replaceChildren(...rows.map((j) => el('tr', { dataset: { id: j.id } },
@@ -484,9 +465,10 @@
       lastSeq: -1,
       bestFun: null,
       events: [], // {seq, created_at, received} of each evaluation event
+      connectedAt: null, // Date.now() when the event stream last answered
       statusEvents: 0,
       stream: 'connecting',
-      transport: null, // 'events' (the stream) or 'polling' (a coordinator without it)
+      transport: null, // 'events' once the stream answered
       firstPaintMs: null,
       firstPaintSinceRouteMs: null,
       spectrum: null,
@@ -657,8 +639,7 @@
   }
 
   // The live part: GET /events read through fetch (EventSource cannot send the bearer),
-  // from the last seq held, reconnecting with backoff; polling if the coordinator has no
-  // event stream.
+  // from the last seq held, reconnecting with backoff.
   function follow(view, ui, st, base) {
     st.following = true;
     let backoff = 250;
@@ -689,34 +670,6 @@
       }
     };
 
-    const poll = async () => {
-      st.transport = 'polling';
-      setState('polling');
-      while (!view.dead) {
-        try {
-          const q = new URLSearchParams({ limit: String(EVAL_PAGE) });
-          if (st.lastSeq >= 0) q.set('after', String(st.lastSeq));
-          const rows = await view.get(`${base}/evaluations?${q}`);
-          const received = Date.now();
-          let added = false;
-          for (const r of rows) {
-            if (addRow(st, r)) {
-              added = true;
-              st.events.push({ seq: r.seq, created_at: r.created_at, received, polled: true });
-            }
-          }
-          if (added) { ui.trace.schedule(); ui.liveBest(); }
-          if (TERMINAL.has(st.job.status) && rows.length === 0) break;
-        } catch (e) {
-          if (isAbort(e)) return;
-          notify(e);
-        }
-        await sleep(1000, view.signal);
-      }
-      st.following = false;
-      setState('finished (polling)');
-    };
-
     const connect = async () => {
       while (!view.dead) {
         setState('connecting');
@@ -725,14 +678,20 @@
         try {
           const resp = await request(`${base}/events`, { headers, signal: view.signal, accept: 'text/event-stream' });
           st.transport = 'events';
+          st.connectedAt = Date.now();
           setState('connected');
           await readEvents(resp, onEvent);
           // The server closed the stream: the job has ended, or the server restarts.
           if (st.job && TERMINAL.has(st.job.status)) { setState('finished'); break; }
         } catch (e) {
           if (isAbort(e) || view.dead) return;
-          if (e instanceof ApiError && e.status === 404) { poll(); return; }
           if (e instanceof ApiError && e.status === 401) { showLogin(e); return; }
+          if (e instanceof ApiError && e.status >= 400 && e.status < 500) {
+            // The job is gone, or the request is wrong: trying again would not help.
+            setState('stopped');
+            notify(e);
+            break;
+          }
           setState(`reconnecting (${e.message})`);
         }
         await sleep(backoff, view.signal);
@@ -1074,7 +1033,8 @@
     return [a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f, a[2] + (b[2] - a[2]) * f];
   }
 
-  // The spectrum as a heat map: mu/pi on x, Omega on y, log colour over 6 decades.
+  // The spectrum as a heat map: mu/pi on x, Omega on y, log colour over 6 decades below
+  // the grid's maximum.
   function drawSpectrum(box, s) {
     const P = s.mu.length, Q = s.omega.length;
     if (!P || !Q || s.energy.length !== P * Q) {
@@ -1101,7 +1061,8 @@
     og.putImageData(img, 0, 0);
     const L = 48, R = 70, T = 10, B = 34;
     const pw = w - L - R, ph = h - T - B;
-    const mu0 = s.mu[0] / Math.PI, mu1 = s.mu[P - 1] / Math.PI;
+    // The grid's mu is already in units of pi (SpectrumGrid: mu_p / pi = 2 p / n_z).
+    const mu0 = s.mu[0], mu1 = s.mu[P - 1];
     const om0 = s.omega[0], om1 = s.omega[Q - 1];
     // Cells centred on the grid values; the axes show mu/pi in [0, 1].
     const dmu = P > 1 ? (mu1 - mu0) / (P - 1) : 1, dom = Q > 1 ? (om1 - om0) / (Q - 1) : 1;
@@ -1175,7 +1136,6 @@
     const list = pagedList(view, {
       path: '/v1/campaigns',
       params: () => new URLSearchParams(),
-      filter: () => true,
       renderRows(rows) {
         tbody.replaceChildren(...rows.map((c) => {
           const ok = c.jobs.filter((j) => j.status === 'succeeded').length;
