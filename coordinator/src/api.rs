@@ -207,6 +207,8 @@ routes! {
     Open get "/healthz" => healthz,
     Open get "/metrics" => metrics,
     Open get "/openapi.json" => openapi,
+    Open get "/" => crate::dashboard::index,
+    Open get "/assets/{name}" => crate::dashboard::asset,
     Token post "/v1/jobs" => create_job,
     Token get "/v1/jobs" => jobs::list_jobs,
     Token get "/v1/jobs/{id}" => get_job,
@@ -231,9 +233,6 @@ routes! {
 pub fn router(app: App) -> Router {
     let max_body = app.config().max_body_bytes;
     let (open, guarded, register) = handlers();
-    let open = open
-        .route("/", axum::routing::get(crate::dashboard::index))
-        .route("/assets/{name}", axum::routing::get(crate::dashboard::asset));
     let guarded = guarded.route_layer(middleware::from_fn_with_state(app.clone(), require_token));
     let register = register.route_layer(middleware::from_fn_with_state(
         app.clone(),
@@ -622,7 +621,8 @@ async fn openapi() -> Json<utoipa::openapi::OpenApi> {
     paths(create_job, jobs::list_jobs, get_job, list_evaluations, jobs::evaluations_csv,
           jobs::job_events, jobs::job_best, jobs::job_spectrum, cancel_job, resume_job,
           job_report, create_campaign, list_campaigns, get_campaign, campaign_report,
-          list_workers, register_worker, remove_worker, healthz, metrics, openapi),
+          list_workers, register_worker, remove_worker, healthz, metrics, openapi,
+          crate::dashboard::index, crate::dashboard::asset),
     components(schemas(
         proto::BestView, proto::SpectrumGrid,
         proto::JobRequest, proto::Experiment, proto::Column, proto::Material, proto::Wave,

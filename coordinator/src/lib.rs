@@ -28,6 +28,8 @@
 //! - [`fixed`]: campaigns' fixed evaluations, run in the background and resumed at start.
 //! - [`bench`]: the overhead benchmark of `coordinator bench`.
 //! - [`local`]: in-process worker services on loopback for `coordinator run` and tests.
+//! - [`dashboard`]: the page at `/` (HTML, script, style embedded), open; its data come
+//!   from `/v1` with the bearer.
 //! - [`error::Error`]: the one error type, mapped to HTTP status in one `match`.
 //!
 //! Invariants: the search never sees a value that is not committed to the store; a job has

@@ -139,7 +139,14 @@ fn every_route_is_documented_with_its_access() {
     for r in ROUTES {
         assert_eq!(
             r.access == Access::Open,
-            ["/healthz", "/metrics", "/openapi.json"].contains(&r.path),
+            [
+                "/healthz",
+                "/metrics",
+                "/openapi.json",
+                "/",
+                "/assets/{name}"
+            ]
+            .contains(&r.path),
             "{} {}",
             r.method,
             r.path
@@ -177,7 +184,11 @@ async fn the_router_guards_exactly_the_token_routes() {
     .expect("start");
     let router = coordinator::api::router(app.clone());
     for r in ROUTES {
-        let uri = r.path.replace("{id}", "x").replace("{url}", "x");
+        let uri = r
+            .path
+            .replace("{id}", "x")
+            .replace("{url}", "x")
+            .replace("{name}", "app.js");
         let request = Request::builder()
             .method(r.method.to_ascii_uppercase().as_str())
             .uri(&uri)

@@ -59,11 +59,19 @@ fn file(content_type: &'static str, body: &'static str) -> Response {
 }
 
 /// `GET /`: the dashboard page.
+#[utoipa::path(get, path = "/", tag = "dashboard",
+    responses((status = 200, description = "The dashboard page", content_type = "text/html", body = String)))]
 pub async fn index() -> Response {
     file("text/html; charset=utf-8", INDEX_HTML)
 }
 
 /// `GET /assets/{name}`: `app.js` or `style.css`; anything else 404 (the API's error body).
+#[utoipa::path(get, path = "/assets/{name}", tag = "dashboard",
+    params(("name" = String, Path, description = "`app.js` or `style.css`")),
+    responses(
+        (status = 200, description = "The page's script or style sheet", content_type = "text/plain", body = String),
+        (status = 404, description = "No such asset", body = proto::ErrorBody),
+    ))]
 pub async fn asset(Path(name): Path<String>) -> Response {
     match name.as_str() {
         "app.js" => file("text/javascript; charset=utf-8", APP_JS),
