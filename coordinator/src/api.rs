@@ -40,11 +40,11 @@ use tower_http::trace::TraceLayer;
 use utoipa::OpenApi;
 
 use crate::app::App;
-use crate::campaign::{self, Campaign};
 use crate::error::{Error, Result};
-use crate::pool::normalise_url;
 
+mod campaigns;
 mod jobs;
+mod workers;
 
 /// Default page size of `GET /v1/jobs/{id}/evaluations`.
 pub const DEFAULT_PAGE: u32 = 1000;
@@ -220,13 +220,13 @@ routes! {
     Token post "/v1/jobs/{id}/cancel" => cancel_job,
     Token post "/v1/jobs/{id}/resume" => resume_job,
     Token get "/v1/jobs/{id}/report" => job_report,
-    Token post "/v1/campaigns" => create_campaign,
-    Token get "/v1/campaigns" => list_campaigns,
-    Token get "/v1/campaigns/{id}" => get_campaign,
-    Token get "/v1/campaigns/{id}/report" => campaign_report,
-    Token get "/v1/workers" => list_workers,
-    Register post "/v1/workers" => register_worker,
-    Token delete "/v1/workers/{url}" => remove_worker,
+    Token post "/v1/campaigns" => campaigns::create_campaign,
+    Token get "/v1/campaigns" => campaigns::list_campaigns,
+    Token get "/v1/campaigns/{id}" => campaigns::get_campaign,
+    Token get "/v1/campaigns/{id}/report" => campaigns::campaign_report,
+    Token get "/v1/workers" => workers::list_workers,
+    Register post "/v1/workers" => workers::register_worker,
+    Token delete "/v1/workers/{url}" => workers::remove_worker,
 }
 
 /// The router: every route of API.md "Coordinator" ([`ROUTES`]) over `app`.
@@ -392,7 +392,7 @@ async fn job_report(State(app): State<App>, Path(id): Path<String>) -> Result<Re
     Ok(tar_response(app.reports().job_archive(&id).await?))
 }
 
-fn tar_response(a: crate::report::Archive) -> Response {
+pub(super) fn tar_response(a: crate::report::Archive) -> Response {
     let disposition = format!("attachment; filename=\"{}\"", a.file_name);
     (
         [
@@ -402,193 +402,6 @@ fn tar_response(a: crate::report::Archive) -> Response {
         a.bytes,
     )
         .into_response()
-}
-
-/// Submit a campaign (TOML, `examples/README.md`): every job is found by its canonical
-/// request or created (a failed or cancelled one resumed), the campaign stored, and every
-/// fixed evaluation not stored yet started on the pool. A name already stored updates that
-/// campaign (200): its source is replaced, nothing stored is simulated again.
-#[utoipa::path(post, path = "/v1/campaigns", tag = "campaigns",
-    request_body(content = String, description = "The campaign file", content_type = "application/toml"),
-    responses(
-        (status = 201, description = "A new campaign, its jobs queued or running", body = proto::CampaignView),
-        (status = 200, description = "The campaign of that name, updated", body = proto::CampaignView),
-        (status = 400, description = "Malformed TOML, unknown field, invalid entry (the message names it)", body = proto::ErrorBody),
-        (status = 413, description = "Body over the cap, or a column over the workers' cap", body = proto::ErrorBody),
-        (status = 415, description = "Not sent as TOML", body = proto::ErrorBody),
-    ))]
-async fn create_campaign(
-    State(app): State<App>,
-    TomlText(text): TomlText,
-) -> Result<(StatusCode, Json<proto::CampaignView>)> {
-    let parsed = Campaign::parse(&text)?;
-    let submitted = app.campaigns().submit(&parsed).await?;
-    let view = campaign::view(app.store(), &submitted.campaign).await?;
-    let status = if submitted.created {
-        StatusCode::CREATED
-    } else {
-        StatusCode::OK
-    };
-    Ok((status, Json(view)))
-}
-
-/// Campaigns, newest first, filtered and paged. A status filter is applied to each page
-/// read (a campaign's status is its jobs'), so a filtered page may hold fewer than `limit`
-/// while `x-next-cursor` says more may follow.
-#[utoipa::path(get, path = "/v1/campaigns", tag = "campaigns",
-    params(proto::ListQuery),
-    responses(
-        (status = 200, description = "One page of campaigns, newest first", body = Vec<proto::CampaignView>,
-            headers(("x-next-cursor" = String, description = "The next page's cursor; absent on the last page"))),
-        (status = 400, description = "Unknown status, bad limit or cursor, unknown parameter", body = proto::ErrorBody),
-    ))]
-async fn list_campaigns(
-    State(app): State<App>,
-    ApiQuery(q): ApiQuery<proto::ListQuery>,
-) -> Result<Response> {
-    let status = q
-        .status
-        .as_deref()
-        .map(|s| match s {
-            "running" => Ok(proto::CampaignStatus::Running),
-            "succeeded" => Ok(proto::CampaignStatus::Succeeded),
-            "failed" => Ok(proto::CampaignStatus::Failed),
-            other => Err(Error::InvalidRequest(format!(
-                "status: must be one of running, succeeded, failed, got {other:?}"
-            ))),
-        })
-        .transpose()?;
-    let limit = jobs::list_limit(&q)?;
-    if let Some(c) = q.cursor.as_deref() {
-        if app.store().campaign(c).await?.is_none() {
-            return Err(Error::InvalidRequest(format!(
-                "cursor: no campaign {c:?} (a cursor is the {} of a previous page)",
-                jobs::NEXT_CURSOR
-            )));
-        }
-    }
-    let mut page = app
-        .store()
-        .campaign_page(q.name.as_deref(), q.cursor.as_deref(), limit + 1)
-        .await?;
-    let more = page.len() > limit as usize;
-    page.truncate(limit as usize);
-    let next = more.then(|| page.last().map(|c| c.id.clone())).flatten();
-    let mut views = campaign::views(app.store(), &page).await?;
-    if let Some(status) = status {
-        views.retain(|v| v.status == status);
-    }
-    Ok(jobs::with_cursor(
-        Json(views).into_response(),
-        next.as_deref(),
-    ))
-}
-
-/// One campaign.
-#[utoipa::path(get, path = "/v1/campaigns/{id}", tag = "campaigns",
-    params(("id" = String, Path, description = "Campaign id")),
-    responses(
-        (status = 200, description = "The campaign", body = proto::CampaignView),
-        (status = 404, description = "No such campaign", body = proto::ErrorBody),
-    ))]
-async fn get_campaign(
-    State(app): State<App>,
-    Path(id): Path<String>,
-) -> Result<Json<proto::CampaignView>> {
-    let c = app.store().existing_campaign(&id).await?;
-    Ok(Json(campaign::view(app.store(), &c).await?))
-}
-
-/// The campaign's report folder (`coordinator report`) as a tar archive: `README.md` and
-/// its PNG figures, of whatever is stored now (an unfinished campaign shows what there is).
-#[utoipa::path(get, path = "/v1/campaigns/{id}/report", tag = "campaigns",
-    params(("id" = String, Path, description = "Campaign id")),
-    responses(
-        (status = 200, description = "The report folder, files at the archive's root", content_type = "application/x-tar", body = String),
-        (status = 404, description = "No such campaign", body = proto::ErrorBody),
-    ))]
-async fn campaign_report(State(app): State<App>, Path(id): Path<String>) -> Result<Response> {
-    Ok(tar_response(app.reports().campaign_archive(&id).await?))
-}
-
-/// The worker pool.
-#[utoipa::path(get, path = "/v1/workers", tag = "workers",
-    responses((status = 200, description = "Workers", body = Vec<proto::WorkerView>)))]
-async fn list_workers(State(app): State<App>) -> Json<Vec<proto::WorkerView>> {
-    Json(app.pool().views())
-}
-
-/// Register a worker, or renew its registration (the heartbeat).
-#[utoipa::path(post, path = "/v1/workers", tag = "workers",
-    request_body = proto::WorkerRegistration,
-    responses(
-        (status = 200, description = "The worker as the pool sees it", body = proto::WorkerView),
-        (status = 400, description = "Bad url or slots", body = proto::ErrorBody),
-    ))]
-async fn register_worker(
-    State(app): State<App>,
-    ApiJson(reg): ApiJson<proto::WorkerRegistration>,
-) -> Result<Json<proto::WorkerView>> {
-    let url = normalise_url(&reg.url).map_err(|e| Error::InvalidRequest(format!("url: {e}")))?;
-    if reg.slots == 0 || reg.slots > crate::pool::MAX_SLOTS {
-        return Err(Error::InvalidRequest(format!(
-            "slots: must be 1 to {}, got {}",
-            crate::pool::MAX_SLOTS,
-            reg.slots
-        )));
-    }
-    if app.pool().is_static(&url) {
-        return Err(Error::Conflict(format!(
-            "url: {url} is a static worker (--worker); a registration does not change it"
-        )));
-    }
-    app.store().upsert_worker(&url, reg.slots, false).await?;
-    app.pool().add(&url, reg.slots, false);
-    app.pool()
-        .views()
-        .into_iter()
-        .find(|w| w.url == url)
-        .map(Json)
-        .ok_or_else(|| Error::Internal("registered worker vanished".to_owned()))
-}
-
-/// Query of `DELETE /v1/workers/{url}`.
-#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
-#[serde(default, deny_unknown_fields)]
-#[into_params(parameter_in = Query)]
-pub struct RemoveQuery {
-    /// Also drop every cached simulation (and stored spectrum) the worker produced, so no
-    /// later job is served from them; rows of jobs that used them stay and name it.
-    pub purge: bool,
-}
-
-/// Remove a worker (its URL percent-encoded as the path segment): out of the pool at once
-/// (evaluations in flight finish) and out of the store; a static worker comes back at the
-/// next start, a registered one at its next heartbeat unless it stops.
-#[utoipa::path(delete, path = "/v1/workers/{url}", tag = "workers",
-    params(("url" = String, Path, description = "The worker's URL, percent-encoded"), RemoveQuery),
-    responses(
-        (status = 200, description = "Removed", body = proto::WorkerRemoval),
-        (status = 400, description = "Bad query", body = proto::ErrorBody),
-        (status = 404, description = "No such worker", body = proto::ErrorBody),
-    ))]
-async fn remove_worker(
-    State(app): State<App>,
-    Path(url): Path<String>,
-    ApiQuery(q): ApiQuery<RemoveQuery>,
-) -> Result<Json<proto::WorkerRemoval>> {
-    let url = url.trim_end_matches('/').to_owned();
-    let in_pool = app.pool().remove(&url);
-    let (stored, purged, jobs) = app.store().remove_worker(&url, q.purge).await?;
-    if !in_pool && !stored {
-        return Err(Error::NotFound(format!("no worker {url}")));
-    }
-    tracing::info!(%url, purge = q.purge, purged, "worker removed");
-    Ok(Json(proto::WorkerRemoval {
-        url,
-        purged_simulations: purged,
-        jobs,
-    }))
 }
 
 /// Liveness: 200 when the database answers.
@@ -620,8 +433,9 @@ async fn openapi() -> Json<utoipa::openapi::OpenApi> {
     info(title = "pco coordinator", description = "Powell searches over granular phononic crystals (API.md, Coordinator)."),
     paths(create_job, jobs::list_jobs, get_job, list_evaluations, jobs::evaluations_csv,
           jobs::job_events, jobs::job_best, jobs::job_spectrum, cancel_job, resume_job,
-          job_report, create_campaign, list_campaigns, get_campaign, campaign_report,
-          list_workers, register_worker, remove_worker, healthz, metrics, openapi,
+          job_report, campaigns::create_campaign, campaigns::list_campaigns,
+          campaigns::get_campaign, campaigns::campaign_report, workers::list_workers,
+          workers::register_worker, workers::remove_worker, healthz, metrics, openapi,
           crate::dashboard::index, crate::dashboard::asset),
     components(schemas(
         proto::BestView, proto::SpectrumGrid,

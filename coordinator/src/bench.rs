@@ -148,26 +148,11 @@ async fn stand_in(delay: Duration) -> Result<(String, tokio::task::JoinHandle<()
     Ok((url, task))
 }
 
-/// Runs a global job's exhaustive screen of `2^crystal` layouts with `in_flight`
-/// evaluations out at once against a stand-in worker, and measures the coordinator.
-pub async fn run_concurrent(
-    crystal: u32,
-    in_flight: usize,
-    synchronous_full: bool,
-) -> Result<ConcurrentReport> {
-    let dir = tempfile::tempdir()?;
-    let (url, stand_in) = stand_in(Duration::ZERO).await?;
-    let app = App::start(Config {
-        db: dir.path().join("bench.db"),
-        synchronous_full,
-        workers: vec![url],
-        static_slots: u32::try_from(in_flight.max(1)).unwrap_or(u32::MAX),
-        ..Config::default()
-    })
-    .await?;
-    let mut events = app.jobs().subscribe();
-    let request = proto::JobRequest {
-        name: Some("bench-concurrent".into()),
+/// A global job whose exhaustive screen is all its work: `2^crystal` layouts of a tiny
+/// column (one polish of one evaluation after it).
+fn screen_job(name: &str, crystal: u32) -> proto::JobRequest {
+    proto::JobRequest {
+        name: Some(name.into()),
         experiment: proto::Experiment {
             column: proto::Column {
                 k: 2,
@@ -186,7 +171,28 @@ pub async fn run_concurrent(
             maxfev: Some(1),
             ..proto::OptimizerOptions::default()
         },
-    };
+    }
+}
+
+/// Runs a global job's exhaustive screen of `2^crystal` layouts with `in_flight`
+/// evaluations out at once against a stand-in worker, and measures the coordinator.
+pub async fn run_concurrent(
+    crystal: u32,
+    in_flight: usize,
+    synchronous_full: bool,
+) -> Result<ConcurrentReport> {
+    let dir = tempfile::tempdir()?;
+    let (url, stand_in) = stand_in(Duration::ZERO).await?;
+    let app = App::start(Config {
+        db: dir.path().join("bench.db"),
+        synchronous_full,
+        workers: vec![url],
+        static_slots: u32::try_from(in_flight.max(1)).unwrap_or(u32::MAX),
+        ..Config::default()
+    })
+    .await?;
+    let mut events = app.jobs().subscribe();
+    let request = screen_job("bench-concurrent", crystal);
     let id = app.jobs().create(request).await?;
     let mut wall = Vec::new();
     let (mut first, mut last) = (None, None);
@@ -354,27 +360,7 @@ pub async fn run_watch(crystal: u32, in_flight: usize, delay: Duration) -> Resul
     let server = tokio::spawn(crate::api::serve(listener, app.clone(), async move {
         let _ = stopped.await;
     }));
-    let request = proto::JobRequest {
-        name: Some("bench-watch".into()),
-        experiment: proto::Experiment {
-            column: proto::Column {
-                k: 2,
-                n: crystal + 6,
-                buffer: 1,
-                crystal,
-                detector: 3,
-            },
-            ..proto::Experiment::default()
-        },
-        band: crate::spec::stripes()[1],
-        optimizer: proto::OptimizerOptions {
-            method: proto::OptimizerMethod::Global,
-            screen_budget: Some(1u64 << crystal),
-            polish: Some(1),
-            maxfev: Some(1),
-            ..proto::OptimizerOptions::default()
-        },
-    };
+    let request = screen_job("bench-watch", crystal);
     let client = reqwest::Client::new();
     let fail = |e: reqwest::Error| Error::Internal(format!("bench client: {e}"));
     let id = app.jobs().create(request).await?;

@@ -46,6 +46,34 @@ macro_rules! same_enum {
     };
 }
 
+/// The conversions both ways between a wire struct and the physics struct of the same
+/// name whose fields are the same plain numbers (a field missing on either side does not
+/// compile).
+macro_rules! same_struct {
+    ($from:ident, $to:ident, $name:ident { $($field:ident),+ $(,)? }) => {
+        fn $from(v: &proto::$name) -> $name {
+            $name { $($field: v.$field,)+ }
+        }
+
+        fn $to(v: &$name) -> proto::$name {
+            proto::$name { $($field: v.$field,)+ }
+        }
+    };
+}
+
+same_struct!(
+    material_from_wire,
+    material_to_wire,
+    Material {
+        radius,
+        young,
+        poisson,
+        density,
+        friction_angle_deg,
+        rolling_stiffness,
+        rolling_friction,
+    }
+);
 same_enum!(wave_from_wire, wave_to_wire, Wave { P, S });
 same_enum!(window_from_wire, window_to_wire, Window { Detector, Full });
 same_enum!(
@@ -76,15 +104,7 @@ pub fn experiment_from_wire(w: &proto::Experiment) -> Result<Experiment> {
             crystal: count_from_wire("column.crystal", c.crystal)?,
             detector: count_from_wire("column.detector", c.detector)?,
         },
-        material: Material {
-            radius: m.radius,
-            young: m.young,
-            poisson: m.poisson,
-            density: m.density,
-            friction_angle_deg: m.friction_angle_deg,
-            rolling_stiffness: m.rolling_stiffness,
-            rolling_friction: m.rolling_friction,
-        },
+        material: material_from_wire(m),
         confining_stress: w.confining_stress,
         wave: wave_from_wire(w.wave),
         pulse: Pulse {
@@ -115,15 +135,7 @@ pub fn experiment_to_wire(e: &Experiment) -> Result<proto::Experiment> {
             crystal: count_to_wire("column.crystal", c.crystal)?,
             detector: count_to_wire("column.detector", c.detector)?,
         },
-        material: proto::Material {
-            radius: m.radius,
-            young: m.young,
-            poisson: m.poisson,
-            density: m.density,
-            friction_angle_deg: m.friction_angle_deg,
-            rolling_stiffness: m.rolling_stiffness,
-            rolling_friction: m.rolling_friction,
-        },
+        material: material_to_wire(m),
         confining_stress: e.confining_stress,
         wave: wave_to_wire(e.wave),
         pulse: proto::Pulse {

@@ -10,22 +10,8 @@
 
 __version__ = "0.1.0"
 
-from ._errors import (  # noqa: E402
-    ApiError,
-    BadRequest,
-    ClientError,
-    Conflict,
-    Forbidden,
-    MethodNotAllowed,
-    NotFound,
-    PayloadTooLarge,
-    ServerError,
-    Unauthorized,
-    Unavailable,
-    UnsafeArchive,
-    UnsupportedMediaType,
-    WaitTimeout,
-)
+from . import _errors  # noqa: E402
+from ._errors import *  # noqa: E402,F401,F403  (the error classes, listed in _errors.__all__)
 from ._client import TERMINAL, Client, Event, extract_tar, load_job, parse_sse  # noqa: E402
 
 __all__ = [
@@ -35,19 +21,6 @@ __all__ = [
     "load_job",
     "extract_tar",
     "TERMINAL",
-    "ApiError",
-    "ClientError",
-    "BadRequest",
-    "Unauthorized",
-    "Forbidden",
-    "NotFound",
-    "MethodNotAllowed",
-    "Conflict",
-    "PayloadTooLarge",
-    "UnsupportedMediaType",
-    "ServerError",
-    "Unavailable",
-    "WaitTimeout",
-    "UnsafeArchive",
     "__version__",
+    *_errors.__all__,
 ]

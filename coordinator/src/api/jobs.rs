@@ -54,6 +54,45 @@ pub(super) fn list_limit(q: &proto::ListQuery) -> Result<u32> {
     Ok(limit)
 }
 
+/// A page read with one item more than `limit` (whether a next page exists), cut to
+/// `limit`, and the next page's cursor: the id of its last item.
+pub(super) fn page_of<T>(
+    mut items: Vec<T>,
+    limit: u32,
+    id: impl Fn(&T) -> String,
+) -> (Vec<T>, Option<String>) {
+    let more = items.len() > limit as usize;
+    items.truncate(limit as usize);
+    let next = if more { items.last().map(id) } else { None };
+    (items, next)
+}
+
+/// The `status` of a list query, one of `names`, parsed by `parse`.
+pub(super) fn list_status<T>(
+    q: &proto::ListQuery,
+    names: &[&str],
+    parse: impl Fn(&str) -> Option<T>,
+) -> Result<Option<T>> {
+    q.status
+        .as_deref()
+        .map(|s| {
+            parse(s).ok_or_else(|| {
+                Error::InvalidRequest(format!(
+                    "status: must be one of {}, got {s:?}",
+                    names.join(", ")
+                ))
+            })
+        })
+        .transpose()
+}
+
+/// A cursor naming no `what` of this store.
+pub(super) fn bad_cursor(what: &str, cursor: &str) -> Error {
+    Error::InvalidRequest(format!(
+        "cursor: no {what} {cursor:?} (a cursor is the {NEXT_CURSOR} of a previous page)"
+    ))
+}
+
 /// `body` with the next page's cursor, if there is a next page.
 pub(super) fn with_cursor(body: Response, next: Option<&str>) -> Response {
     let mut resp = body;
@@ -75,29 +114,15 @@ pub(super) async fn list_jobs(
     State(app): State<App>,
     ApiQuery(q): ApiQuery<proto::ListQuery>,
 ) -> Result<Response> {
-    let status = q
-        .status
-        .as_deref()
-        .map(|s| {
-            s.parse::<JobStatus>().map_err(|_| {
-                let names: Vec<&str> = JobStatus::ALL.iter().map(|s| s.as_str()).collect();
-                Error::InvalidRequest(format!(
-                    "status: must be one of {}, got {s:?}",
-                    names.join(", ")
-                ))
-            })
-        })
-        .transpose()?;
+    let names: Vec<&str> = JobStatus::ALL.iter().map(|s| s.as_str()).collect();
+    let status = list_status(&q, &names, |s| s.parse::<JobStatus>().ok())?;
     let limit = list_limit(&q)?;
     if let Some(c) = q.cursor.as_deref() {
         if app.store().job(c).await?.is_none() {
-            return Err(Error::InvalidRequest(format!(
-                "cursor: no job {c:?} (a cursor is the {NEXT_CURSOR} of a previous page)"
-            )));
+            return Err(bad_cursor("job", c));
         }
     }
-    // One more than asked: whether a next page exists.
-    let mut page = app
+    let page = app
         .jobs()
         .page(&JobFilter {
             status,
@@ -106,9 +131,7 @@ pub(super) async fn list_jobs(
             limit: limit + 1,
         })
         .await?;
-    let more = page.len() > limit as usize;
-    page.truncate(limit as usize);
-    let next = more.then(|| page.last().map(|j| j.id.clone())).flatten();
+    let (page, next) = page_of(page, limit, |j| j.id.clone());
     Ok(with_cursor(Json(page).into_response(), next.as_deref()))
 }
 

@@ -1,0 +1,89 @@
+//! The worker routes: the pool, registration (with its own credential) and removal.
+
+use axum::extract::{Path, State};
+use axum::Json;
+
+use super::{ApiJson, ApiQuery};
+use crate::app::App;
+use crate::error::{Error, Result};
+use crate::pool::normalise_url;
+
+/// The worker pool.
+#[utoipa::path(get, path = "/v1/workers", tag = "workers",
+    responses((status = 200, description = "Workers", body = Vec<proto::WorkerView>)))]
+pub(super) async fn list_workers(State(app): State<App>) -> Json<Vec<proto::WorkerView>> {
+    Json(app.pool().views())
+}
+
+/// Register a worker, or renew its registration (the heartbeat).
+#[utoipa::path(post, path = "/v1/workers", tag = "workers",
+    request_body = proto::WorkerRegistration,
+    responses(
+        (status = 200, description = "The worker as the pool sees it", body = proto::WorkerView),
+        (status = 400, description = "Bad url or slots", body = proto::ErrorBody),
+    ))]
+pub(super) async fn register_worker(
+    State(app): State<App>,
+    ApiJson(reg): ApiJson<proto::WorkerRegistration>,
+) -> Result<Json<proto::WorkerView>> {
+    let url = normalise_url(&reg.url).map_err(|e| Error::InvalidRequest(format!("url: {e}")))?;
+    if reg.slots == 0 || reg.slots > crate::pool::MAX_SLOTS {
+        return Err(Error::InvalidRequest(format!(
+            "slots: must be 1 to {}, got {}",
+            crate::pool::MAX_SLOTS,
+            reg.slots
+        )));
+    }
+    if app.pool().is_static(&url) {
+        return Err(Error::Conflict(format!(
+            "url: {url} is a static worker (--worker); a registration does not change it"
+        )));
+    }
+    app.store().upsert_worker(&url, reg.slots, false).await?;
+    app.pool().add(&url, reg.slots, false);
+    app.pool()
+        .views()
+        .into_iter()
+        .find(|w| w.url == url)
+        .map(Json)
+        .ok_or_else(|| Error::Internal("registered worker vanished".to_owned()))
+}
+
+/// Query of `DELETE /v1/workers/{url}`.
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[serde(default, deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct RemoveQuery {
+    /// Also drop every cached simulation (and stored spectrum) the worker produced, so no
+    /// later job is served from them; rows of jobs that used them stay and name it.
+    pub purge: bool,
+}
+
+/// Remove a worker (its URL percent-encoded as the path segment): out of the pool at once
+/// (evaluations in flight finish) and out of the store; a static worker comes back at the
+/// next start, a registered one at its next heartbeat unless it stops.
+#[utoipa::path(delete, path = "/v1/workers/{url}", tag = "workers",
+    params(("url" = String, Path, description = "The worker's URL, percent-encoded"), RemoveQuery),
+    responses(
+        (status = 200, description = "Removed", body = proto::WorkerRemoval),
+        (status = 400, description = "Bad query", body = proto::ErrorBody),
+        (status = 404, description = "No such worker", body = proto::ErrorBody),
+    ))]
+pub(super) async fn remove_worker(
+    State(app): State<App>,
+    Path(url): Path<String>,
+    ApiQuery(q): ApiQuery<RemoveQuery>,
+) -> Result<Json<proto::WorkerRemoval>> {
+    let url = url.trim_end_matches('/').to_owned();
+    let in_pool = app.pool().remove(&url);
+    let (stored, purged, jobs) = app.store().remove_worker(&url, q.purge).await?;
+    if !in_pool && !stored {
+        return Err(Error::NotFound(format!("no worker {url}")));
+    }
+    tracing::info!(%url, purge = q.purge, purged, "worker removed");
+    Ok(Json(proto::WorkerRemoval {
+        url,
+        purged_simulations: purged,
+        jobs,
+    }))
+}
