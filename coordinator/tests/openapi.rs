@@ -453,6 +453,8 @@ fn campaign_job(full: bool) -> proto::CampaignJobView {
         nfev: 3,
         fun: full.then_some(0.25),
         paper_delta: full.then_some(0.592),
+        group: full.then(|| "P-Nc8".to_owned()),
+        run: full.then_some(4),
     }
 }
 

@@ -60,6 +60,15 @@ pub struct CampaignJobView {
     #[serde(default)]
     #[cfg_attr(feature = "openapi", schema(required = true))]
     pub paper_delta: Option<f64>,
+    /// The entry's group (jobs of one group share a column; one Θ matrix each), from the
+    /// file as submitted; `null` when the stored file no longer parses.
+    #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
+    pub group: Option<String>,
+    /// The paper's run number when the file gives it (`run`), else `null`.
+    #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
+    pub run: Option<u32>,
 }
 
 /// One `[[fixed]]` entry of a campaign: one density vector evaluated once, no search.

@@ -27,11 +27,10 @@ pub async fn views(
         // The paper's delta of each entry, from the file as submitted (a source that no
         // longer parses shows none).
         let parsed = Campaign::parse(&c.source).ok();
-        let paper = |entry: &str| {
+        let entry_of = |entry: &str| {
             parsed
                 .as_ref()
                 .and_then(|p| p.jobs.iter().find(|j| j.id == entry))
-                .and_then(|j| j.paper_delta)
         };
         let jobs: Vec<proto::CampaignJobView> = entries
             .iter()
@@ -42,7 +41,9 @@ pub async fn views(
                 status: job.status,
                 nfev: job.result.as_ref().map_or(*rows, |r| r.nfev),
                 fun: job.result.as_ref().map(|r| r.fun),
-                paper_delta: paper(entry),
+                paper_delta: entry_of(entry).and_then(|j| j.paper_delta),
+                group: entry_of(entry).map(|j| j.group.clone()),
+                run: entry_of(entry).and_then(|j| j.run),
             })
             .collect();
         let fixed: Vec<proto::FixedView> = fixed
