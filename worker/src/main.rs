@@ -23,13 +23,14 @@ enum Command {
     /// Evaluate one request file and print the response JSON.
     Evaluate(cli::evaluate::Args),
     /// Serve evaluations over HTTP.
-    Serve(cli::serve::Args),
+    // Boxed: its many flags make it far larger than the other variants.
+    Serve(Box<cli::serve::Args>),
 }
 
 fn main() -> std::process::ExitCode {
     match Cli::parse().command {
         Command::Bench(args) => cli::bench::run(args),
         Command::Evaluate(args) => cli::evaluate::run(args),
-        Command::Serve(args) => cli::serve::run(args),
+        Command::Serve(args) => cli::serve::run(*args),
     }
 }

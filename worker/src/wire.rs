@@ -220,6 +220,14 @@ impl TryFrom<&proto::EvaluationRequest> for EvaluationInput {
     }
 }
 
+/// Error code of an evaluation stopped before it finished because its caller went away or
+/// the worker shut down (503). Codes are free strings on the wire; this one and
+/// [`DEADLINE_EXCEEDED`] belong with `proto::codes` once proto is next edited.
+pub const CANCELLED: &str = "cancelled";
+
+/// Error code of an evaluation stopped at the worker's deadline, `max_eval_s` (504).
+pub const DEADLINE_EXCEEDED: &str = "deadline_exceeded";
+
 /// Whether an [`Error::Invalid`] is about the request around the experiment (densities,
 /// bands, the job's band) rather than the experiment itself.
 fn is_request_field(field: &str) -> bool {
@@ -229,25 +237,28 @@ fn is_request_field(field: &str) -> bool {
 }
 
 /// The API.md error body for a worker error: code `invalid_experiment` for an experiment
-/// field, `invalid_request` for densities and bands, `too_large`, or `simulation_failed`;
-/// the message is the error's display (`field: rule`).
+/// field, `invalid_request` for densities and bands, `too_large`, `simulation_failed`, or
+/// [`CANCELLED`]; the message is the error's display (`field: rule`).
 pub fn error_body(err: &Error) -> proto::ErrorBody {
     let code = match err {
         Error::Invalid { field, .. } if is_request_field(field) => proto::codes::INVALID_REQUEST,
         Error::Invalid { .. } => proto::codes::INVALID_EXPERIMENT,
         Error::TooLarge { .. } => proto::codes::TOO_LARGE,
         Error::Simulation(_) => proto::codes::SIMULATION_FAILED,
+        Error::Cancelled(_) => CANCELLED,
     };
     proto::ErrorBody::new(code, err.to_string())
 }
 
 /// The HTTP status for a worker error: 400 invalid input, 413 over a cap, 500 a failed
-/// simulation.
+/// simulation, 503 a cancelled one (the worker stopped it: not the caller's fault, and
+/// worth retrying; a deadline is the service's 504, `service::ApiError::Deadline`).
 pub fn http_status(err: &Error) -> u16 {
     match err {
         Error::Invalid { .. } => 400,
         Error::TooLarge { .. } => 413,
         Error::Simulation(_) => 500,
+        Error::Cancelled(_) => 503,
     }
 }
 
@@ -561,5 +572,31 @@ mod tests {
         let e = Error::Simulation("unstable".into());
         assert_eq!(error_body(&e).error.code, "simulation_failed");
         assert_eq!(http_status(&e), 500);
+        let e = Error::Cancelled("pulse stopped at sample 3".into());
+        assert_eq!(error_body(&e).error.code, "cancelled");
+        assert_eq!(
+            error_body(&e).error.message,
+            "cancelled: pulse stopped at sample 3"
+        );
+        assert_eq!(http_status(&e), 503);
+    }
+
+    #[test]
+    fn physics_outside_the_model_is_refused_at_conversion() {
+        // What the coordinator calls at job submission: the same refusals.
+        for (v, field) in [
+            (json!({"confining_stress": 1e-300}), "confining_stress"),
+            (json!({"confining_stress": 1e-20}), "confining_stress"),
+            (json!({"confining_stress": 1e-5}), "confining_stress"),
+            (json!({"confining_stress": 1e300}), "confining_stress"),
+            (json!({"material": {"young": 1e300}}), "material.young"),
+            (json!({"column": {"k": 2147483648u64}}), "column.k"),
+            (json!({"column": {"k": 4294967295u64}}), "column.k"),
+        ] {
+            let e = from_json(v.clone()).expect_err("refused");
+            assert_eq!(e.field(), Some(field), "{v}: {e}");
+            assert_eq!(error_body(&e).error.code, "invalid_experiment", "{v}");
+            assert_eq!(http_status(&e), 400, "{v}");
+        }
     }
 }

@@ -353,7 +353,8 @@ async fn bad_inputs_get_their_status_and_code() {
             }),
             413,
             "too_large",
-            "column: 4 K^2 N = 180000 particles, over this worker's cap of 100000 (max_particles)",
+            "column.k: 4 K^2 N = 180000 particles, over this worker's cap of 100000 \
+             (max_particles); column.k = 30 makes it 100 times what 3 (the default) would",
         ),
         (
             "body over the cap",
@@ -411,8 +412,9 @@ async fn steps_over_the_cap_get_413_before_simulating() {
     let (status, body) = server.evaluate(&tiny()).await;
     assert_eq!(status, 413, "{body}");
     assert_eq!(code(&body), "too_large");
+    // The tiny column is shorter than the default: no field is to blame but its length.
     assert!(
-        message(&body).starts_with("steps: the experiment needs "),
+        message(&body).starts_with("column.n: the experiment needs at most "),
         "{body}"
     );
     assert!(
@@ -514,6 +516,9 @@ async fn info_and_health() {
     assert_eq!(v["fingerprint_version"], json!(proto::FINGERPRINT_VERSION));
     assert_eq!(v["threads_per_slot"], json!(1));
     assert_eq!(v["auth"], json!(false));
+    assert_eq!(v["max_eval_s"], json!(600.0));
+    assert_eq!(v["max_work"], json!(10_000_000_000u64));
+    assert_eq!(v["max_memory_bytes"], json!(2u64 << 30));
     server.stop().await;
 }
 
@@ -760,6 +765,302 @@ async fn registers_with_a_coordinator_and_repeats_it() {
     fake.abort();
 }
 
+/// A request that runs for about a minute on the development machine, within every default
+/// cap: the reduced cell of a 1,000-cell column (61,500 steps of 12,000 contacts).
+fn long() -> Value {
+    json!({"experiment": {"column": {"n": 1000, "detector": 988}},
+           "densities": [1.0, 0.4, 1.6, 1.0, 1.0, 1.0, 1.0, 0.7],
+           "bands": [{"omega": [0.0, 2.0], "mu_over_pi": [0.0, 0.2]}]})
+}
+
+/// A request whose pulse runs for seconds after a preparation of about 0.1 s: the default
+/// column at a 200 times smaller time step (688,000 steps of 600 contacts).
+fn long_pulse() -> Value {
+    json!({"experiment": {"time_step_safety": 0.0005},
+           "densities": [1.0, 0.4, 1.6, 1.0, 1.0, 1.0, 1.0, 0.7],
+           "bands": [{"omega": [0.0, 2.0], "mu_over_pi": [0.0, 0.2]}]})
+}
+
+/// Polls the in-flight gauge every 5 ms until no evaluation holds a slot; when that was.
+async fn wait_slot_free(server: &TestServer) -> Instant {
+    let t = Instant::now();
+    loop {
+        if server.metric("worker_evaluations_in_flight").await == 0.0 {
+            return Instant::now();
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the slot never came free"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn physics_outside_the_model_gets_400_naming_the_field_before_any_work() {
+    let server = spawn(ServiceConfig::default()).await;
+    let with = |experiment: Value| {
+        let mut v = slow();
+        v["experiment"] = experiment;
+        v
+    };
+    for (experiment, field) in [
+        // Each of these ran for minutes or failed with a 500 before.
+        (json!({"confining_stress": 1e-300}), "confining_stress"),
+        (json!({"confining_stress": 1e-20}), "confining_stress"),
+        (json!({"confining_stress": 1e-5}), "confining_stress"),
+        (json!({"confining_stress": 1e300}), "confining_stress"),
+        (json!({"material": {"young": 1e300}}), "material.young"),
+        (json!({"material": {"young": 1e-300}}), "material.young"),
+        (json!({"material": {"radius": 1e300}}), "material.radius"),
+        (json!({"density_range": [1e-300, 1.6]}), "density_range[0]"),
+        (
+            json!({"pulse": {"amplitude_ratio": 1e-300}}),
+            "pulse.amplitude_ratio",
+        ),
+    ] {
+        let t = Instant::now();
+        let (status, body) = server.evaluate(&with(experiment.clone())).await;
+        let took = t.elapsed();
+        assert_eq!(status, 400, "{experiment}: {body}");
+        assert_eq!(code(&body), "invalid_experiment", "{body}");
+        assert!(
+            message(&body).starts_with(&format!("{field}: ")),
+            "{experiment}: {body}"
+        );
+        assert!(took < Duration::from_secs(2), "{experiment}: {took:?}");
+        println!(
+            "{experiment} -> 400 in {:.1} ms: {}",
+            took.as_secs_f64() * 1e3,
+            message(&body)
+        );
+    }
+    let text = server.metrics().await;
+    assert_eq!(metric(&text, "worker_simulations_total"), 0.0);
+    assert_eq!(metric(&text, "worker_column_cache_misses_total"), 0.0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sizes_that_would_wrap_are_refused_naming_column_k() {
+    let server = spawn(ServiceConfig::default()).await;
+    for (k, lateral, status, want) in [
+        // 4 K^2 = 2^64: the particle count wrapped to 0 (and passed a cap of 4 K^2 N).
+        (
+            2_147_483_648u64,
+            "reduced",
+            400,
+            "column.k: 4 K^2 N spheres must fit 64 bits",
+        ),
+        (
+            4_294_967_295,
+            "reduced",
+            400,
+            "column.k: 4 K^2 N spheres must fit 64 bits",
+        ),
+        // Fits 64 bits, not the simulation's 32-bit indices.
+        (
+            10_000,
+            "full",
+            400,
+            "column.k: the full lateral cell would simulate",
+        ),
+        // Fits both: the particle cap.
+        (
+            10_000,
+            "reduced",
+            413,
+            "column.k: 4 K^2 N = 20000000000 particles",
+        ),
+    ] {
+        let mut v = slow();
+        v["experiment"] = json!({"column": {"k": k}, "lateral": lateral});
+        let (got, body) = server.evaluate(&v).await;
+        assert_eq!(got, status, "{k} {lateral}: {body}");
+        assert!(message(&body).starts_with(want), "{k} {lateral}: {body}");
+    }
+    assert_eq!(server.metric("worker_simulations_total").await, 0.0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn work_over_the_caps_gets_413_naming_the_field_that_made_it_large() {
+    let server = spawn(ServiceConfig::default()).await;
+    let base = |experiment: Value| {
+        let mut v = slow();
+        v["experiment"] = experiment;
+        v
+    };
+    for (experiment, field, cap) in [
+        // A long column: the work grows as N^2 (hours on one core).
+        (
+            json!({"column": {"k": 2, "n": 6000, "detector": 5988}}),
+            "column.n",
+            "(max_work)",
+        ),
+        // The recording and its spectrum as N^2 too: the full window of a long column.
+        (
+            json!({"column": {"k": 2, "n": 6000, "detector": 5988}, "window": "full",
+                   "time_step_safety": 1.0}),
+            "column.n",
+            "(max_memory_bytes)",
+        ),
+        (
+            json!({"pulse": {"frequency_ratio": 1e-6}}),
+            "pulse.frequency_ratio",
+            "(max_steps)",
+        ),
+        (
+            json!({"time_step_safety": 1e-9}),
+            "time_step_safety",
+            "(max_steps)",
+        ),
+        (
+            json!({"material": {"rolling_stiffness": 1e300}}),
+            "material.rolling_stiffness",
+            "(max_steps)",
+        ),
+        (
+            json!({"density_range": [0.001, 1.6], "time_step_safety": 0.001}),
+            "time_step_safety",
+            "(max_steps)",
+        ),
+        // The full lateral cell of a wide column, 128 times the work of the reduced one.
+        (
+            json!({"lateral": "full", "column": {"k": 8, "n": 390, "detector": 378}}),
+            "lateral",
+            "(max_work)",
+        ),
+    ] {
+        let t = Instant::now();
+        let (status, body) = server.evaluate(&base(experiment.clone())).await;
+        let took = t.elapsed();
+        assert_eq!(status, 413, "{experiment}: {body}");
+        assert_eq!(code(&body), "too_large", "{body}");
+        assert!(
+            message(&body).starts_with(&format!("{field}: ")),
+            "{experiment}: {body}"
+        );
+        assert!(message(&body).contains(cap), "{experiment}: {body}");
+        assert!(took < Duration::from_secs(2), "{experiment}: {took:?}");
+        println!(
+            "{experiment} -> 413 in {:.1} ms: {}",
+            took.as_secs_f64() * 1e3,
+            message(&body)
+        );
+    }
+    // Refused before taking a slot: nothing was prepared or simulated.
+    let text = server.metrics().await;
+    assert_eq!(metric(&text, "worker_simulations_total"), 0.0);
+    assert_eq!(metric(&text, "worker_column_cache_misses_total"), 0.0);
+    assert_eq!(
+        metric(&text, "worker_evaluations_total{outcome=\"too_large\"}"),
+        7.0
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_deadline_stops_an_evaluation_and_frees_its_slot() {
+    let max_eval = Duration::from_secs(1);
+    let server = spawn(ServiceConfig {
+        slots: 1,
+        max_eval,
+        ..ServiceConfig::default()
+    })
+    .await;
+    // Stopped in the pulse (prepared in ~0.1 s), then in a preparation (of 2,000 spheres).
+    for (request, phase) in [
+        (long_pulse(), Some("pulse stopped at sample ")),
+        (long(), None),
+    ] {
+        let sent = Instant::now();
+        let (status, body) = server.evaluate(&request).await;
+        let answered = Instant::now();
+        // The deadline runs from the slot's taking, a few ms after sending: measuring from
+        // the sending overstates the latency by those.
+        let deadline = sent + max_eval;
+        assert_eq!(status, 504, "{body}");
+        assert_eq!(code(&body), "deadline_exceeded", "{body}");
+        assert!(
+            message(&body).starts_with(
+                "evaluation: stopped at this worker's limit of 1 s per evaluation (max_eval_s); "
+            ),
+            "{body}"
+        );
+        if let Some(phase) = phase {
+            assert!(message(&body).contains(phase), "{body}");
+        }
+        let free = wait_slot_free(&server).await;
+        let answer_after = answered.saturating_duration_since(deadline);
+        let free_after = free.saturating_duration_since(deadline);
+        println!(
+            "deadline: answered {:.0} ms and slot seen free {:.0} ms after the deadline ({})",
+            answer_after.as_secs_f64() * 1e3,
+            free_after.as_secs_f64() * 1e3,
+            message(&body)
+        );
+        assert!(free_after < Duration::from_secs(3), "{free_after:?}");
+        // The one slot takes the next request at once.
+        let (status, body) = server.evaluate(&tiny()).await;
+        assert_eq!(status, 200, "{body}");
+    }
+    let text = server.metrics().await;
+    assert_eq!(
+        metric(
+            &text,
+            "worker_evaluations_total{outcome=\"deadline_exceeded\"}"
+        ),
+        2.0
+    );
+    assert_eq!(
+        metric(&text, "worker_evaluations_total{outcome=\"ok\"}"),
+        2.0
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_goes_away_frees_its_slot() {
+    let server = spawn(ServiceConfig {
+        slots: 1,
+        ..ServiceConfig::default()
+    })
+    .await;
+    for (n, request) in [(1.0, long_pulse()), (2.0, long())] {
+        let impatient = reqwest::Client::builder()
+            .timeout(Duration::from_secs(1))
+            .build()
+            .expect("client");
+        let r = impatient
+            .post(format!("{}/v1/evaluate", server.url))
+            .json(&request)
+            .send()
+            .await;
+        let gone = Instant::now();
+        let e = r.expect_err("the client gives up first");
+        assert!(e.is_timeout(), "{e}");
+        drop(impatient);
+        let free = wait_slot_free(&server).await;
+        let after = free.saturating_duration_since(gone);
+        println!(
+            "disconnect: slot seen free {:.0} ms after the client went away ({})",
+            after.as_secs_f64() * 1e3,
+            request["experiment"]
+        );
+        assert!(after < Duration::from_secs(3), "{after:?}");
+        let (status, body) = server.evaluate(&tiny()).await;
+        assert_eq!(status, 200, "{body}");
+        assert_eq!(
+            server
+                .metric("worker_evaluations_total{outcome=\"cancelled\"}")
+                .await,
+            n
+        );
+    }
+    server.stop().await;
+}
+
 #[test]
 fn serve_refuses_a_public_address_without_a_token() {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_worker"))
@@ -784,7 +1085,19 @@ fn serve_prints_its_address_serves_and_exits_0_on_sigterm() {
     use std::process::{Command, Stdio};
 
     let mut child = Command::new(env!("CARGO_BIN_EXE_worker"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--slots", "1"])
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--slots",
+            "1",
+            "--max-eval-s",
+            "30",
+            "--max-work",
+            "1000000000",
+            "--max-memory-mb",
+            "512",
+        ])
         .env("PCO_WORKER_TOKEN", "tok")
         .env("RUST_LOG", "warn")
         .stdout(Stdio::piped())

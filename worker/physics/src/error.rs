@@ -23,6 +23,10 @@ pub enum Error {
     /// The simulation did not converge or went unstable.
     #[error("simulation: {0}")]
     Simulation(String),
+    /// The work was stopped through its [`crate::Cancel`] token (a deadline, a caller that
+    /// went away, a shutdown) before it finished; the message says where it stopped.
+    #[error("cancelled: {0}")]
+    Cancelled(String),
 }
 
 impl Error {
@@ -34,11 +38,19 @@ impl Error {
         }
     }
 
+    /// Shorthand for [`Error::TooLarge`].
+    pub fn too_large(field: impl Into<String>, rule: impl Into<String>) -> Self {
+        Error::TooLarge {
+            field: field.into(),
+            rule: rule.into(),
+        }
+    }
+
     /// The field the error is about, if any.
     pub fn field(&self) -> Option<&str> {
         match self {
             Error::Invalid { field, .. } | Error::TooLarge { field, .. } => Some(field),
-            Error::Simulation(_) => None,
+            Error::Simulation(_) | Error::Cancelled(_) => None,
         }
     }
 }

@@ -4,6 +4,7 @@
 
 use std::sync::Arc;
 
+use crate::cancel::Cancel;
 use crate::dem::{self, group_velocity, Plan, PreparedColumn, Recording};
 use crate::error::Result;
 use crate::experiment::Experiment;
@@ -24,13 +25,30 @@ pub struct PreparedExperiment {
 impl PreparedExperiment {
     /// Prepares the column and plans the run.
     pub fn new(experiment: &Experiment) -> Result<Self> {
-        Self::with_column(experiment, Arc::new(prepare_column(experiment)?))
+        Self::new_cancellable(experiment, &Cancel::new())
+    }
+
+    /// [`PreparedExperiment::new`], stopping with [`crate::Error::Cancelled`] once `cancel`
+    /// is cancelled.
+    pub fn new_cancellable(experiment: &Experiment, cancel: &Cancel) -> Result<Self> {
+        let column = Arc::new(prepare_column_cancellable(experiment, cancel)?);
+        Self::with_column_cancellable(experiment, column, cancel)
     }
 
     /// Plans `experiment` on an already prepared column (which must have been prepared from
     /// the same column, material and confining stress).
     pub fn with_column(experiment: &Experiment, column: Arc<PreparedColumn>) -> Result<Self> {
-        let plan = Plan::new(&column, experiment)?;
+        Self::with_column_cancellable(experiment, column, &Cancel::new())
+    }
+
+    /// [`PreparedExperiment::with_column`], stopping with [`crate::Error::Cancelled`] once
+    /// `cancel` is cancelled.
+    pub fn with_column_cancellable(
+        experiment: &Experiment,
+        column: Arc<PreparedColumn>,
+        cancel: &Cancel,
+    ) -> Result<Self> {
+        let plan = Plan::new_cancellable(&column, experiment, cancel)?;
         Ok(PreparedExperiment {
             experiment: experiment.clone(),
             column,
@@ -42,7 +60,7 @@ impl PreparedExperiment {
     pub fn size_bytes(&self) -> usize {
         // Per sphere ~12 vectors of 3 f64 plus scalars; per contact ~30 f64 of state.
         let n = self.column.assembly.len();
-        n * (12 * 24 + 64) + 6 * n * (30 * 8 + 16)
+        n.saturating_mul(crate::cost::ASSEMBLY_BYTES_PER_SPHERE as usize)
     }
 }
 
@@ -50,12 +68,21 @@ impl PreparedExperiment {
 /// confining stress and lateral cell fix, shared by every experiment with its
 /// `column_fingerprint`.
 pub fn prepare_column(experiment: &Experiment) -> Result<PreparedColumn> {
+    prepare_column_cancellable(experiment, &Cancel::new())
+}
+
+/// [`prepare_column`], stopping with [`crate::Error::Cancelled`] once `cancel` is cancelled.
+pub fn prepare_column_cancellable(
+    experiment: &Experiment,
+    cancel: &Cancel,
+) -> Result<PreparedColumn> {
     experiment.validate()?;
-    dem::prepare(
+    dem::prepare_cancellable(
         &experiment.column,
         &experiment.material,
         experiment.confining_stress,
         experiment.lateral,
+        cancel,
     )
 }
 
@@ -79,8 +106,20 @@ pub fn evaluate(
     densities: &[f64],
     bands: &[Band],
 ) -> Result<Evaluation> {
+    evaluate_cancellable(prep, densities, bands, &Cancel::new())
+}
+
+/// [`evaluate`], stopping with [`crate::Error::Cancelled`] once `cancel` is cancelled (the
+/// pulse checks it every [`crate::cancel::CHECK_EVERY`] steps); the same bits when it is not.
+pub fn evaluate_cancellable(
+    prep: &PreparedExperiment,
+    densities: &[f64],
+    bands: &[Band],
+    cancel: &Cancel,
+) -> Result<Evaluation> {
     let exp = &prep.experiment;
-    let recording = dem::simulate(&prep.column, exp, &prep.plan, densities)?;
+    let recording = dem::simulate_cancellable(&prep.column, exp, &prep.plan, densities, cancel)?;
+    cancel.check(|| "stopped after the pulse, before the spectrum".into())?;
     let spectrum = Spectrum::compute(&recording, &exp.column, exp.window, exp.taper)?;
     let band_energy = spectrum.band_energies(bands, exp.direction);
     let group_velocity = group_velocity(&recording).map(|v| v * prep.column.layer_spacing());

@@ -4,7 +4,63 @@
 //! Units are SI throughout. Densities of crystal layers travel as multiples of the reference
 //! density `material.density` (`d0`), so `d0` itself never appears in a density vector.
 
+use crate::dem::HertzMindlin;
 use crate::error::{Error, Result};
+
+/// The equilibrium overlap per radius `u_eq / R` the model holds for, `[1e-8, 1e-2]`
+/// (`u_eq` from [`HertzMindlin::fcc_equilibrium_overlap`] at the confining stress; the
+/// defaults give 2.57e-4, the paper's campaigns 6e-5 to 1.6e-3).
+///
+/// - Above `1e-2` Hertz's small-strain theory no longer holds (contact radius
+///   `sqrt(R u / 2)` beyond 7 % of `R`; glass would have crushed long before), and far above
+///   it the FCC balance has no solution (`sigma = 1e300` sent Newton's method to nonsense and
+///   the preparation to a 500).
+/// - Below it the static overlap is lost in the rounding of the centre distance `2R - u`:
+///   one ulp of `2R` is `4.4e-16 R`, so the overlap carries a rounding error of
+///   `4.4e-16 / (u/R)` of itself and each contact stiffness (`sqrt(u)`) half that. At `1e-8`
+///   that is 2e-8, within the 1e-7 on which the two lateral cells must agree (SPEC 1); at
+///   1e-9 it would be 2e-7. Near `6e-10` the stress controller can no longer see the
+///   1e-6 relative stress error it drives to at all: measured on the default column,
+///   `sigma = 1e-5 Pa` (`u/R = 5.5e-11`) ran all 100,000 controller steps without
+///   converging and `sigma = 1e-300` spun for ten minutes. The pulse's own step count does
+///   not depend on `u_eq / R` (time step and duration both scale with `1 / w_ref`: 3,440
+///   steps with defaults from `u/R = 2.6e-10` to `0.11`), but preparation's does: its settling
+///   phase took 2,300 steps at the default stress and 8,000 to 10,000 between `1e-8` and
+///   `1e-9`, half its cap of 20,000, and the controller needed 139 steps instead of 19 at
+///   `1.2e-9`.
+pub const OVERLAP_PER_RADIUS: (f64, f64) = (1e-8, 1e-2);
+
+/// Sphere radii accepted, m: `[1e-6, 1]`. Below a micrometre grains cohere (van der Waals
+/// forces, absent from the model, dominate their weight and contact forces); a radius of
+/// metres is no granular column of this kind. The bound also keeps masses and moments of
+/// inertia (`R^3`, `R^5`) far from overflow and underflow.
+pub const RADIUS_RANGE: (f64, f64) = (1e-6, 1.0);
+
+/// Young's moduli accepted, Pa: `[1e3, 1e13]`, from soft hydrogel beads (~1e4) to diamond
+/// (1.2e12) with a decade of margin each side.
+pub const YOUNG_RANGE: (f64, f64) = (1e3, 1e13);
+
+/// Reference densities `material.density` accepted, kg/m^3: `[1, 1e5]`, from aerogel
+/// (a few kg/m^3) to osmium (22,590) with margin.
+pub const MATERIAL_DENSITY_RANGE: (f64, f64) = (1.0, 1e5);
+
+/// Relative densities `density_range` may span: `[1e-3, 1e3]` times `material.density`,
+/// the whole span of solids. Masses stay finite and the time step (set by the lightest) is
+/// refused by the worker's cost caps, not by overflow, when it gets small.
+pub const RELATIVE_DENSITY_RANGE: (f64, f64) = (1e-3, 1e3);
+
+/// Smallest `pulse.amplitude_ratio`: `1e-6`. The pulse's share of each contact force is
+/// `amplitude_ratio` of the static force, computed with a rounding error of a few ulps of
+/// the static force, so a pulse of `0.01 u_eq` is resolved to ~1e-8 of itself (the
+/// displacement form of `dem`), one of `1e-6 u_eq` to ~1e-4, and below that the band
+/// energies are rounding noise.
+pub const MIN_AMPLITUDE_RATIO: f64 = 1e-6;
+
+/// Most spheres a simulation may hold: the contact arrays index spheres and contact ends
+/// (12 a sphere) with `u32`, so `12 x spheres` must fit `u32`. Counted on the assembly a
+/// run builds: `4 K^2 N` on the full cell, `4 N` on the reduced one (its time-step probe
+/// doubles its `2 N` spheres).
+pub const MAX_SIMULATED_SPHERES: u64 = u32::MAX as u64 / 12;
 
 /// Geometry of the column in cubic FCC cells (SPEC section 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -49,14 +105,34 @@ pub enum Region {
 }
 
 impl ColumnShape {
-    /// Number of spheres, `4 K^2 N`.
-    pub fn particles(&self) -> usize {
-        4 * self.k * self.k * self.n
+    /// Number of spheres `4 K^2 N`, or `None` when it does not fit a `u64` (never for a
+    /// shape that passes [`ColumnShape::validate`]).
+    pub fn checked_particles(&self) -> Option<u64> {
+        let (k, n) = (self.k as u64, self.n as u64);
+        4u64.checked_mul(k)?.checked_mul(k)?.checked_mul(n)
     }
 
-    /// Number of particle layers, `2N`.
+    /// Number of spheres, `4 K^2 N`; saturates at `usize::MAX` instead of wrapping for a
+    /// shape that [`ColumnShape::validate`] refuses.
+    pub fn particles(&self) -> usize {
+        self.checked_particles()
+            .and_then(|p| usize::try_from(p).ok())
+            .unwrap_or(usize::MAX)
+    }
+
+    /// Number of particle layers, `2N` (saturating, like [`ColumnShape::particles`]).
     pub fn particle_layers(&self) -> usize {
-        2 * self.n
+        self.n.saturating_mul(2)
+    }
+
+    /// Spheres a simulation of this column on `lateral` builds (its largest assembly):
+    /// `4 K^2 N` on the full cell, `4 N` on the reduced one (the time-step probe, two copies
+    /// of the `2 N` spheres). `None` when it does not fit a `u64`.
+    pub fn simulated_spheres(&self, lateral: Lateral) -> Option<u64> {
+        match lateral {
+            Lateral::Full => self.checked_particles(),
+            Lateral::Reduced => (self.n as u64).checked_mul(4),
+        }
     }
 
     /// Region of cell layer `c` (`0 <= c < n`).
@@ -104,8 +180,11 @@ impl ColumnShape {
                 ),
             ));
         }
-        let inner = self.buffer + self.crystal + self.detector;
-        if inner != self.n - 2 {
+        let inner = self
+            .buffer
+            .checked_add(self.crystal)
+            .and_then(|s| s.checked_add(self.detector));
+        if inner != Some(self.n - 2) {
             return Err(Error::invalid(
                 "column",
                 format!(
@@ -114,6 +193,22 @@ impl ColumnShape {
                     self.crystal,
                     self.detector,
                     self.n - 2
+                ),
+            ));
+        }
+        if self.checked_particles().is_none() {
+            // 4 K^2 alone overflowing is K's fault, else N's.
+            let k = self.k as u64;
+            let field = if 4u64.checked_mul(k).and_then(|v| v.checked_mul(k)).is_none() {
+                "column.k"
+            } else {
+                "column.n"
+            };
+            return Err(Error::invalid(
+                field,
+                format!(
+                    "4 K^2 N spheres must fit 64 bits, got K = {}, N = {}",
+                    self.k, self.n
                 ),
             ));
         }
@@ -176,12 +271,47 @@ fn non_negative(field: &str, v: f64) -> Result<()> {
     }
 }
 
+/// `v` finite and inside `[lo, hi]`, else an error naming `field`, its unit and `why`.
+fn within(field: &str, v: f64, (lo, hi): (f64, f64), unit: &str, why: &str) -> Result<()> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Error::invalid(
+            field,
+            format!("must be inside [{lo:e}, {hi:e}]{unit} ({why}), got {v:e}"),
+        ))
+    }
+}
+
 impl Material {
-    /// Checks every value is physical.
+    /// Checks every value is physical: finite, and radius, modulus and density inside the
+    /// ranges of granular solids ([`RADIUS_RANGE`], [`YOUNG_RANGE`],
+    /// [`MATERIAL_DENSITY_RANGE`]).
     pub fn validate(&self) -> Result<()> {
         positive("material.radius", self.radius)?;
+        within(
+            "material.radius",
+            self.radius,
+            RADIUS_RANGE,
+            " m",
+            "non-cohesive grains",
+        )?;
         positive("material.young", self.young)?;
+        within(
+            "material.young",
+            self.young,
+            YOUNG_RANGE,
+            " Pa",
+            "hydrogel to diamond",
+        )?;
         positive("material.density", self.density)?;
+        within(
+            "material.density",
+            self.density,
+            MATERIAL_DENSITY_RANGE,
+            " kg/m^3",
+            "aerogel to osmium",
+        )?;
         if !(self.poisson.is_finite() && self.poisson > -1.0 && self.poisson < 0.5) {
             return Err(Error::invalid(
                 "material.poisson",
@@ -211,6 +341,61 @@ impl Material {
     pub fn mass(&self, rel: f64) -> f64 {
         rel * self.density * 4.0 / 3.0 * std::f64::consts::PI * self.radius.powi(3)
     }
+}
+
+/// Checks that a (valid) column on `lateral` stays within [`MAX_SIMULATED_SPHERES`]; the
+/// error names `column.k` or `column.n`, whichever is further above its default.
+pub fn check_simulated_spheres(column: &ColumnShape, lateral: Lateral) -> Result<()> {
+    let spheres = column.simulated_spheres(lateral).unwrap_or(u64::MAX);
+    if spheres <= MAX_SIMULATED_SPHERES {
+        return Ok(());
+    }
+    let (cell, k_is_larger) = match lateral {
+        Lateral::Full => (
+            "full",
+            (column.k as f64 / 3.0).powi(2) > column.n as f64 / 50.0,
+        ),
+        Lateral::Reduced => ("reduced", false),
+    };
+    Err(Error::invalid(
+        if k_is_larger { "column.k" } else { "column.n" },
+        format!(
+            "the {cell} lateral cell would simulate {spheres} spheres, more than the \
+             {MAX_SIMULATED_SPHERES} its contact arrays index (32 bits)"
+        ),
+    ))
+}
+
+/// Checks a confining stress on `material` (which must be valid): finite, positive, and
+/// giving an equilibrium overlap per radius inside [`OVERLAP_PER_RADIUS`]. Cheap: a closed
+/// form, then at most 50 Newton steps.
+pub fn check_confining_stress(material: &Material, sigma: f64) -> Result<()> {
+    positive("confining_stress", sigma)?;
+    let (lo, hi) = OVERLAP_PER_RADIUS;
+    let law = HertzMindlin::new(material);
+    let r = material.radius;
+    // The closed form with l = 2R is within u/R of the root and monotone in sigma: far
+    // outside the interval it decides alone (beyond u = R Newton's method has no sensible
+    // root to find).
+    let guess = law.fcc_equilibrium_overlap_guess(sigma) / r;
+    let ratio = if guess.is_finite() && guess > lo / 100.0 && guess < 1.0 {
+        law.fcc_equilibrium_overlap(sigma) / r
+    } else {
+        guess
+    };
+    if ratio.is_finite() && ratio >= lo && ratio <= hi {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        "confining_stress",
+        format!(
+            "must give an equilibrium overlap per radius u_eq/R inside [{lo:e}, {hi:e}] (Hertz \
+             needs small strains; below, the overlap is lost in the rounding of 2R), got \
+             u_eq/R = {ratio:.3e} at {sigma:e} Pa with material.young = {:e} Pa, \
+             material.poisson = {}",
+            material.young, material.poisson
+        ),
+    ))
 }
 
 /// Polarisation of the pulse (SPEC section 4).
@@ -339,11 +524,18 @@ impl Default for Experiment {
 }
 
 impl Experiment {
-    /// Checks every rule of SPEC sections 1-4 that the experiment alone can break.
+    /// Checks every rule of SPEC sections 1-4 that the experiment alone can break, and the
+    /// range the model holds in: sizes that fit the simulation's integers
+    /// ([`MAX_SIMULATED_SPHERES`]), physical material values, an equilibrium overlap per
+    /// radius inside [`OVERLAP_PER_RADIUS`] ([`check_confining_stress`]), a pulse above
+    /// [`MIN_AMPLITUDE_RATIO`] and relative densities inside [`RELATIVE_DENSITY_RANGE`].
+    /// What the run will cost is [`crate::cost`]'s business: a valid experiment may still be
+    /// too large for a worker.
     pub fn validate(&self) -> Result<()> {
         self.column.validate()?;
+        check_simulated_spheres(&self.column, self.lateral)?;
         self.material.validate()?;
-        positive("confining_stress", self.confining_stress)?;
+        check_confining_stress(&self.material, self.confining_stress)?;
         positive("pulse.frequency_ratio", self.pulse.frequency_ratio)?;
         if self.pulse.frequency_ratio >= 1.0 {
             return Err(Error::invalid(
@@ -355,6 +547,16 @@ impl Experiment {
             ));
         }
         positive("pulse.amplitude_ratio", self.pulse.amplitude_ratio)?;
+        if self.pulse.amplitude_ratio < MIN_AMPLITUDE_RATIO {
+            return Err(Error::invalid(
+                "pulse.amplitude_ratio",
+                format!(
+                    "must be at least {MIN_AMPLITUDE_RATIO:e} (a smaller pulse is lost in the \
+                     rounding of the static contact forces), got {:e}",
+                    self.pulse.amplitude_ratio
+                ),
+            ));
+        }
         if self.pulse.amplitude_ratio >= 1.0 {
             return Err(Error::invalid(
                 "pulse.amplitude_ratio",
@@ -367,6 +569,9 @@ impl Experiment {
         let (lo, hi) = self.density_range;
         positive("density_range[0]", lo)?;
         positive("density_range[1]", hi)?;
+        let why = "relative to material.density: the span of solids";
+        within("density_range[0]", lo, RELATIVE_DENSITY_RANGE, "", why)?;
+        within("density_range[1]", hi, RELATIVE_DENSITY_RANGE, "", why)?;
         if lo >= hi {
             return Err(Error::invalid(
                 "density_range",
@@ -427,6 +632,174 @@ mod tests {
     #[test]
     fn defaults_are_valid() {
         Experiment::default().validate().expect("defaults valid");
+    }
+
+    fn field_of(e: &Experiment) -> String {
+        e.validate()
+            .expect_err("invalid")
+            .field()
+            .expect("field")
+            .to_owned()
+    }
+
+    #[test]
+    fn physics_outside_the_model_is_refused_naming_the_field() {
+        let with = |f: &dyn Fn(&mut Experiment)| {
+            let mut e = Experiment::default();
+            f(&mut e);
+            e
+        };
+        for (e, field, says) in [
+            // u_eq/R = 5.5e-21, 5.5e-11 (both too small), about 1e193 (too large).
+            (
+                with(&|e| e.confining_stress = 1e-300),
+                "confining_stress",
+                "u_eq/R = ",
+            ),
+            (
+                with(&|e| e.confining_stress = 1e-20),
+                "confining_stress",
+                "5.532e-21",
+            ),
+            (
+                with(&|e| e.confining_stress = 1e-5),
+                "confining_stress",
+                "5.532e-11",
+            ),
+            (
+                with(&|e| e.confining_stress = 1e300),
+                "confining_stress",
+                "e19",
+            ),
+            (
+                with(&|e| e.confining_stress = 1e9),
+                "confining_stress",
+                "1.105e-1",
+            ),
+            (
+                with(&|e| e.material.young = 1e300),
+                "material.young",
+                "1e300",
+            ),
+            (
+                with(&|e| e.material.young = 1.0),
+                "material.young",
+                "[1e3, 1e13] Pa",
+            ),
+            (
+                with(&|e| e.material.radius = 1e-9),
+                "material.radius",
+                "[1e-6, 1e0] m",
+            ),
+            (
+                with(&|e| e.material.radius = 1e200),
+                "material.radius",
+                "1e200",
+            ),
+            (
+                with(&|e| e.material.density = 1e300),
+                "material.density",
+                "kg/m^3",
+            ),
+            (
+                with(&|e| e.material.poisson = -1.0),
+                "material.poisson",
+                "(-1, 0.5)",
+            ),
+            (
+                with(&|e| e.density_range = (1e-300, 1.6)),
+                "density_range[0]",
+                "1e-300",
+            ),
+            (
+                with(&|e| e.density_range = (0.4, 1e300)),
+                "density_range[1]",
+                "1e300",
+            ),
+            (
+                with(&|e| e.pulse.amplitude_ratio = 1e-300),
+                "pulse.amplitude_ratio",
+                "1e-6",
+            ),
+        ] {
+            let err = e.validate().expect_err("refused");
+            assert_eq!(err.field(), Some(field), "{err}");
+            assert!(err.to_string().contains(says), "{err}");
+            assert!(matches!(err, Error::Invalid { .. }), "{err}");
+        }
+        // The stress bounds, at the default glass: u_eq/R = 1e-8 near 0.024 Pa and 1e-2
+        // near 2.4e7 Pa.
+        for sigma in [0.03, 1.0, 2.5e4, 1e5, 1.6e6, 2e7] {
+            with(&|e| e.confining_stress = sigma)
+                .validate()
+                .unwrap_or_else(|err| panic!("{sigma}: {err}"));
+        }
+        for sigma in [0.02, 3e7] {
+            assert_eq!(
+                field_of(&with(&|e| e.confining_stress = sigma)),
+                "confining_stress"
+            );
+        }
+        // The paper's campaigns (examples/fig2-wave-speed.toml) stay valid.
+        for young in [1.75e10, 3.5e10, 7e10, 1.4e11] {
+            with(&|e| e.material.young = young)
+                .validate()
+                .expect("young");
+        }
+        for poisson in [0.1, 0.2, 0.3, 0.4] {
+            with(&|e| e.material.poisson = poisson)
+                .validate()
+                .expect("poisson");
+        }
+    }
+
+    #[test]
+    fn sizes_never_wrap() {
+        let mut e = Experiment::default();
+        // 4 K^2 = 2^64: the particle count would wrap to 0.
+        e.column.k = 2_147_483_648;
+        assert_eq!(e.column.checked_particles(), None);
+        assert_eq!(e.column.particles(), usize::MAX);
+        let err = e.validate().expect_err("k");
+        assert_eq!(err.field(), Some("column.k"), "{err}");
+        assert!(err.to_string().contains("must fit 64 bits"), "{err}");
+        e.column.k = u32::MAX as usize;
+        assert_eq!(field_of(&e), "column.k");
+        // 4 K^2 fits, 4 K^2 N does not.
+        e.column = ColumnShape {
+            k: 1 << 16,
+            n: u32::MAX as usize,
+            buffer: 2,
+            crystal: 8,
+            detector: u32::MAX as usize - 12,
+        };
+        assert_eq!(field_of(&e), "column.n");
+        // Fits 64 bits, but not the simulation's 32-bit indices: K on the full cell...
+        e.column = ColumnShape {
+            k: 10_000,
+            ..ColumnShape::default()
+        };
+        e.lateral = Lateral::Full;
+        let err = e.validate().expect_err("indices");
+        assert_eq!(err.field(), Some("column.k"), "{err}");
+        assert!(err.to_string().contains("32 bits"), "{err}");
+        // ... while the reduced cell does not care about K, and N counts there.
+        e.lateral = Lateral::Reduced;
+        e.validate().expect("K is free on the reduced cell");
+        e.column = ColumnShape {
+            k: 3,
+            n: 100_000_000,
+            buffer: 2,
+            crystal: 8,
+            detector: 100_000_000 - 12,
+        };
+        assert_eq!(field_of(&e), "column.n");
+        assert_eq!(e.column.particle_layers(), 200_000_000);
+        let huge = ColumnShape {
+            n: usize::MAX,
+            ..ColumnShape::default()
+        };
+        assert_eq!(huge.particle_layers(), usize::MAX);
     }
 
     #[test]

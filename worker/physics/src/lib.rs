@@ -13,15 +13,21 @@
 //!   ([`dem::simulate`]) and the exact chain model ([`dem::simulate_chain`]).
 //! - [`spectrum`]: windows, the 2D DFT and band integrals of the recorded layer velocities.
 //! - [`evaluation`]: the two put together, prepared column -> band energies.
+//! - [`cost`]: what an evaluation will cost (contacts x steps, memory), from the
+//!   experiment alone, and the caps a worker refuses work above.
+//! - [`cancel`]: the [`Cancel`] token the long loops check, so a caller can stop a run.
 //!
 //! Dependency rule (ARCHITECTURE.md, checked by `tests/dependencies.rs`): numerics crates
 //! only; nothing of tokio, axum, hyper, sqlx or serde.
 
+pub mod cancel;
+pub mod cost;
 pub mod dem;
 pub mod error;
 pub mod evaluation;
 pub mod experiment;
 pub mod spectrum;
 
+pub use cancel::Cancel;
 pub use error::{Error, Result};
 pub use experiment::Experiment;

@@ -41,7 +41,7 @@ enum Failure {
 impl From<Error> for Failure {
     fn from(e: Error) -> Self {
         match e {
-            Error::Simulation(_) => Failure::Simulation(e.to_string()),
+            Error::Simulation(_) | Error::Cancelled(_) => Failure::Simulation(e.to_string()),
             _ => Failure::Input(e.to_string()),
         }
     }

@@ -39,6 +39,17 @@ pub struct Args {
     /// Most time steps one evaluation may plan [default: 5000000].
     #[arg(long)]
     max_steps: Option<usize>,
+    /// Most work one evaluation may plan, in simulated contacts x time steps
+    /// [default: 10000000000].
+    #[arg(long)]
+    max_work: Option<u64>,
+    /// Most memory one evaluation may need at its peak, MiB [default: 2048].
+    #[arg(long)]
+    max_memory_mb: Option<u64>,
+    /// Deadline of one evaluation, seconds from taking its slot; past it the evaluation is
+    /// stopped (within a fraction of a second) and answered 504 [default: 600].
+    #[arg(long)]
+    max_eval_s: Option<f64>,
     /// Largest request body, bytes [default: 1048576].
     #[arg(long)]
     max_body_bytes: Option<usize>,
@@ -97,6 +108,16 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
             .checked_mul(1 << 20)
             .ok_or_else(|| format!("--cache-mb: {mb} is too large"))?,
     };
+    let max_memory_bytes = match args.max_memory_mb {
+        None => d.max_memory_bytes,
+        Some(mb) => mb
+            .checked_mul(1 << 20)
+            .ok_or_else(|| format!("--max-memory-mb: {mb} is too large"))?,
+    };
+    let max_eval = seconds("--max-eval-s", args.max_eval_s, d.max_eval)?;
+    if max_eval.is_zero() {
+        return Err("--max-eval-s: must be > 0".into());
+    }
     Ok(ServiceConfig {
         slots: args
             .slots
@@ -106,6 +127,9 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
         max_body_bytes: args.max_body_bytes.unwrap_or(d.max_body_bytes),
         max_particles: args.max_particles.unwrap_or(d.max_particles),
         max_steps: args.max_steps.unwrap_or(d.max_steps),
+        max_work: args.max_work.unwrap_or(d.max_work),
+        max_memory_bytes,
+        max_eval,
         cache_bytes,
         shutdown_timeout: seconds(
             "--shutdown-timeout-s",
@@ -188,7 +212,8 @@ pub fn run(args: Args) -> ExitCode {
             .await
             .map_err(|e| format!("serve: {e}"))
     });
-    // Simulations still running past the shutdown timeout cannot be cancelled: leave them.
+    // Simulations still running past the shutdown timeout were cancelled by `service::run`
+    // and stop within a fraction of a second; do not wait for them.
     runtime.shutdown_background();
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,7 +13,7 @@ use physics::Error;
 #[derive(Debug, Clone, PartialEq)]
 pub enum ApiError {
     /// A library error: invalid experiment, densities or bands (400), over a cap (413), a
-    /// failed simulation (500).
+    /// failed simulation (500), a cancelled one (503 `cancelled`).
     Worker(Error),
     /// The body is not JSON of the expected shape: malformed, a wrong type, an unknown or
     /// missing field (400 `invalid_request`). `path` names the field (`experiment.column.k`,
@@ -31,6 +31,14 @@ pub enum ApiError {
     },
     /// Missing or wrong bearer token (401 `unauthorized`).
     Unauthorized,
+    /// The evaluation ran past the worker's deadline and was stopped (504
+    /// `deadline_exceeded`); its slot is free again.
+    Deadline {
+        /// The deadline, s (`max_eval_s`).
+        seconds: f64,
+        /// Where it stopped, as the library said.
+        stopped: String,
+    },
     /// Every slot is busy (503 `unavailable`, `Retry-After: 1`).
     Busy {
         /// The worker's slot count.
@@ -61,6 +69,7 @@ impl ApiError {
             ApiError::BodyTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::Busy { .. } => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Deadline { .. } => StatusCode::GATEWAY_TIMEOUT,
             ApiError::NotFound => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
@@ -86,6 +95,13 @@ impl ApiError {
             ApiError::Busy { slots } => proto::ErrorBody::new(
                 codes::UNAVAILABLE,
                 format!("all {slots} evaluation slot(s) are busy; retry after 1 s"),
+            ),
+            ApiError::Deadline { seconds, stopped } => proto::ErrorBody::new(
+                wire::DEADLINE_EXCEEDED,
+                format!(
+                    "evaluation: stopped at this worker's limit of {seconds} s per evaluation \
+                     (max_eval_s); {stopped}"
+                ),
             ),
             ApiError::NotFound => proto::ErrorBody::new(codes::NOT_FOUND, "no such route"),
             ApiError::MethodNotAllowed => {

@@ -2,7 +2,7 @@
 //! and the fallbacks.
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use axum::extract::State;
 use axum::http::{header, HeaderMap, HeaderValue};
@@ -14,13 +14,13 @@ use tracing::{field, Instrument};
 use super::cache::{Lookup, Lru};
 use super::error::ApiError;
 use super::json::ApiJson;
-use super::metrics::Reply;
+use super::metrics::{Metrics, Reply};
 use super::AppState;
 use crate::wire::{self, EvaluationInput};
+use physics::cost::{self, Cost};
 use physics::dem::PreparedColumn;
 use physics::evaluation::{self, PreparedExperiment};
-use physics::experiment::ColumnShape;
-use physics::Error;
+use physics::{Cancel, Error};
 
 /// Plans kept per cached column (one per experiment sharing the column; a plan is a few
 /// hundred bytes, so they are counted, not weighed).
@@ -48,6 +48,8 @@ fn outcome(e: &ApiError) -> Reply {
     match e {
         ApiError::Worker(Error::TooLarge { .. }) => Reply::TooLarge,
         ApiError::Worker(Error::Simulation(_)) => Reply::SimulationFailed,
+        ApiError::Worker(Error::Cancelled(_)) => Reply::Cancelled,
+        ApiError::Deadline { .. } => Reply::DeadlineExceeded,
         ApiError::Busy { .. } => Reply::Busy,
         ApiError::Internal(_) => Reply::Internal,
         ApiError::Worker(Error::Invalid { .. })
@@ -56,6 +58,34 @@ fn outcome(e: &ApiError) -> Reply {
         | ApiError::Unauthorized
         | ApiError::NotFound
         | ApiError::MethodNotAllowed => Reply::Invalid,
+    }
+}
+
+/// How long the handler waits, after cancelling an evaluation at its deadline, for it to
+/// stop (it checks its token every 64 steps: milliseconds), so that the 504 leaves with the
+/// slot already free.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+
+/// Cancels an evaluation's token when dropped while armed. The handler's future is dropped
+/// when the client goes away (axum drops a request's future with its connection), and with
+/// it this guard: the simulation on the blocking thread then stops within a fraction of a
+/// second and frees its slot.
+struct CancelOnDrop {
+    cancel: Cancel,
+    metrics: Arc<Metrics>,
+    span: tracing::Span,
+    armed: bool,
+}
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        if self.armed {
+            self.cancel.cancel();
+            // No answer will be sent: count and log it here.
+            self.metrics.outcome(Reply::Cancelled);
+            let _entered = self.span.enter();
+            tracing::info!("client went away: evaluation cancelled");
+        }
     }
 }
 
@@ -110,54 +140,74 @@ async fn run_evaluation(
     let ApiJson(request) = body?;
     let input = EvaluationInput::try_from(&request)?;
     tracing::Span::current().record("fingerprint", input.fingerprint.as_str());
-    check_particles(&input.experiment.column, state.config().max_particles)?;
+    // The cost before any work, against the caps: microseconds, no slot needed.
+    let cost = cost::check(&input.experiment, &state.config().caps())?;
+    tracing::debug!(
+        work = cost.work,
+        steps = cost.steps,
+        memory_bytes = cost.memory_bytes,
+        "cost bound"
+    );
     let slot = state.slots().try_acquire().ok_or(ApiError::Busy {
         slots: state.config().slots,
     })?;
     let in_flight = state.metrics().in_flight();
     let span = tracing::Span::current();
-    // The permit, the pool and the in-flight count move into the blocking task: if the
-    // client goes away and this future is dropped, the slot stays taken until the simulation
-    // (which cannot be cancelled) ends.
-    let job = tokio::task::spawn_blocking(move || {
-        let _in_flight = in_flight;
-        // The pool's thread is not this one: enter the span there.
-        let result = slot
-            .install(|| span.in_scope(|| compute(&state, &request.experiment, &input, started)));
-        state.metrics().duration(started.elapsed());
-        result
+    let cancel = state.evaluation_token();
+    // Dropped with this future when the client goes away: cancels the evaluation.
+    let mut guard = CancelOnDrop {
+        cancel: cancel.clone(),
+        metrics: state.metrics().clone(),
+        span: span.clone(),
+        armed: true,
+    };
+    let max_eval = state.config().max_eval;
+    // The permit, the pool and the in-flight count move into the blocking task, and are
+    // released when it returns: when it is done, or within a fraction of a second of its
+    // token being cancelled (deadline, client gone, shutdown).
+    let mut job = tokio::task::spawn_blocking({
+        let cancel = cancel.clone();
+        move || {
+            let _in_flight = in_flight;
+            // The pool's thread is not this one: enter the span there.
+            let result = slot.install(|| {
+                span.in_scope(|| compute(&state, &request.experiment, &input, started, &cancel))
+            });
+            state.metrics().duration(started.elapsed());
+            result
+        }
     });
-    job.await
-        .map_err(|e| ApiError::Internal(format!("evaluation task: {e}")))?
-}
-
-/// The particle cap, checked before any work: `4 K^2 N` in exact arithmetic.
-fn check_particles(c: &ColumnShape, max: usize) -> Result<(), Error> {
-    let particles = 4u128 * (c.k as u128) * (c.k as u128) * (c.n as u128);
-    if particles > max as u128 {
-        return Err(Error::TooLarge {
-            field: "column".into(),
-            rule: format!(
-                "4 K^2 N = {particles} particles, over this worker's cap of {max} (max_particles)"
-            ),
-        });
-    }
-    Ok(())
-}
-
-/// The step cap, checked on the plan before simulating.
-fn check_steps(steps: usize, max: usize) -> Result<(), Error> {
-    if steps > max {
-        return Err(Error::TooLarge {
-            field: "steps".into(),
-            rule: format!(
-                "the experiment needs {steps} time steps, over this worker's cap of {max} \
-                 (max_steps); a shorter column (column.n), a narrower density_range or a \
-                 larger time_step_safety needs fewer"
-            ),
-        });
-    }
-    Ok(())
+    let joined = match tokio::time::timeout(max_eval, &mut job).await {
+        Ok(joined) => joined,
+        Err(_) => {
+            cancel.cancel();
+            let seconds = max_eval.as_secs_f64();
+            tracing::warn!(
+                max_eval_s = seconds,
+                "deadline passed: evaluation cancelled"
+            );
+            match tokio::time::timeout(STOP_GRACE, &mut job).await {
+                Ok(Ok(Err(ApiError::Worker(Error::Cancelled(stopped))))) => {
+                    guard.armed = false;
+                    return Err(ApiError::Deadline { seconds, stopped });
+                }
+                // It finished (or failed otherwise) as the deadline passed.
+                Ok(joined) => joined,
+                Err(_) => {
+                    guard.armed = false;
+                    return Err(ApiError::Deadline {
+                        seconds,
+                        stopped: format!(
+                            "it had not stopped {} s later; its slot stays busy until it does",
+                            STOP_GRACE.as_secs()
+                        ),
+                    });
+                }
+            }
+        }
+    };
+    guard.armed = false;
+    joined.map_err(|e| ApiError::Internal(format!("evaluation task: {e}")))?
 }
 
 /// The blocking part, inside a slot's pool: prepared column and plan from the cache (or
@@ -167,6 +217,7 @@ fn compute(
     wire_experiment: &proto::Experiment,
     input: &EvaluationInput,
     started: Instant,
+    cancel: &Cancel,
 ) -> Result<proto::EvaluationResponse, ApiError> {
     let exp = &input.experiment;
     let metrics = state.metrics();
@@ -174,10 +225,11 @@ fn compute(
     let (entry, column_lookup) =
         state
             .columns()
-            .get_or_try_insert(&wire_experiment.column_fingerprint(), || {
+            .get_or_try_insert(&wire_experiment.column_fingerprint(), cancel, || {
                 let t = Instant::now();
-                let column = Arc::new(evaluation::prepare_column(exp)?);
-                let prep = PreparedExperiment::with_column(exp, column.clone())?;
+                let column = Arc::new(evaluation::prepare_column_cancellable(exp, cancel)?);
+                let prep =
+                    PreparedExperiment::with_column_cancellable(exp, column.clone(), cancel)?;
                 let cost = prep.size_bytes();
                 let plans = Lru::new(PLANS_PER_COLUMN);
                 plans.insert(&input.fingerprint, Arc::new(prep), 1);
@@ -190,21 +242,24 @@ fn compute(
                 Ok((ColumnEntry { column, plans }, cost))
             })?;
     metrics.column_lookup(column_lookup.reused());
-    let (prep, plan_lookup) = entry.plans.get_or_try_insert(&input.fingerprint, || {
-        Ok((
-            PreparedExperiment::with_column(exp, entry.column.clone())?,
-            1,
-        ))
-    })?;
+    let (prep, plan_lookup) = entry
+        .plans
+        .get_or_try_insert(&input.fingerprint, cancel, || {
+            Ok((
+                PreparedExperiment::with_column_cancellable(exp, entry.column.clone(), cancel)?,
+                1,
+            ))
+        })?;
     metrics.plan_lookup(plan_lookup.reused() && !planned_with_column);
     tracing::debug!(
         column_cache = ?column_lookup,
         plan_cache = ?if planned_with_column { Lookup::Miss } else { plan_lookup },
         "prepared"
     );
-    check_steps(prep.plan.steps, state.config().max_steps)?;
+    // The plan's exact counts against the caps (the bound checked before was larger).
+    Cost::of_prepared(&prep).check(exp, &state.config().caps())?;
     metrics.simulation();
-    let ev = evaluation::evaluate(&prep, &input.densities, &input.bands)?;
+    let ev = evaluation::evaluate_cancellable(&prep, &input.densities, &input.bands, cancel)?;
     if let Some((i, e)) = ev
         .band_energy
         .iter()
@@ -235,6 +290,9 @@ struct Info {
     threads_per_slot: usize,
     max_particles: usize,
     max_steps: usize,
+    max_work: u64,
+    max_memory_bytes: u64,
+    max_eval_s: f64,
     max_body_bytes: usize,
     cache_bytes: usize,
     /// Whether `/v1/*` needs a bearer token.
@@ -256,6 +314,9 @@ pub(crate) async fn info(State(state): State<AppState>) -> Json<impl Serialize> 
         threads_per_slot: state.threads_per_slot(),
         max_particles: c.max_particles,
         max_steps: c.max_steps,
+        max_work: c.max_work,
+        max_memory_bytes: c.max_memory_bytes,
+        max_eval_s: c.max_eval.as_secs_f64(),
         max_body_bytes: c.max_body_bytes,
         cache_bytes: c.cache_bytes,
         auth: c.token.is_some(),
@@ -294,29 +355,31 @@ mod tests {
     use super::*;
 
     #[test]
-    fn caps() {
-        let c = ColumnShape {
-            k: 2,
-            n: 8,
-            buffer: 1,
-            crystal: 2,
-            detector: 3,
-        };
-        assert!(check_particles(&c, 128).is_ok());
-        let e = check_particles(&c, 127).expect_err("over");
-        assert_eq!(e.field(), Some("column"));
-        assert!(e.to_string().contains("cap of 127"), "{e}");
-        // No overflow for the largest wire values.
-        let huge = ColumnShape {
-            k: u32::MAX as usize,
-            n: u32::MAX as usize,
-            ..c
-        };
-        assert!(check_particles(&huge, usize::MAX).is_err());
-        assert!(check_steps(10, 10).is_ok());
+    fn outcomes_of_stopped_evaluations() {
         assert_eq!(
-            check_steps(11, 10).expect_err("over").field(),
-            Some("steps")
+            outcome(&ApiError::Deadline {
+                seconds: 1.0,
+                stopped: String::new()
+            }),
+            Reply::DeadlineExceeded
         );
+        assert_eq!(
+            outcome(&ApiError::Worker(Error::Cancelled(String::new()))),
+            Reply::Cancelled
+        );
+        let e = ApiError::Deadline {
+            seconds: 1.5,
+            stopped: "cancelled: pulse stopped at sample 9".into(),
+        };
+        assert_eq!(e.status().as_u16(), 504);
+        assert_eq!(e.body().error.code, "deadline_exceeded");
+        assert_eq!(
+            e.body().error.message,
+            "evaluation: stopped at this worker's limit of 1.5 s per evaluation (max_eval_s); \
+             cancelled: pulse stopped at sample 9"
+        );
+        let e = ApiError::Worker(Error::Cancelled("x".into()));
+        assert_eq!(e.status().as_u16(), 503);
+        assert_eq!(e.body().error.code, "cancelled");
     }
 }

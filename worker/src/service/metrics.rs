@@ -13,7 +13,7 @@ pub(crate) enum Reply {
     Ok,
     /// 400: malformed, mistyped or invalid input.
     Invalid,
-    /// 413: over a cap (body, particles, steps).
+    /// 413: over a cap (body, particles, steps, work, memory).
     TooLarge,
     /// 503: every slot busy.
     Busy,
@@ -21,16 +21,23 @@ pub(crate) enum Reply {
     SimulationFailed,
     /// 500: anything else.
     Internal,
+    /// 504: stopped at the worker's deadline (`max_eval_s`).
+    DeadlineExceeded,
+    /// Stopped because its client went away (nobody got an answer) or the worker shut down
+    /// (503).
+    Cancelled,
 }
 
 impl Reply {
-    const ALL: [Reply; 6] = [
+    const ALL: [Reply; 8] = [
         Reply::Ok,
         Reply::Invalid,
         Reply::TooLarge,
         Reply::Busy,
         Reply::SimulationFailed,
         Reply::Internal,
+        Reply::DeadlineExceeded,
+        Reply::Cancelled,
     ];
 
     fn label(self) -> &'static str {
@@ -41,6 +48,8 @@ impl Reply {
             Reply::Busy => "busy",
             Reply::SimulationFailed => "simulation_failed",
             Reply::Internal => "internal",
+            Reply::DeadlineExceeded => "deadline_exceeded",
+            Reply::Cancelled => "cancelled",
         }
     }
 

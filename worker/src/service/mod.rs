@@ -14,10 +14,12 @@
 //! | | 400 | `invalid_experiment` | the experiment breaks a rule (`column: buffer + crystal + detector must be n - 2 ...`) |
 //! | | 401 | `unauthorized` | a token is configured and the request lacks `Authorization: Bearer <token>` |
 //! | | 408 | `invalid_request` | the body took longer than 30 s to arrive |
-//! | | 413 | `too_large` | body over `max_body_bytes` (field `body`), `4 K^2 N` over `max_particles` (field `column`), planned time steps over `max_steps` (field `steps`); the message names the cap |
+//! | | 413 | `too_large` | body over `max_body_bytes` (field `body`); the evaluation's cost (below) over a cap: `4 K^2 N` over `max_particles`, time steps over `max_steps`, contacts x steps over `max_work`, peak bytes over `max_memory_bytes`, naming the field that made it large (`column.k`, `column.n`, `pulse.frequency_ratio`, `time_step_safety`, ...) and the cap |
 //! | | 500 | `simulation_failed` | the simulation went unstable or did not converge |
 //! | | 500 | `internal` | our fault; the body says nothing more, the log has the cause |
 //! | | 503 | `unavailable` | every slot busy; `Retry-After: 1` |
+//! | | 503 | `cancelled` | the evaluation was stopped because the worker shut down (or, never seen by anyone, because its client went away) |
+//! | | 504 | `deadline_exceeded` | the evaluation ran past `max_eval_s` and was stopped; its slot is free when the answer leaves |
 //! | `GET /v1/info` | 200 | | `proto::WorkerInfo` (`version`, `slots`, `cores`) plus `fingerprint_version`, `column_fingerprint_version`, `threads_per_slot`, the caps and `auth` |
 //! | | 401 | `unauthorized` | as above |
 //! | `GET /healthz` | 200 | | `{"status": "ok"}`; never needs a token (probes) |
@@ -40,6 +42,25 @@
 //! worker is busy) and before any preparation. Results are bit-identical whatever
 //! `threads_per_slot` is (the library's reductions have a fixed order).
 //!
+//! # Bounded work
+//!
+//! Before a request takes a slot its cost is worked out from the experiment alone
+//! (`physics::cost`: simulated contacts x time steps, from above, and peak memory) and
+//! checked against the caps ([`ServiceConfig::caps`]), so a request that would run for hours
+//! gets its 413 in microseconds; once the column is prepared and the run planned the plan's
+//! exact counts are checked again before the pulse. The validation before that refuses
+//! physics outside the model's range (400, e.g. an equilibrium overlap per radius outside
+//! `physics::experiment::OVERLAP_PER_RADIUS`) and sizes that overflow.
+//!
+//! Each evaluation carries a `physics::Cancel` token that preparation, the time-step
+//! estimate and the pulse check as they go (every 64 steps at most). The handler cancels it
+//! when the evaluation passes `max_eval` (504) and when its own future is dropped, which is
+//! what axum does when the client disconnects; a worker shutting down cancels whatever is
+//! still running when its shutdown timeout ends. Either way the simulation stops within a
+//! fraction of a second and the slot is free again. A request waiting for another's
+//! preparation of the same column (single flight) waits under its own token, and takes
+//! over the preparation if the one preparing is cancelled.
+//!
 //! # Prepared cache
 //!
 //! Prepared columns are cached in memory, keyed by `proto::Experiment::column_fingerprint`
@@ -60,8 +81,8 @@
 //! # Shutdown and logs
 //!
 //! When the shutdown future resolves, the server stops accepting connections, closes idle
-//! ones, and waits for in-flight evaluations up to `shutdown_timeout`; then [`run`] returns
-//! `Ok`. Each evaluation logs inside a `tracing` span `evaluate` with `request_id` (the
+//! ones, and waits for in-flight evaluations up to `shutdown_timeout`; then it cancels those
+//! still running (they stop within a fraction of a second) and [`run`] returns `Ok`. Each evaluation logs inside a `tracing` span `evaluate` with `request_id` (the
 //! caller's `x-request-id` or a fresh UUID, echoed in the response header), `fingerprint`
 //! and `elapsed_s`.
 //!
@@ -94,11 +115,30 @@ pub use json::{ApiJson, BodyCap, BODY_TIMEOUT};
 use cache::Lru;
 use handlers::ColumnEntry;
 use metrics::{Gauges, Metrics};
+use physics::cost::Caps;
+use physics::Cancel;
 use slots::Slots;
 
 /// Default cap on the spheres of one evaluation, `4 K^2 N` (about 190 MB prepared). The
 /// coordinator refuses jobs above it at submission, so they fail early with a 413.
 pub const DEFAULT_MAX_PARTICLES: usize = 100_000;
+
+/// Default cap on the planned time steps of one pulse (the default experiment plans 3,440,
+/// the paper's longest column, fig6's N = 200, 12,620).
+pub const DEFAULT_MAX_STEPS: u64 = 5_000_000;
+
+/// Default cap on the work of one pulse, simulated contacts x time steps: 1e10, some 4 to 13
+/// minutes at the 25-80 ns a contact-step takes on one core of the development machine, so
+/// about what [`DEFAULT_MAX_EVAL`] lets run. The paper's largest campaign (fig6, N = 200 on
+/// the reduced cell) costs 3.0e7 (estimate 5.5e7), the default column on the full cell 3.7e7.
+pub const DEFAULT_MAX_WORK: u64 = 10_000_000_000;
+
+/// Default cap on the peak memory of one evaluation, 2 GiB (on top of the prepared cache):
+/// the recording and its spectrum grow as `N^2` (fig6: about 20 MB).
+pub const DEFAULT_MAX_MEMORY_BYTES: u64 = 2 << 30;
+
+/// Default deadline of one evaluation, 600 s: the coordinator's own `eval_timeout`.
+pub const DEFAULT_MAX_EVAL: Duration = Duration::from_secs(600);
 
 /// How a worker serves: slots, threads, access, caps, cache, shutdown and registration.
 /// Its `Debug` form hides the token.
@@ -117,6 +157,14 @@ pub struct ServiceConfig {
     /// Cap on planned time steps (default 5 000 000; the default experiment plans 3 440);
     /// 413 beyond.
     pub max_steps: usize,
+    /// Cap on simulated contacts x time steps of one pulse (default 1e10,
+    /// [`DEFAULT_MAX_WORK`]); 413 beyond.
+    pub max_work: u64,
+    /// Cap on the peak bytes of one evaluation (default 2 GiB); 413 beyond.
+    pub max_memory_bytes: u64,
+    /// Deadline of one evaluation from the moment it takes its slot (default 600 s); past it
+    /// the evaluation is stopped and answered 504.
+    pub max_eval: Duration,
     /// Byte bound of the prepared-column cache (default 512 MiB).
     pub cache_bytes: usize,
     /// How long shutdown waits for in-flight evaluations (default 60 s).
@@ -137,12 +185,29 @@ impl Default for ServiceConfig {
             token: None,
             max_body_bytes: 1 << 20,
             max_particles: DEFAULT_MAX_PARTICLES,
-            max_steps: 5_000_000,
+            max_steps: DEFAULT_MAX_STEPS as usize,
+            max_work: DEFAULT_MAX_WORK,
+            max_memory_bytes: DEFAULT_MAX_MEMORY_BYTES,
+            max_eval: DEFAULT_MAX_EVAL,
             cache_bytes: 512 << 20,
             shutdown_timeout: Duration::from_secs(60),
             coordinator: None,
             advertise_url: None,
             heartbeat: Duration::from_secs(5),
+        }
+    }
+}
+
+impl ServiceConfig {
+    /// The caps an evaluation's cost is checked against (`physics::cost`). A coordinator can
+    /// check jobs at submission against `ServiceConfig::default().caps()`.
+    pub fn caps(&self) -> Caps {
+        let u = |v: usize| u64::try_from(v).unwrap_or(u64::MAX);
+        Caps {
+            particles: u(self.max_particles),
+            steps: u(self.max_steps),
+            work: self.max_work,
+            memory_bytes: self.max_memory_bytes,
         }
     }
 }
@@ -156,6 +221,9 @@ impl std::fmt::Debug for ServiceConfig {
             .field("max_body_bytes", &self.max_body_bytes)
             .field("max_particles", &self.max_particles)
             .field("max_steps", &self.max_steps)
+            .field("max_work", &self.max_work)
+            .field("max_memory_bytes", &self.max_memory_bytes)
+            .field("max_eval", &self.max_eval)
             .field("cache_bytes", &self.cache_bytes)
             .field("shutdown_timeout", &self.shutdown_timeout)
             .field("coordinator", &self.coordinator)
@@ -172,6 +240,8 @@ struct Shared {
     slots: Slots,
     columns: Lru<ColumnEntry>,
     metrics: Arc<Metrics>,
+    /// The parent of every evaluation's token: cancelled when the shutdown timeout ends.
+    stopping: Cancel,
 }
 
 /// Everything the handlers share: configuration, slots, the prepared cache and the metrics.
@@ -205,7 +275,14 @@ impl AppState {
             threads_per_slot,
             slots,
             metrics: Arc::new(Metrics::default()),
+            stopping: Cancel::new(),
         })))
+    }
+
+    /// A token for one evaluation, cancelled also when the worker gives up on in-flight work
+    /// at shutdown.
+    fn evaluation_token(&self) -> Cancel {
+        self.0.stopping.child()
     }
 
     /// The configuration served.
@@ -322,6 +399,7 @@ pub async fn run(
         tracing::info!("shutting down: no new connections, finishing in-flight evaluations");
         let _ = stop_tx.send(true);
     };
+    let stopping = state.0.stopping.clone();
     let server = axum::serve(listener, router(state))
         .with_graceful_shutdown(signal)
         .into_future();
@@ -339,8 +417,9 @@ pub async fn run(
         () = deadline => {
             tracing::warn!(
                 timeout_s = timeout.as_secs_f64(),
-                "in-flight evaluations did not finish in time; stopping anyway"
+                "in-flight evaluations did not finish in time; cancelling them"
             );
+            stopping.cancel();
             Ok(())
         }
     };

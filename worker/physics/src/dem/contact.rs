@@ -71,7 +71,7 @@ impl HertzMindlin {
         let g = |u: f64| self.normal_force(u) - 2f64.sqrt() * sigma * (r2 - u).powi(2) / 4.0;
         let dg = |u: f64| self.normal_stiffness(u) + 2f64.sqrt() * sigma * (r2 - u) / 2.0;
         // Start from the solution with l = 2R, which is within u/R of the root.
-        let mut u = (2f64.sqrt() * sigma * r2 * r2 / 4.0 / self.normal_coef).powf(2.0 / 3.0);
+        let mut u = self.fcc_equilibrium_overlap_guess(sigma);
         for _ in 0..50 {
             let step = g(u) / dg(u);
             u -= step;
@@ -80,6 +80,14 @@ impl HertzMindlin {
             }
         }
         u
+    }
+
+    /// The closed-form overlap with the centre distance taken as `2R`,
+    /// `(sqrt(2) sigma (2R)^2 / 4 / normal_coef)^(2/3)`: within `u/R` of
+    /// [`HertzMindlin::fcc_equilibrium_overlap`] and increasing with `sigma`, whatever its size.
+    pub fn fcc_equilibrium_overlap_guess(&self, sigma: f64) -> f64 {
+        let r2 = 2.0 * self.radius;
+        (2f64.sqrt() * sigma * r2 * r2 / 4.0 / self.normal_coef).powf(2.0 / 3.0)
     }
 }
 

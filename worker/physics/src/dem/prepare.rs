@@ -7,8 +7,11 @@ use nalgebra::Vector3;
 use super::assembly::Assembly;
 use super::column::{Column, Role};
 use super::contact::HertzMindlin;
+use crate::cancel::{Cancel, CHECK_EVERY};
 use crate::error::{Error, Result};
-use crate::experiment::{ColumnShape, Lateral, Material};
+use crate::experiment::{
+    check_confining_stress, check_simulated_spheres, ColumnShape, Lateral, Material,
+};
 
 type V3 = Vector3<f64>;
 
@@ -77,14 +80,22 @@ pub fn prepare(
     sigma: f64,
     lateral: Lateral,
 ) -> Result<PreparedColumn> {
+    prepare_cancellable(shape, material, sigma, lateral, &Cancel::new())
+}
+
+/// [`prepare`], stopping with [`Error::Cancelled`] within [`CHECK_EVERY`] steps once
+/// `cancel` is cancelled. The same bits as [`prepare`] when it is not.
+pub fn prepare_cancellable(
+    shape: &ColumnShape,
+    material: &Material,
+    sigma: f64,
+    lateral: Lateral,
+    cancel: &Cancel,
+) -> Result<PreparedColumn> {
     shape.validate()?;
     material.validate()?;
-    if !(sigma.is_finite() && sigma > 0.0) {
-        return Err(Error::invalid(
-            "confining_stress",
-            format!("must be finite and > 0, got {sigma}"),
-        ));
-    }
+    check_confining_stress(material, sigma)?;
+    check_simulated_spheres(shape, lateral)?;
     let law = HertzMindlin::new(material);
     let r = material.radius;
     let u_analytic = law.fcc_equilibrium_overlap(sigma);
@@ -114,6 +125,9 @@ pub fn prepare(
         let unbalanced = asm.unbalanced_force();
         if rel.amax() < STRESS_TOLERANCE && unbalanced < UNBALANCED_TOLERANCE {
             break;
+        }
+        if iterations % CHECK_EVERY == 0 {
+            cancel.check(|| format!("preparation stopped after {iterations} controller steps"))?;
         }
         if iterations >= MAX_ITERATIONS || !rel.amax().is_finite() {
             return Err(Error::Simulation(format!(
@@ -148,6 +162,14 @@ pub fn prepare(
         let unbalanced = asm.unbalanced_force();
         if unbalanced < SETTLE_TARGET {
             break;
+        }
+        if settle_steps % CHECK_EVERY == 0 {
+            cancel.check(|| {
+                format!(
+                    "preparation stopped after {iterations} controller steps and \
+                     {settle_steps} settling steps"
+                )
+            })?;
         }
         if unbalanced < lowest {
             (lowest, since_lowest) = (unbalanced, 0);

@@ -4,7 +4,9 @@
 use super::assembly::Drive;
 use super::prepare::PreparedColumn;
 use super::recording::Recording;
-use super::timestep::stiffest_mode;
+use super::timestep::{stiffest_mode_cancellable, LANCZOS_STEPS};
+use crate::cancel::{Cancel, CHECK_EVERY};
+use crate::cost::{self, Metric};
 use crate::error::{Error, Result};
 use crate::experiment::{Experiment, Wave};
 
@@ -46,9 +48,48 @@ pub struct Plan {
     pub steps: usize,
 }
 
+/// Largest count a plan holds: every integer up to it is exact in `f64`, where the counts are
+/// worked out.
+const MAX_COUNT: f64 = (1u64 << 53) as f64;
+
+/// `x` (a whole number worked out in `f64`) as a count: [`Error::TooLarge`] naming the field
+/// [`cost::blame`] finds for `metric` when it is infinite or above [`MAX_COUNT`],
+/// [`Error::Simulation`] when it is NaN or negative.
+fn count(x: f64, what: &str, exp: &Experiment, metric: Metric) -> Result<usize> {
+    if x.is_nan() || x < 0.0 {
+        return Err(Error::Simulation(format!("{what} is {x}")));
+    }
+    if x > MAX_COUNT {
+        let (field, why) = cost::blame(exp, metric);
+        return Err(Error::too_large(
+            field,
+            format!("the experiment needs {x:.3e} {what}, more than a plan counts (2^53){why}"),
+        ));
+    }
+    usize::try_from(x as u64).map_err(|_| {
+        let (field, why) = cost::blame(exp, metric);
+        Error::too_large(
+            field,
+            format!("the experiment needs {x:.3e} {what}, more than this platform counts{why}"),
+        )
+    })
+}
+
 impl Plan {
     /// Works out the plan of `exp` on its prepared column (SPEC sections 2 and 4).
     pub fn new(prepared: &PreparedColumn, exp: &Experiment) -> Result<Plan> {
+        Plan::new_cancellable(prepared, exp, &Cancel::new())
+    }
+
+    /// [`Plan::new`], stopping with [`Error::Cancelled`] once `cancel` is cancelled (the
+    /// time-step estimate checks it every Lanczos step). Counts that do not fit (samples,
+    /// steps, the recording's length in bytes) are [`Error::TooLarge`] naming the field that
+    /// makes them large, never a wrapped number.
+    pub fn new_cancellable(
+        prepared: &PreparedColumn,
+        exp: &Experiment,
+        cancel: &Cancel,
+    ) -> Result<Plan> {
         exp.validate()?;
         let (k_n, k_s) = prepared.stiffness();
         let m0 = exp.material.mass(1.0);
@@ -65,18 +106,65 @@ impl Plan {
         let pulse_period = 2.0 * std::f64::consts::PI / w_p;
         let duration = pulse_period + 1.2 * 2.0 * exp.column.n as f64 / w_travel;
         let dt_s = std::f64::consts::PI / (4.0 * w_ref);
-        let samples = (duration / dt_s).floor() as usize + 1;
+        let samples = count((duration / dt_s).floor(), "samples", exp, Metric::Samples)? + 1;
+        // The recording, 2N x samples values of 8 bytes, must be addressable.
+        let layers = exp.column.particle_layers();
+        if layers
+            .checked_mul(samples)
+            .and_then(|v| v.checked_mul(8))
+            .is_none_or(|bytes| bytes > isize::MAX as usize)
+        {
+            let (field, why) = cost::blame(exp, Metric::Memory);
+            return Err(Error::too_large(
+                field,
+                format!(
+                    "a recording of {layers} layers x {samples} samples does not fit this \
+                     platform's memory{why}"
+                ),
+            ));
+        }
 
         // The stiffest mode at the lightest admissible density (SPEC section 2).
         let lightest = vec![exp.density_range.0; exp.column.n];
-        let omega_max = stiffest_mode(&prepared.stiffness_probe(&lightest));
+        let omega_max =
+            stiffest_mode_cancellable(&prepared.stiffness_probe(&lightest), LANCZOS_STEPS, cancel)?;
+        // A stiffness beyond f64 (a rolling stiffness of 1e300) overflows the Lanczos
+        // iteration to inf or NaN: that is a request too large, as the bound says.
+        let bound = cost::estimate(exp, Metric::StepsPerSample);
+        let found = omega_max.is_finite() && omega_max > 0.0;
+        if !found && (bound.is_nan() || bound > MAX_COUNT) {
+            let (field, why) = cost::blame(exp, Metric::StepsPerSample);
+            return Err(Error::too_large(
+                field,
+                format!(
+                    "the stiffest mode is beyond reach (w_max = {omega_max}, time steps per \
+                     sample at most {bound:.3e}){why}"
+                ),
+            ));
+        }
         if !(omega_max.is_finite() && omega_max > 0.0) {
             return Err(Error::Simulation(format!(
                 "no stiff mode found (w_max = {omega_max})"
             )));
         }
         let dt_max = exp.time_step_safety * 2.0 / omega_max;
-        let steps_per_sample = (dt_s / dt_max).ceil().max(1.0) as usize;
+        let steps_per_sample = count(
+            (dt_s / dt_max).ceil().max(1.0),
+            "time steps per sample",
+            exp,
+            Metric::StepsPerSample,
+        )?;
+        let steps = (samples - 1).checked_mul(steps_per_sample).ok_or_else(|| {
+            let (field, why) = cost::blame(exp, Metric::Steps);
+            Error::too_large(
+                field,
+                format!(
+                    "the experiment needs {} x {steps_per_sample} time steps, more than this \
+                     platform counts{why}",
+                    samples - 1
+                ),
+            )
+        })?;
         let dt = dt_s / steps_per_sample as f64;
         Ok(Plan {
             k_n,
@@ -94,7 +182,7 @@ impl Plan {
             omega_max,
             steps_per_sample,
             dt,
-            steps: (samples - 1) * steps_per_sample,
+            steps,
         })
     }
 }
@@ -118,19 +206,50 @@ pub fn simulate(
     plan: &Plan,
     densities: &[f64],
 ) -> Result<Recording> {
+    simulate_cancellable(prepared, exp, plan, densities, &Cancel::new())
+}
+
+/// [`simulate`], stopping with [`Error::Cancelled`] within [`CHECK_EVERY`] steps once
+/// `cancel` is cancelled; the same bits as [`simulate`] when it is not.
+pub fn simulate_cancellable(
+    prepared: &PreparedColumn,
+    exp: &Experiment,
+    plan: &Plan,
+    densities: &[f64],
+    cancel: &Cancel,
+) -> Result<Recording> {
     exp.validate()?;
     exp.validate_densities(densities)?;
     let layers = exp.column.particle_layers();
+    let values = layers.checked_mul(plan.samples).ok_or_else(|| {
+        Error::too_large(
+            "column.n",
+            format!(
+                "a recording of {layers} layers x {} samples does not fit",
+                plan.samples
+            ),
+        )
+    })?;
     let mut asm = prepared.pulse_assembly(&exp.cell_layer_densities(densities));
     asm.set_dt(plan.dt);
     asm.set_drive(Some(plan.drive(exp.wave)));
     let axis = exp.wave.axis();
     let velocity = super::team::run_hot(|| {
-        let mut velocity = vec![0.0; layers * plan.samples];
+        let mut velocity = vec![0.0; values];
         let mut means = vec![0.0; layers];
         for l in 0..plan.samples {
             if l > 0 {
-                for _ in 0..plan.steps_per_sample {
+                for s in 0..plan.steps_per_sample {
+                    if s % CHECK_EVERY == 0 {
+                        cancel.check(|| {
+                            format!(
+                                "pulse stopped at sample {l} of {} (step {} of {})",
+                                plan.samples,
+                                (l - 1) * plan.steps_per_sample + s,
+                                plan.steps
+                            )
+                        })?;
+                    }
                     asm.step();
                 }
             }

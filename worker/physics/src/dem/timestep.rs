@@ -11,12 +11,14 @@ use nalgebra::{DMatrix, Vector3};
 
 use super::assembly::Assembly;
 use super::column::Role;
+use crate::cancel::Cancel;
+use crate::error::Result;
 
 type V3 = Vector3<f64>;
 
 /// Lanczos steps. Ritz values converge fastest at the ends of the spectrum; 80 steps put the
 /// largest within ~1e-4 of `w_max^2` for the default column, far finer than the step needs.
-const LANCZOS_STEPS: usize = 80;
+pub(crate) const LANCZOS_STEPS: usize = 80;
 
 /// `w_max`, rad/s, of the assembly's free spheres with its current masses; grips are rigid
 /// (their contacts act as springs to ground). [`LANCZOS_STEPS`] steps: an estimate from
@@ -29,6 +31,18 @@ pub fn stiffest_mode(asm: &Assembly) -> f64 {
 /// [`stiffest_mode`] with `lanczos_steps` steps (400 converge it to 1e-12 on the default
 /// column, at 5x to 25x the cost).
 pub fn stiffest_mode_with(asm: &Assembly, lanczos_steps: usize) -> f64 {
+    // Never an error: nobody else holds the token.
+    stiffest_mode_cancellable(asm, lanczos_steps, &Cancel::new()).unwrap_or(f64::NAN)
+}
+
+/// [`stiffest_mode_with`], stopping with [`crate::Error::Cancelled`] once `cancel` is
+/// cancelled (checked every Lanczos step, each a matrix-vector product and a
+/// reorthogonalisation); the same bits when it is not.
+pub(crate) fn stiffest_mode_cancellable(
+    asm: &Assembly,
+    lanczos_steps: usize,
+    cancel: &Cancel,
+) -> Result<f64> {
     let pairs = asm.contacts();
     let states = asm.contact_states();
     let (inv_mass, inv_inertia) = asm.inverse_inertia();
@@ -46,7 +60,7 @@ pub fn stiffest_mode_with(asm: &Assembly, lanczos_steps: usize) -> f64 {
         }
     }
     if dim == 0 {
-        return 0.0;
+        return Ok(0.0);
     }
     let sm: Vec<f64> = inv_mass.iter().map(|m| m.sqrt()).collect();
     let si: Vec<f64> = inv_inertia.iter().map(|m| m.sqrt()).collect();
@@ -122,6 +136,7 @@ pub fn stiffest_mode_with(asm: &Assembly, lanczos_steps: usize) -> f64 {
     let mut beta: Vec<f64> = Vec::with_capacity(m);
     let mut w = vec![0.0; dim];
     for k in 0..m {
+        cancel.check(|| format!("time-step estimate stopped at Lanczos step {k} of {m}"))?;
         matvec(&q, &mut w);
         let a = dot(&w, &q);
         alpha.push(a);
@@ -156,7 +171,7 @@ pub fn stiffest_mode_with(asm: &Assembly, lanczos_steps: usize) -> f64 {
         .symmetric_eigenvalues()
         .iter()
         .fold(0.0f64, |a, &b| a.max(b));
-    lambda.sqrt()
+    Ok(lambda.sqrt())
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
