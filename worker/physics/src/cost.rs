@@ -479,6 +479,7 @@ pub fn check(exp: &Experiment, caps: &Caps) -> Result<Cost> {
 mod tests {
     use super::*;
 
+    /// The worker's default caps (`worker::service::ServiceConfig::default`).
     const GENEROUS: Caps = Caps {
         particles: 100_000,
         steps: 5_000_000,
@@ -509,6 +510,72 @@ mod tests {
             c.memory_bytes
         );
         assert!(!c.planned);
+    }
+
+    #[test]
+    fn the_paper_campaigns_fit_the_default_caps() {
+        let column = |n, crystal, detector| ColumnShape {
+            k: 3,
+            n,
+            buffer: 2,
+            crystal,
+            detector,
+        };
+        let d = Experiment::default();
+        let mut campaigns = vec![
+            // fig6-meander: the longest column.
+            Experiment {
+                column: column(200, 64, 132),
+                taper: crate::experiment::Taper::Hann,
+                ..d.clone()
+            },
+            // fig3-homogeneous: the long column, full window.
+            Experiment {
+                column: column(120, 8, 108),
+                window: Window::Full,
+                ..d.clone()
+            },
+            // table1: both waves, both crystals.
+            Experiment {
+                column: column(50, 16, 30),
+                wave: Wave::S,
+                ..d.clone()
+            },
+        ];
+        // fig2-wave-speed: frictionless, density, modulus, Poisson ratio and stress swept.
+        for (density, young, poisson, sigma) in [
+            (1300.0, 7e10, 0.2, 1e5),
+            (10400.0, 7e10, 0.2, 1e5),
+            (2600.0, 1.75e10, 0.2, 1e5),
+            (2600.0, 1.4e11, 0.4, 1e5),
+            (2600.0, 7e10, 0.1, 2.5e4),
+            (2600.0, 7e10, 0.2, 1.6e6),
+        ] {
+            let mut e = d.clone();
+            e.material.friction_angle_deg = 0.0;
+            e.material.density = density;
+            e.material.young = young;
+            e.material.poisson = poisson;
+            e.confining_stress = sigma;
+            campaigns.push(e);
+        }
+        // And each of them on the full lateral cell.
+        let full: Vec<Experiment> = campaigns
+            .iter()
+            .map(|e| Experiment {
+                lateral: Lateral::Full,
+                ..e.clone()
+            })
+            .collect();
+        for e in campaigns.iter().chain(&full) {
+            let c = check(e, &GENEROUS).unwrap_or_else(|err| panic!("{e:?}: {err}"));
+            // Far inside: no campaign comes within a factor 10 of a cap.
+            assert!(c.work * 10.0 < GENEROUS.work as f64, "{c:?}");
+            assert!(
+                c.memory_bytes * 10.0 < GENEROUS.memory_bytes as f64,
+                "{c:?}"
+            );
+        }
     }
 
     #[test]
