@@ -9,7 +9,7 @@ use crate::error::{Error, Result};
 
 /// The equilibrium overlap per radius `u_eq / R` the model holds for, `[1e-8, 1e-2]`
 /// (`u_eq` from [`HertzMindlin::fcc_equilibrium_overlap`] at the confining stress; the
-/// defaults give 2.57e-4, the paper's campaigns 6e-5 to 1.6e-3).
+/// defaults give 2.57e-4, the paper's campaigns 1.0e-4 to 1.6e-3).
 ///
 /// - Above `1e-2` Hertz's small-strain theory no longer holds (contact radius
 ///   `sqrt(R u / 2)` beyond 7 % of `R`; glass would have crushed long before), and far above
