@@ -100,15 +100,14 @@ pub fn validate_experiment(experiment: &proto::Experiment) -> Result<physics::Ex
             Error::InvalidRequest(body.error.message)
         }
     })?;
-    let c = &experiment.column;
-    let particles = 4 * u64::from(c.k) * u64::from(c.k) * u64::from(c.n);
-    let cap = worker::service::DEFAULT_MAX_PARTICLES as u64;
-    if particles > cap {
-        return Err(Error::TooLarge(format!(
-            "column: 4 K^2 N = {particles} spheres is over the cap of {cap} a worker \
-             accepts by default"
-        )));
-    }
+    // The cost a worker with the default caps would compute before it starts (spheres,
+    // steps, contact-steps, memory; checked arithmetic): a job no default worker would
+    // take is refused at the door, naming the field that made it large.
+    let caps = worker::service::ServiceConfig::default().caps();
+    physics::cost::check(&domain, &caps).map_err(|e| match e {
+        physics::Error::TooLarge { .. } => Error::TooLarge(e.to_string()),
+        other => Error::InvalidExperiment(other.to_string()),
+    })?;
     Ok(domain)
 }
 
