@@ -72,6 +72,28 @@ async fn registration_takes_its_own_token_and_grants_nothing_else() {
         let m = v["error"]["message"].as_str().unwrap_or("");
         assert!(m.starts_with(field), "{m}");
     }
+    // A JSON body must say it is JSON (415 otherwise, nothing stored).
+    for content_type in [
+        None,
+        Some("text/plain"),
+        Some("application/x-www-form-urlencoded"),
+    ] {
+        let (s, v) = user
+            .post_body("/v1/jobs", content_type, job("typed", 3).to_string())
+            .await;
+        assert_eq!(s, 415, "{content_type:?}: {v}");
+        assert_eq!(v["error"]["code"], "unsupported_media_type", "{v}");
+    }
+    let (s, v) = user
+        .post_body(
+            "/v1/jobs",
+            Some("application/json; charset=utf-8"),
+            job("typed", 3).to_string(),
+        )
+        .await;
+    assert_eq!(s, 201, "{v}");
+    let (_, jobs) = user.get("/v1/jobs").await;
+    assert_eq!(jobs.as_array().map(Vec::len), Some(1), "{jobs}");
     // The scheme's name is case-insensitive.
     let r = reqwest::Client::new()
         .get(format!("{}/v1/jobs", t.api.url))
