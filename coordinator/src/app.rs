@@ -16,6 +16,9 @@ use crate::pool::{normalise_url, Pool, PoolConfig};
 use crate::report::Reports;
 use crate::store::Store;
 
+/// A registered worker unseen for this long is removed from the `workers` table at start.
+pub const FORGET_WORKERS_AFTER: Duration = Duration::from_secs(7 * 24 * 3600);
+
 /// Everything the service is configured with.
 #[derive(Debug, Clone)]
 pub struct Config {
@@ -103,6 +106,16 @@ impl App {
                 .checked_sub(config.pool.worker_expiry)
                 .unwrap_or(SystemTime::UNIX_EPOCH),
         );
+        // Registered workers unseen for a long time leave the table for good.
+        let forgotten = proto::timestamp::rfc3339(
+            SystemTime::now()
+                .checked_sub(FORGET_WORKERS_AFTER)
+                .unwrap_or(SystemTime::UNIX_EPOCH),
+        );
+        let n = store.forget_workers_unseen_since(&forgotten).await?;
+        if n > 0 {
+            tracing::info!(workers = n, "forgot registered workers unseen for a week");
+        }
         for w in store.workers().await? {
             if !w.is_static && w.last_seen >= recent && !config.workers.contains(&w.url) {
                 pool.add(&w.url, w.slots, false);

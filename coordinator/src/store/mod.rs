@@ -397,6 +397,37 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn registered_workers_unseen_for_long_are_forgotten_static_ones_never() {
+        let (_d, s) = store().await;
+        s.upsert_worker("http://old", 1, false).await.expect("old");
+        s.upsert_worker("http://fresh", 1, false)
+            .await
+            .expect("fresh");
+        s.upsert_worker("http://static", 1, true)
+            .await
+            .expect("static");
+        sqlx::query(
+            "UPDATE workers SET last_seen = '2020-01-01T00:00:00.000Z' WHERE url != 'http://fresh'",
+        )
+        .execute(&s.pool)
+        .await
+        .expect("age");
+        let n = s
+            .forget_workers_unseen_since("2026-01-01T00:00:00.000Z")
+            .await
+            .expect("forget");
+        assert_eq!(n, 1);
+        let urls: Vec<String> = s
+            .workers()
+            .await
+            .expect("workers")
+            .into_iter()
+            .map(|w| w.url)
+            .collect();
+        assert_eq!(urls, ["http://fresh", "http://static"]);
+    }
+
+    #[tokio::test]
     async fn workers_are_upserted_by_url() {
         let (_d, s) = store().await;
         s.upsert_worker("http://a", 2, true).await.expect("a");

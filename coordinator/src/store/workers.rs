@@ -63,6 +63,19 @@ impl Store {
         Ok((known || !jobs.is_empty(), purged, jobs))
     }
 
+    /// Forgets every registered (not static) worker last seen before `cutoff` (RFC 3339);
+    /// returns how many. Their rows and cached simulations stay, naming them.
+    pub async fn forget_workers_unseen_since(&self, cutoff: &str) -> Result<u64> {
+        let _w = self.write.lock().await;
+        Ok(
+            sqlx::query("DELETE FROM workers WHERE static = 0 AND last_seen < ?")
+                .bind(cutoff)
+                .execute(&self.pool)
+                .await?
+                .rows_affected(),
+        )
+    }
+
     /// Records a worker's registration (or a static worker at start).
     pub async fn upsert_worker(&self, url: &str, slots: u32, is_static: bool) -> Result<()> {
         let _w = self.write.lock().await;
