@@ -61,6 +61,26 @@ macro_rules! same_struct {
     };
 }
 
+/// The column's counts both ways: `u32` on the wire, `usize` here, each conversion checked
+/// and naming its field (`column.k`, ...).
+macro_rules! column_counts {
+    ($($field:ident),+ $(,)?) => {
+        fn column_from_wire(c: &proto::Column) -> Result<ColumnShape> {
+            Ok(ColumnShape {
+                $($field: count_from_wire(concat!("column.", stringify!($field)), c.$field)?,)+
+            })
+        }
+
+        fn column_to_wire(c: &ColumnShape) -> Result<proto::Column> {
+            Ok(proto::Column {
+                $($field: count_to_wire(concat!("column.", stringify!($field)), c.$field)?,)+
+            })
+        }
+    };
+}
+
+column_counts!(k, n, buffer, crystal, detector);
+
 same_struct!(
     material_from_wire,
     material_to_wire,
@@ -97,13 +117,7 @@ pub fn experiment_from_wire(w: &proto::Experiment) -> Result<Experiment> {
     let c = &w.column;
     let m = &w.material;
     let e = Experiment {
-        column: ColumnShape {
-            k: count_from_wire("column.k", c.k)?,
-            n: count_from_wire("column.n", c.n)?,
-            buffer: count_from_wire("column.buffer", c.buffer)?,
-            crystal: count_from_wire("column.crystal", c.crystal)?,
-            detector: count_from_wire("column.detector", c.detector)?,
-        },
+        column: column_from_wire(c)?,
         material: material_from_wire(m),
         confining_stress: w.confining_stress,
         wave: wave_from_wire(w.wave),
@@ -128,13 +142,7 @@ pub fn experiment_to_wire(e: &Experiment) -> Result<proto::Experiment> {
     let c = &e.column;
     let m = &e.material;
     Ok(proto::Experiment {
-        column: proto::Column {
-            k: count_to_wire("column.k", c.k)?,
-            n: count_to_wire("column.n", c.n)?,
-            buffer: count_to_wire("column.buffer", c.buffer)?,
-            crystal: count_to_wire("column.crystal", c.crystal)?,
-            detector: count_to_wire("column.detector", c.detector)?,
-        },
+        column: column_to_wire(c)?,
         material: material_to_wire(m),
         confining_stress: e.confining_stress,
         wave: wave_to_wire(e.wave),
