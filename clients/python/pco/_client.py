@@ -86,8 +86,8 @@ class Client:
             environment is not read: pass ``os.environ["PCO_TOKEN"]`` to use it).
         timeout: seconds allowed for one ordinary request (connect and each read);
             reports get :attr:`report_timeout`.
-        session: a ``requests.Session`` to use (proxies, TLS settings, retries); a new
-            one by default.
+        http: the ``requests`` client object to use (proxies, TLS settings, retries); a
+            new one by default.
 
     Every method that takes a job takes its id or the job dict itself. An error answer
     raises :class:`pco.ApiError` (a subclass per status, e.g. :class:`pco.NotFound`)
@@ -100,13 +100,13 @@ class Client:
     report_timeout: float = 360.0
 
     def __init__(self, url: str, token: Optional[str] = None, *, timeout: float = 60.0,
-                 session: Optional[requests.Session] = None) -> None:
+                 http: Optional[requests.Session] = None) -> None:
         if not re.match(r"^https?://", url):
             raise ValueError(f"url: expected http://HOST:PORT or https://..., got {url!r}")
         self.url = url.rstrip("/")
         self.token = token
         self.timeout = timeout
-        self._session = session if session is not None else requests.Session()
+        self._session = http if http is not None else requests.Session()
         self._session.headers.setdefault("User-Agent", f"pco-client/{__version__}")
         if token is not None:
             self._session.headers["Authorization"] = f"Bearer {token}"
