@@ -606,6 +606,48 @@ async fn worker_failures_fail_the_job_with_the_cause() {
         .expect("error");
     assert!(err.contains("malformed reply"), "{err}");
     t.stop().await;
+
+    // The worker's deadline (504 deadline_exceeded): not tried again on another worker
+    // (it would run as long there), and neither worker is marked failed.
+    let slow_a = stub(
+        StatusCode::GATEWAY_TIMEOUT,
+        json!({"error": {"code": "deadline_exceeded", "message": "past max_eval_s 1 s"}}),
+    )
+    .await;
+    let slow_b = stub(
+        StatusCode::GATEWAY_TIMEOUT,
+        json!({"error": {"code": "deadline_exceeded", "message": "past max_eval_s 1 s"}}),
+    )
+    .await;
+    let t = TestApp::spawn(&[slow_a, slow_b], |_| {}).await;
+    let id = t.api.create_job(&job("deadline", stripe(1), 5)).await;
+    assert_eq!(t.api.wait_done(&id, LONG).await["status"], "failed");
+    let err = t
+        .app
+        .store()
+        .job(&id)
+        .await
+        .expect("job")
+        .expect("exists")
+        .error
+        .expect("error");
+    assert!(err.contains("deadline_exceeded") || err.contains("max_eval_s"), "{err}");
+    let (_, workers) = t.api.get("/v1/workers").await;
+    let failures: Vec<_> = workers
+        .as_array()
+        .expect("workers")
+        .iter()
+        .map(|w| w["failures"].clone())
+        .collect();
+    assert_eq!(failures, [json!(0), json!(0)], "{workers}");
+    let evaluations: u64 = workers
+        .as_array()
+        .expect("workers")
+        .iter()
+        .map(|w| w["in_flight"].as_u64().unwrap_or(0))
+        .sum();
+    assert_eq!(evaluations, 0, "{workers}");
+    t.stop().await;
 }
 
 /// Rows in `evaluations` of a database another process writes (0 before it exists).

@@ -29,6 +29,14 @@ pub mod codes {
     pub const UNAVAILABLE: &str = "unavailable";
     /// Anything else that is the server's fault (500).
     pub const INTERNAL: &str = "internal";
+    /// An evaluation stopped before it finished because its caller went away or the worker
+    /// shut down (503): worth retrying elsewhere.
+    pub const CANCELLED: &str = "cancelled";
+    /// An evaluation stopped at the worker's deadline, `--max-eval-s` (504): the same
+    /// request would pass it on no other worker of the same caps, so it is not retried.
+    pub const DEADLINE_EXCEEDED: &str = "deadline_exceeded";
+    /// The client sent its request head or body too slowly (408).
+    pub const TIMEOUT: &str = "timeout";
 }
 
 /// The whole error body: `{"error": {...}}`.

@@ -240,14 +240,6 @@ impl TryFrom<&proto::EvaluationRequest> for EvaluationInput {
     }
 }
 
-/// Error code of an evaluation stopped before it finished because its caller went away or
-/// the worker shut down (503). Codes are free strings on the wire; this one and
-/// [`DEADLINE_EXCEEDED`] belong with `proto::codes` once proto is next edited.
-pub const CANCELLED: &str = "cancelled";
-
-/// Error code of an evaluation stopped at the worker's deadline, `max_eval_s` (504).
-pub const DEADLINE_EXCEEDED: &str = "deadline_exceeded";
-
 /// Whether an [`Error::Invalid`] is about the request around the experiment (densities,
 /// bands, the job's band) rather than the experiment itself.
 fn is_request_field(field: &str) -> bool {
@@ -258,14 +250,14 @@ fn is_request_field(field: &str) -> bool {
 
 /// The API.md error body for a worker error: code `invalid_experiment` for an experiment
 /// field, `invalid_request` for densities and bands, `too_large`, `simulation_failed`, or
-/// [`CANCELLED`]; the message is the error's display (`field: rule`).
+/// `cancelled`; the message is the error's display (`field: rule`).
 pub fn error_body(err: &Error) -> proto::ErrorBody {
     let code = match err {
         Error::Invalid { field, .. } if is_request_field(field) => proto::codes::INVALID_REQUEST,
         Error::Invalid { .. } => proto::codes::INVALID_EXPERIMENT,
         Error::TooLarge { .. } => proto::codes::TOO_LARGE,
         Error::Simulation(_) => proto::codes::SIMULATION_FAILED,
-        Error::Cancelled(_) => CANCELLED,
+        Error::Cancelled(_) => proto::codes::CANCELLED,
     };
     proto::ErrorBody::new(code, err.to_string())
 }

@@ -27,8 +27,10 @@ pub struct Args {
     /// Listen on a non-loopback address without PCO_TOKEN.
     #[arg(long)]
     insecure: bool,
-    /// Seconds allowed for one evaluation on a worker.
-    #[arg(long, default_value_t = 600.0)]
+    /// Seconds allowed for one evaluation on a worker, from sending it to its answer: the
+    /// worker's own deadline (`--max-eval-s`, 600 s by default) plus time for the transfer,
+    /// so that a worker's 504 `deadline_exceeded` arrives before this timeout fires.
+    #[arg(long, default_value_t = 630.0)]
     eval_timeout: f64,
     /// Attempts per evaluation before its job fails.
     #[arg(long, default_value_t = 4)]

@@ -51,7 +51,7 @@ pub struct PoolConfig {
 impl Default for PoolConfig {
     fn default() -> Self {
         PoolConfig {
-            eval_timeout: Duration::from_secs(600),
+            eval_timeout: Duration::from_secs(630),
             max_attempts: 4,
             worker_expiry: Duration::from_secs(30),
             health_interval: Duration::from_secs(2),
@@ -470,7 +470,10 @@ impl Inner {
                 worker: url.to_owned(),
             });
         }
-        if status.is_client_error() && !matches!(status.as_u16(), 408 | 429) {
+        // The worker's deadline: the same evaluation would run as long anywhere else, so
+        // it is not tried again (and the worker, which stopped it as asked, stays healthy).
+        let deadline = status.as_u16() == 504 && code == Some(proto::codes::DEADLINE_EXCEEDED);
+        if deadline || (status.is_client_error() && !matches!(status.as_u16(), 408 | 429)) {
             return Attempt::Fatal {
                 status: status.as_u16(),
                 message,

@@ -97,7 +97,7 @@ impl ApiError {
                 format!("all {slots} evaluation slot(s) are busy; retry after 1 s"),
             ),
             ApiError::Deadline { seconds, stopped } => proto::ErrorBody::new(
-                wire::DEADLINE_EXCEEDED,
+                proto::codes::DEADLINE_EXCEEDED,
                 format!(
                     "evaluation: stopped at this worker's limit of {seconds} s per evaluation \
                      (max_eval_s); {stopped}"

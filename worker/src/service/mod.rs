@@ -137,7 +137,8 @@ pub const DEFAULT_MAX_WORK: u64 = 10_000_000_000;
 /// the recording and its spectrum grow as `N^2` (fig6: about 20 MB).
 pub const DEFAULT_MAX_MEMORY_BYTES: u64 = 2 << 30;
 
-/// Default deadline of one evaluation, 600 s: the coordinator's own `eval_timeout`.
+/// Default deadline of one evaluation, 600 s: 30 s under the coordinator's `eval_timeout`,
+/// so that the caller hears `deadline_exceeded` rather than timing out itself.
 pub const DEFAULT_MAX_EVAL: Duration = Duration::from_secs(600);
 
 /// How a worker serves: slots, threads, access, caps, cache, shutdown and registration.
