@@ -259,7 +259,8 @@ pub fn router(app: App) -> Router {
         app.clone(),
         require_register_token,
     ));
-    open.merge(guarded)
+    let router = open
+        .merge(guarded)
         .merge(register)
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
@@ -269,7 +270,8 @@ pub fn router(app: App) -> Router {
             REQUEST_TIMEOUT,
         ))
         .layer(TraceLayer::new_for_http())
-        .with_state(app)
+        .with_state(app);
+    net::harden(router, net::Limits::default())
 }
 
 async fn require_token(State(app): State<App>, req: Request, next: Next) -> Response {
@@ -480,7 +482,8 @@ pub const BEARER: &str = "bearer";
 pub const REGISTER: &str = "register";
 
 /// Declares the bearer scheme and requires it, with its 401 answer, on every
-/// [`Access::Token`] route of [`ROUTES`].
+/// [`Access::Token`] route of [`ROUTES`]; gives every operation a `default` answer, the
+/// error body.
 struct BearerAuth;
 
 impl utoipa::Modify for BearerAuth {
@@ -545,6 +548,23 @@ impl utoipa::Modify for BearerAuth {
                 .entry("401".to_owned())
                 .or_insert_with(|| unauthorized.clone().into());
         }
+        // Every status an operation does not list carries the error body (`net::harden`).
+        let other = worker::service::openapi::error_response(
+            "Any other rejection (404, 405, 408, 414, 415, 431, ...): the error body",
+        );
+        for route in ROUTES {
+            if let Some(op) = openapi
+                .paths
+                .paths
+                .get_mut(route.path)
+                .and_then(|item| operation(item, route.method))
+            {
+                op.responses
+                    .responses
+                    .entry("default".to_owned())
+                    .or_insert_with(|| other.clone().into());
+            }
+        }
     }
 }
 
@@ -575,15 +595,25 @@ pub async fn serve(
 ) -> std::io::Result<()> {
     let router = router(app.clone());
     let stopping = app.clone();
-    axum::serve(listener, router)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            tracing::info!("shutting down");
-            stopping.stop_streams();
-            stopping.jobs().shutdown(Duration::from_secs(10)).await;
-            stopping.fixed().shutdown(Duration::from_secs(5)).await;
-        })
-        .await?;
+    let tls = match &app.config().tls {
+        None => None,
+        Some((cert, key)) => Some(
+            net::tls::server_config(cert, key)
+                .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?,
+        ),
+    };
+    let serving = net::Serve {
+        tls,
+        ..net::Serve::default()
+    };
+    net::serve(listener, router, serving, async move {
+        shutdown.await;
+        tracing::info!("shutting down");
+        stopping.stop_streams();
+        stopping.jobs().shutdown(Duration::from_secs(10)).await;
+        stopping.fixed().shutdown(Duration::from_secs(5)).await;
+    })
+    .await?;
     app.shutdown().await;
     Ok(())
 }

@@ -44,6 +44,8 @@ pub struct Config {
     /// power loss may drop the last commits, whose points a resume simulates again, to
     /// the same bits).
     pub synchronous_full: bool,
+    /// TLS certificate chain and key, PEM (`--tls-cert`, `--tls-key`): serve `https`.
+    pub tls: Option<(PathBuf, PathBuf)>,
 }
 
 impl Default for Config {
@@ -58,6 +60,7 @@ impl Default for Config {
             max_running: 64,
             max_body_bytes: 1 << 20,
             synchronous_full: true,
+            tls: None,
         }
     }
 }

@@ -631,7 +631,10 @@ async fn worker_failures_fail_the_job_with_the_cause() {
         .expect("exists")
         .error
         .expect("error");
-    assert!(err.contains("deadline_exceeded") || err.contains("max_eval_s"), "{err}");
+    assert!(
+        err.contains("deadline_exceeded") || err.contains("max_eval_s"),
+        "{err}"
+    );
     let (_, workers) = t.api.get("/v1/workers").await;
     let failures: Vec<_> = workers
         .as_array()

@@ -99,11 +99,9 @@ pub async fn serve(
                     watcher.watch(conn).await
                 }
                 Some(acceptor) => {
-                    let tls = tokio::time::timeout(
-                        config.handshake_timeout,
-                        acceptor.accept(stream),
-                    )
-                    .await;
+                    let tls =
+                        tokio::time::timeout(config.handshake_timeout, acceptor.accept(stream))
+                            .await;
                     match tls {
                         Ok(Ok(stream)) => {
                             let conn = http.serve_connection(TokioIo::new(stream), service);

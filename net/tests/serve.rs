@@ -17,7 +17,10 @@ fn app() -> Router {
     Router::new()
         .route("/", get(|| async { "hello" }))
         .route("/echo", post(|body: String| async move { body }))
-        .route("/item/{name}", get(|axum::extract::Path(name): axum::extract::Path<String>| async move { name }))
+        .route(
+            "/item/{name}",
+            get(|axum::extract::Path(name): axum::extract::Path<String>| async move { name }),
+        )
         .route(
             "/slow",
             get(|| async {
@@ -99,7 +102,12 @@ async fn a_slow_head_is_cut_off() {
     }
     // A whole head in time is served.
     let r = tokio::task::spawn_blocking(move || {
-        raw(addr, "GET / HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n", b"", Duration::ZERO)
+        raw(
+            addr,
+            "GET / HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n",
+            b"",
+            Duration::ZERO,
+        )
     })
     .await
     .unwrap();
@@ -154,12 +162,22 @@ async fn every_rejection_carries_the_error_body() {
         ("GET /nowhere HTTP/1.1\r\n".into(), 404, "not_found"),
         ("DELETE / HTTP/1.1\r\n".into(), 405, "invalid_request"),
         // A path segment that is not UTF-8 once decoded: axum's Path rejection.
-        ("GET /item/%FF%FE HTTP/1.1\r\n".into(), 400, "invalid_request"),
-        (format!("GET /{} HTTP/1.1\r\n", "a".repeat(9000)), 414, "too_large"),
+        (
+            "GET /item/%FF%FE HTTP/1.1\r\n".into(),
+            400,
+            "invalid_request",
+        ),
+        (
+            format!("GET /{} HTTP/1.1\r\n", "a".repeat(9000)),
+            414,
+            "too_large",
+        ),
         (
             format!(
                 "GET / HTTP/1.1\r\n{}",
-                (0..120).map(|i| format!("x-h{i}: v\r\n")).collect::<String>()
+                (0..120)
+                    .map(|i| format!("x-h{i}: v\r\n"))
+                    .collect::<String>()
             ),
             431,
             "too_large",
@@ -205,13 +223,20 @@ async fn tls_with_a_certificate_made_here() {
     assert_eq!(config.scheme(), "https");
     let s = start(config, Limits::default()).await;
     let https = format!("https://127.0.0.1:{}", s.addr.port());
-    let client = net::tls::client_builder(Some(&cert)).unwrap().build().unwrap();
+    let client = net::tls::client_builder(Some(&cert))
+        .unwrap()
+        .build()
+        .unwrap();
     let r = client.get(format!("{https}/")).send().await.unwrap();
     assert_eq!(r.status(), 200);
     assert_eq!(r.text().await.unwrap(), "hello");
     // Without the CA the certificate is not trusted.
     let untrusting = net::tls::client_builder(None).unwrap().build().unwrap();
-    let e = untrusting.get(format!("{https}/")).send().await.unwrap_err();
+    let e = untrusting
+        .get(format!("{https}/"))
+        .send()
+        .await
+        .unwrap_err();
     assert!(e.is_connect(), "{e:?}");
     // Plain HTTP to the TLS port gets no answer.
     let plain = reqwest::Client::new();

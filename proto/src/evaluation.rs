@@ -37,16 +37,24 @@ map_only!(Band, BandDe);
 
 /// Body of `POST /v1/evaluate`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(deny_unknown_fields)
+)]
 pub struct EvaluationRequest {
     /// The experiment; omitted means the default experiment.
+    #[cfg_attr(feature = "openapi", schema(required = false))]
     pub experiment: Experiment,
     /// Relative crystal densities, one per crystal cell layer (length `column.crystal`), each
     /// inside `experiment.density_range`. Required.
     pub densities: Vec<f64>,
     /// Bands to integrate; `band_energy[i]` answers `bands[i]`. Omitted means none (useful
     /// with `spectrum: true`).
+    #[cfg_attr(feature = "openapi", schema(required = false))]
     pub bands: Vec<Band>,
     /// Whether the response carries the spectrum grid (default `false`).
+    #[cfg_attr(feature = "openapi", schema(required = false))]
     pub spectrum: bool,
 }
 
@@ -107,6 +115,7 @@ impl SpectrumGrid {
 /// write `null`, which does not parse back into an `f64`), so a worker whose run went unstable
 /// answers with an error body instead of non-finite energies.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct EvaluationResponse {
     /// `L` (SPEC section 6, not normalised) for each requested band, in request order.
     pub band_energy: Vec<f64>,

@@ -458,7 +458,9 @@ pub struct EvaluationRow {
 pub struct EvaluationsQuery {
     /// Only rows with `seq > after`; omitted means from the first row.
     pub after: Option<u64>,
-    /// At most this many rows; omitted means the server's default page size.
+    /// At most this many rows (at most 10 000); omitted means the server's default page
+    /// size.
+    #[cfg_attr(feature = "openapi", param(maximum = 10000))]
     pub limit: Option<u32>,
 }
 
@@ -479,6 +481,7 @@ pub struct ListQuery {
     /// Only names containing this text (case-sensitive).
     pub name: Option<String>,
     /// At most this many (default 100, at most 1000).
+    #[cfg_attr(feature = "openapi", param(minimum = 1, maximum = 1000))]
     pub limit: Option<u32>,
     /// The `x-next-cursor` of the previous page.
     pub cursor: Option<String>,

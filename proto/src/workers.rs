@@ -51,6 +51,7 @@ pub struct WorkerView {
 
 /// Response of the worker's `GET /v1/info`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct WorkerInfo {
     /// The worker's crate version.
     pub version: String,

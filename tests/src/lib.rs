@@ -103,6 +103,18 @@ fn newest_mtime(p: &Path, newest: &mut std::time::SystemTime) {
     }
 }
 
+/// A self-signed certificate for `names` (DNS names or IP addresses) written to `dir`:
+/// (`cert.pem`, `key.pem`). The certificate is also the CA clients pass as `--ca-cert`.
+pub fn certificate(dir: &Path, names: &[&str]) -> (PathBuf, PathBuf) {
+    let names: Vec<String> = names.iter().map(|n| (*n).to_owned()).collect();
+    let made = rcgen::generate_simple_self_signed(names).unwrap();
+    let cert = dir.join("cert.pem");
+    let key = dir.join("key.pem");
+    std::fs::write(&cert, made.cert.pem()).unwrap();
+    std::fs::write(&key, made.key_pair.serialize_pem()).unwrap();
+    (cert, key)
+}
+
 /// A binary of the workspace.
 pub fn bin(name: &str) -> PathBuf {
     bin_dir().join(name)
@@ -111,7 +123,7 @@ pub fn bin(name: &str) -> PathBuf {
 /// A child process serving HTTP; SIGKILLed on drop.
 pub struct Proc {
     pub child: Child,
-    /// `http://ADDR` from its `listening on http://ADDR` line.
+    /// `http://ADDR` (or `https://ADDR`) from its `listening on URL` line.
     pub url: String,
     pub api: Api,
 }
@@ -226,6 +238,17 @@ impl Api {
                 .unwrap(),
             token: None,
         }
+    }
+
+    /// The same API trusting the PEM certificate `ca` (for `https` URLs).
+    pub fn with_ca(mut self, ca: &Path) -> Api {
+        let pem = std::fs::read(ca).unwrap();
+        self.client = reqwest::Client::builder()
+            .timeout(Duration::from_secs(30))
+            .add_root_certificate(reqwest::Certificate::from_pem(&pem).unwrap())
+            .build()
+            .unwrap();
+        self
     }
 
     pub fn with_token(mut self, t: &str) -> Api {

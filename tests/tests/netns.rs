@@ -1,5 +1,6 @@
 //! Several hosts: workers in their own Linux network namespaces with their own addresses,
 //! the coordinator in the root namespace on a veth address; one host is cut off mid-job.
+//! Everything between machines is TLS, with a certificate made here for their addresses.
 //! Needs root and iproute2; otherwise the test prints `SKIPPED:` with the reason.
 
 #![allow(clippy::unwrap_used)]
@@ -7,7 +8,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use e2e::{bin, ip, job, slow, wait_until, Hosts, Proc};
+use e2e::{bin, certificate, ip, job, slow, wait_until, Hosts, Proc};
 use serde_json::json;
 
 const LONG: Duration = Duration::from_secs(90);
@@ -31,6 +32,21 @@ async fn netns_hosts_or_skip() {
     let dir = tempfile::tempdir().unwrap();
     let token_file = dir.path().join("worker.token");
     std::fs::write(&token_file, "worker-secret\n").unwrap();
+    let names: Vec<&str> = hosts
+        .gateways
+        .iter()
+        .chain(&hosts.addresses)
+        .map(String::as_str)
+        .collect();
+    let (cert, key) = certificate(dir.path(), &names);
+    let tls = |cmd: &mut Command| {
+        cmd.arg("--tls-cert")
+            .arg(&cert)
+            .arg("--tls-key")
+            .arg(&key)
+            .arg("--ca-cert")
+            .arg(&cert);
+    };
     let mut cmd = Command::new(bin("coordinator"));
     cmd.args([
         "serve",
@@ -50,10 +66,13 @@ async fn netns_hosts_or_skip() {
     .env("PCO_TOKEN", "api-secret")
     .env("PCO_REGISTER_TOKEN", "join-secret")
     .env("PCO_WORKER_TOKEN", "worker-secret");
+    tls(&mut cmd);
     let c = Proc::spawn(cmd);
-    let api = c.api.clone().with_token("api-secret");
+    assert!(c.url.starts_with("https://"), "{}", c.url);
+    let anonymous = c.api.clone().with_ca(&cert);
+    let api = anonymous.clone().with_token("api-secret");
     // Non-loopback without the token: 401.
-    assert_eq!(c.api.get("/v1/jobs").await.0, 401);
+    assert_eq!(anonymous.get("/v1/jobs").await.0, 401);
     let mut workers = vec![];
     for (ns, addr) in hosts.namespaces.iter().zip(&hosts.addresses) {
         let mut cmd = Command::new("ip");
@@ -71,7 +90,9 @@ async fn netns_hosts_or_skip() {
             .args(["--coordinator", &c.url])
             // The registration credential: a worker never holds the user's token.
             .env("PCO_REGISTER_TOKEN", "join-secret");
+        tls(&mut cmd);
         let w = Proc::spawn(cmd);
+        assert!(w.url.starts_with("https://"), "{}", w.url);
         assert!(w.url.contains(addr.as_str()), "{} vs {addr}", w.url);
         workers.push(w);
     }

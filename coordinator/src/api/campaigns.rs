@@ -15,7 +15,10 @@ use crate::error::Result;
 /// fixed evaluation not stored yet started on the pool. A name already stored updates that
 /// campaign (200): its source is replaced, nothing stored is simulated again.
 #[utoipa::path(post, path = "/v1/campaigns", tag = "campaigns",
-    request_body(content = String, description = "The campaign file", content_type = "application/toml"),
+    request_body(content(
+        (String = "application/toml"),
+        (String = "text/plain"),
+    ), description = "The campaign file, TOML"),
     responses(
         (status = 201, description = "A new campaign, its jobs queued or running", body = proto::CampaignView),
         (status = 200, description = "The campaign of that name, updated", body = proto::CampaignView),

@@ -44,6 +44,10 @@ pub struct Args {
     /// Remote workers to use as well (repeatable).
     #[arg(long = "worker", value_name = "URL")]
     workers: Vec<String>,
+    /// A PEM CA certificate (or bundle) to trust, besides the public roots, for https
+    /// --workers.
+    #[arg(long, value_name = "FILE")]
+    ca_cert: Option<PathBuf>,
     /// SQLite database (default: JOB's file name with extension `.db`, beside it).
     #[arg(long)]
     db: Option<PathBuf>,
@@ -355,7 +359,8 @@ async fn await_workers(app: &App, args: &Args) -> Result<(), String> {
             return Ok(());
         }
         if started.elapsed() >= wait {
-            let client = reqwest::Client::builder()
+            let client = net::tls::client_builder(args.ca_cert.as_deref())
+                .map_err(|e| e.to_string())?
                 .timeout(Duration::from_secs(2))
                 .build()
                 .map_err(|e| e.to_string())?;
@@ -395,6 +400,7 @@ async fn start_app(args: &Args, db: &Path, workers: Vec<String>) -> Result<App, 
         token: None,
         pool: coordinator::pool::PoolConfig {
             worker_token: super::env_token("PCO_WORKER_TOKEN"),
+            ca_cert: args.ca_cert.clone(),
             ..Default::default()
         },
         ..Config::default()

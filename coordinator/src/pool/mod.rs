@@ -46,6 +46,8 @@ pub struct PoolConfig {
     pub health_interval: Duration,
     /// Bearer token sent to workers (`PCO_WORKER_TOKEN`).
     pub worker_token: Option<String>,
+    /// Extra CA trusted for `https` workers (`--ca-cert`), besides the public roots.
+    pub ca_cert: Option<std::path::PathBuf>,
 }
 
 impl Default for PoolConfig {
@@ -56,6 +58,7 @@ impl Default for PoolConfig {
             worker_expiry: Duration::from_secs(30),
             health_interval: Duration::from_secs(2),
             worker_token: None,
+            ca_cert: None,
         }
     }
 }
@@ -157,7 +160,7 @@ enum Attempt {
     Fatal { status: u16, message: String },
 }
 
-/// Normalises a worker base URL: `http://host:port` with a path prefix allowed, no trailing
+/// Normalises a worker base URL: `http[s]://host:port` with a path prefix allowed, no trailing
 /// slash, no query. Errors say why, for `url` in a registration.
 pub fn normalise_url(url: &str) -> Result<String, String> {
     if url.len() > MAX_URL_LEN {
@@ -171,14 +174,12 @@ pub fn normalise_url(url: &str) -> Result<String, String> {
         // Stored and shown in clear: no credentials in a worker's address.
         return Err("must not carry credentials (user:password@)".to_owned());
     }
-    if parsed.scheme() != "http" {
-        return Err(format!(
-            "must be an http:// URL (TLS is not built in), got {url:?}"
-        ));
+    if !matches!(parsed.scheme(), "http" | "https") {
+        return Err(format!("must be an http:// or https:// URL, got {url:?}"));
     }
     if parsed.host_str().is_none() || parsed.query().is_some() || parsed.fragment().is_some() {
         return Err(format!(
-            "must be http://host:port[/prefix] without query, got {url:?}"
+            "must be http[s]://host:port[/prefix] without query, got {url:?}"
         ));
     }
     Ok(url.trim_end_matches('/').to_owned())
@@ -197,8 +198,8 @@ fn lock(m: &Mutex<State>) -> MutexGuard<'_, State> {
 
 impl Pool {
     /// An empty pool.
-    pub fn new(config: PoolConfig, metrics: Arc<Metrics>) -> Result<Pool, reqwest::Error> {
-        let client = reqwest::Client::builder()
+    pub fn new(config: PoolConfig, metrics: Arc<Metrics>) -> Result<Pool, net::Error> {
+        let client = net::tls::client_builder(config.ca_cert.as_deref())?
             .pool_idle_timeout(Duration::from_secs(90))
             .tcp_nodelay(true)
             .connect_timeout(Duration::from_secs(5))
@@ -650,7 +651,8 @@ mod tests {
             normalise_url("http://127.0.0.1:7001/").expect("ok"),
             "http://127.0.0.1:7001"
         );
-        assert!(normalise_url("https://x:1").is_err());
+        assert_eq!(normalise_url("https://x:1/").expect("https"), "https://x:1");
+        assert!(normalise_url("ftp://x:1").is_err());
         assert!(normalise_url("127.0.0.1:7001").is_err());
         assert!(normalise_url("http://x:1/?a=b").is_err());
     }

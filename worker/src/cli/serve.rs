@@ -1,6 +1,7 @@
 //! `worker serve --listen ADDR --slots N ...`: the evaluation service (`worker::service`).
 //!
-//! Prints one line on stdout once bound, `listening on http://ADDR` (with the real port when
+//! Prints one line on stdout once bound, `listening on http://ADDR` (`https` with
+//! `--tls-cert`; with the real port when
 //! `--listen` asks for port 0), and logs to stderr (`RUST_LOG`, default `info`). Exits 0
 //! after a graceful shutdown on SIGTERM or Ctrl-C, 2 on bad arguments (including a
 //! non-loopback address without a token and without `--insecure`), 1 if serving fails.
@@ -60,7 +61,8 @@ pub struct Args {
     /// sends $PCO_REGISTER_TOKEN as its bearer token when set.
     #[arg(long)]
     coordinator: Option<String>,
-    /// URL the coordinator should use for this worker [default: http://BOUND_ADDRESS].
+    /// URL the coordinator should use for this worker [default: http://BOUND_ADDRESS, https
+    /// with --tls-cert].
     #[arg(long)]
     advertise_url: Option<String>,
     /// Heartbeat period, seconds [default: 5].
@@ -69,6 +71,16 @@ pub struct Args {
     /// How long shutdown waits for in-flight evaluations, seconds [default: 60].
     #[arg(long)]
     shutdown_timeout_s: Option<f64>,
+    /// Serve https with this PEM certificate chain (leaf first); needs --tls-key.
+    #[arg(long, value_name = "FILE")]
+    tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "FILE")]
+    tls_key: Option<PathBuf>,
+    /// A PEM CA certificate (or bundle) to trust, besides the public roots, when
+    /// registering with an https --coordinator.
+    #[arg(long, value_name = "FILE")]
+    ca_cert: Option<PathBuf>,
 }
 
 /// The token: `--token-file` (trimmed, must not be empty), else `PCO_WORKER_TOKEN` when set
@@ -118,6 +130,19 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
     if max_eval.is_zero() {
         return Err("--max-eval-s: must be > 0".into());
     }
+    // Checked here so that a bad file is a usage error (exit 2) naming the flag.
+    net::tls::from_flags(args.tls_cert.as_deref(), args.tls_key.as_deref())
+        .map_err(|e| e.to_string())?;
+    if let Some(ca) = &args.ca_cert {
+        let _checked = net::tls::client_builder(Some(ca)).map_err(|e| e.to_string())?;
+    }
+    if let Some(c) = &args.coordinator {
+        if !(c.starts_with("http://") || c.starts_with("https://")) {
+            return Err(format!(
+                "--coordinator: must be an http:// or https:// URL, got {c:?}"
+            ));
+        }
+    }
     Ok(ServiceConfig {
         slots: args
             .slots
@@ -139,6 +164,8 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
         coordinator: args.coordinator.clone(),
         advertise_url: args.advertise_url.clone(),
         heartbeat: seconds("--heartbeat-s", args.heartbeat_s, d.heartbeat)?,
+        tls: args.tls_cert.clone().zip(args.tls_key.clone()),
+        ca_cert: args.ca_cert.clone(),
     })
 }
 
@@ -205,7 +232,12 @@ pub fn run(args: Args) -> ExitCode {
             .local_addr()
             .map_err(|e| format!("listener address: {e}"))?;
         let mut out = std::io::stdout().lock();
-        let _ = writeln!(out, "listening on http://{bound}");
+        let scheme = if config.tls.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        let _ = writeln!(out, "listening on {scheme}://{bound}");
         let _ = out.flush();
         drop(out);
         service::run(listener, config, worker::service::shutdown_signal())

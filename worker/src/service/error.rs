@@ -24,11 +24,6 @@ pub enum ApiError {
         /// What is wrong there.
         message: String,
     },
-    /// The body did not arrive in time (408 `invalid_request`).
-    BodyTimeout {
-        /// The time allowed, s.
-        seconds: u64,
-    },
     /// Missing or wrong bearer token (401 `unauthorized`).
     Unauthorized,
     /// The evaluation ran past the worker's deadline and was stopped (504
@@ -66,7 +61,6 @@ impl ApiError {
             ApiError::Worker(e) => StatusCode::from_u16(wire::http_status(e))
                 .unwrap_or(StatusCode::INTERNAL_SERVER_ERROR),
             ApiError::Json { .. } => StatusCode::BAD_REQUEST,
-            ApiError::BodyTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::Busy { .. } => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Deadline { .. } => StatusCode::GATEWAY_TIMEOUT,
@@ -84,10 +78,6 @@ impl ApiError {
             ApiError::Json { path, message } => {
                 proto::ErrorBody::new(codes::INVALID_REQUEST, format!("{path}: {message}"))
             }
-            ApiError::BodyTimeout { seconds } => proto::ErrorBody::new(
-                codes::INVALID_REQUEST,
-                format!("body: not received within {seconds} s"),
-            ),
             ApiError::Unauthorized => proto::ErrorBody::new(
                 codes::UNAUTHORIZED,
                 "missing or wrong bearer token (Authorization: Bearer <PCO_WORKER_TOKEN>)",

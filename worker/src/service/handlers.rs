@@ -54,7 +54,6 @@ fn outcome(e: &ApiError) -> Reply {
         ApiError::Internal(_) => Reply::Internal,
         ApiError::Worker(Error::Invalid { .. })
         | ApiError::Json { .. }
-        | ApiError::BodyTimeout { .. }
         | ApiError::Unauthorized
         | ApiError::NotFound
         | ApiError::MethodNotAllowed => Reply::Invalid,
@@ -90,6 +89,18 @@ impl Drop for CancelOnDrop {
 }
 
 /// `POST /v1/evaluate`.
+#[utoipa::path(post, path = "/v1/evaluate", tag = "evaluate",
+    request_body = proto::EvaluationRequest,
+    responses(
+        (status = 200, description = "One energy per band, in request order (and the spectrum grid when asked)", body = proto::EvaluationResponse),
+        (status = 400, description = "Malformed JSON, unknown field, invalid experiment (invalid_experiment), densities or bands (invalid_request); the message names the field and the rule", body = proto::ErrorBody),
+        (status = 408, description = "The body did not arrive within the body deadline (timeout)", body = proto::ErrorBody),
+        (status = 413, description = "Body over --max-body-bytes, or the evaluation's cost over a cap (--max-particles, --max-steps, --max-work, --max-memory-mb): too_large naming the field that made it large", body = proto::ErrorBody),
+        (status = 415, description = "Not sent as application/json", body = proto::ErrorBody),
+        (status = 500, description = "The simulation went unstable (simulation_failed)", body = proto::ErrorBody),
+        (status = 503, description = "Every slot busy (unavailable, Retry-After), or stopped at shutdown (cancelled)", body = proto::ErrorBody),
+        (status = 504, description = "Stopped at the worker's deadline --max-eval-s (deadline_exceeded)", body = proto::ErrorBody),
+    ))]
 pub(crate) async fn evaluate(
     State(state): State<AppState>,
     headers: HeaderMap,
@@ -278,8 +289,8 @@ fn compute(
 
 /// Body of `GET /v1/info`: `proto::WorkerInfo` and more (clients ignore fields they do not
 /// know).
-#[derive(Serialize)]
-struct Info {
+#[derive(Serialize, utoipa::ToSchema)]
+pub(crate) struct Info {
     #[serde(flatten)]
     info: proto::WorkerInfo,
     /// `proto::FINGERPRINT_VERSION`: fingerprints from this worker mean the same experiments
@@ -300,7 +311,9 @@ struct Info {
 }
 
 /// `GET /v1/info`.
-pub(crate) async fn info(State(state): State<AppState>) -> Json<impl Serialize> {
+#[utoipa::path(get, path = "/v1/info", tag = "evaluate",
+    responses((status = 200, description = "Version, slots, cores and caps", body = Info)))]
+pub(crate) async fn info(State(state): State<AppState>) -> Json<Info> {
     let c = state.config();
     let to_u32 = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
     Json(Info {
@@ -325,11 +338,15 @@ pub(crate) async fn info(State(state): State<AppState>) -> Json<impl Serialize> 
 
 /// `GET /healthz`: 200 whenever the server answers (a worker has no dependency that could
 /// make it unable to evaluate).
+#[utoipa::path(get, path = "/healthz", tag = "service",
+    responses((status = 200, description = "Up")))]
 pub(crate) async fn healthz() -> Json<serde_json::Value> {
     Json(serde_json::json!({"status": "ok"}))
 }
 
-/// `GET /metrics`.
+/// `GET /metrics`: Prometheus text.
+#[utoipa::path(get, path = "/metrics", tag = "service",
+    responses((status = 200, description = "Prometheus text", content_type = "text/plain")))]
 pub(crate) async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
     (
         [(

@@ -10,8 +10,6 @@
 //! The `Content-Type` header is not checked: the body must be JSON whatever it says, so
 //! `curl -d @request.json` works without `-H`.
 
-use std::time::Duration;
-
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
 use axum::http::StatusCode;
@@ -19,9 +17,6 @@ use serde::de::DeserializeOwned;
 
 use super::error::ApiError;
 use physics::Error;
-
-/// How long a client may take to send its body.
-pub const BODY_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// The request body cap in force, put in the request extensions by the router so the
 /// extractor can name it.
@@ -37,21 +32,17 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
 
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
         let cap = req.extensions().get::<BodyCap>().map(|c| c.0);
-        let bytes = tokio::time::timeout(BODY_TIMEOUT, Bytes::from_request(req, state))
-            .await
-            .map_err(|_| ApiError::BodyTimeout {
-                seconds: BODY_TIMEOUT.as_secs(),
-            })?
-            .map_err(|rejection| {
-                if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                    too_large(cap)
-                } else {
-                    ApiError::Json {
-                        path: "body".into(),
-                        message: rejection.body_text(),
-                    }
+        // A body that takes too long fails here and `net::harden` answers 408 for it.
+        let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
+            if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                too_large(cap)
+            } else {
+                ApiError::Json {
+                    path: "body".into(),
+                    message: rejection.body_text(),
                 }
-            })?;
+            }
+        })?;
         parse(&bytes).map(ApiJson)
     }
 }

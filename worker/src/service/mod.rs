@@ -24,6 +24,7 @@
 //! | | 401 | `unauthorized` | as above |
 //! | `GET /healthz` | 200 | | `{"status": "ok"}`; never needs a token (probes) |
 //! | `GET /metrics` | 200 | | Prometheus text; never needs a token (scrapers; counts only) |
+//! | `GET /openapi.json` | 200 | | this API as OpenAPI 3.1 (`openapi`); never needs a token |
 //! | anything else | 404 / 405 | `not_found` / `invalid_request` | |
 //!
 //! Invalid values get 400, not 422: `proto::codes::INVALID_REQUEST` says 422 is not used, and
@@ -94,6 +95,7 @@ mod error;
 mod handlers;
 mod json;
 mod metrics;
+pub mod openapi;
 mod register;
 mod signal;
 mod slots;
@@ -101,7 +103,8 @@ mod slots;
 pub use auth::bearer_matches;
 pub use signal::shutdown_signal;
 
-use std::future::{Future, IntoFuture};
+use std::future::Future;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -110,7 +113,7 @@ use axum::routing::{get, post};
 use axum::{Extension, Router};
 
 pub use error::ApiError;
-pub use json::{ApiJson, BodyCap, BODY_TIMEOUT};
+pub use json::{ApiJson, BodyCap};
 
 use cache::Lru;
 use handlers::ColumnEntry;
@@ -176,6 +179,11 @@ pub struct ServiceConfig {
     pub advertise_url: Option<String>,
     /// Registration heartbeat period (default 5 s).
     pub heartbeat: Duration,
+    /// TLS certificate chain and key, PEM (`--tls-cert`, `--tls-key`): serve `https`.
+    pub tls: Option<(PathBuf, PathBuf)>,
+    /// Extra CA the registration client trusts (`--ca-cert`), for a coordinator on `https`
+    /// with a private certificate.
+    pub ca_cert: Option<PathBuf>,
 }
 
 impl Default for ServiceConfig {
@@ -195,6 +203,8 @@ impl Default for ServiceConfig {
             coordinator: None,
             advertise_url: None,
             heartbeat: Duration::from_secs(5),
+            tls: None,
+            ca_cert: None,
         }
     }
 }
@@ -230,6 +240,8 @@ impl std::fmt::Debug for ServiceConfig {
             .field("coordinator", &self.coordinator)
             .field("advertise_url", &self.advertise_url)
             .field("heartbeat", &self.heartbeat)
+            .field("tls", &self.tls)
+            .field("ca_cert", &self.ca_cert)
             .finish()
     }
 }
@@ -339,15 +351,32 @@ pub fn router(state: AppState) -> Router {
             state.clone(),
             auth::require_token,
         ));
-    Router::new()
+    let router = Router::new()
         .merge(v1)
         .route("/healthz", get(handlers::healthz))
         .route("/metrics", get(handlers::metrics))
+        .route("/openapi.json", get(openapi::document))
         .fallback(handlers::not_found)
         .method_not_allowed_fallback(handlers::method_not_allowed)
         .layer(DefaultBodyLimit::max(cap))
         .layer(Extension(BodyCap(cap)))
-        .with_state(state)
+        .with_state(state);
+    net::harden(router, net::Limits::default())
+}
+
+/// How connections are served: `config.tls` loaded, the `net` defaults otherwise.
+fn serving(config: &ServiceConfig) -> std::io::Result<net::Serve> {
+    let tls = match &config.tls {
+        None => None,
+        Some((cert, key)) => Some(
+            net::tls::server_config(cert, key)
+                .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?,
+        ),
+    };
+    Ok(net::Serve {
+        tls,
+        ..net::Serve::default()
+    })
 }
 
 /// Serves the worker on `listener` until `shutdown` resolves, then drains in-flight
@@ -363,13 +392,15 @@ pub async fn run(
     let state = AppState::new(config)?;
     let config = state.config().clone();
     let addr = listener.local_addr()?;
+    let serving = serving(&config)?;
+    let scheme = serving.scheme();
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
 
     let heartbeat = config.coordinator.clone().map(|coordinator| {
         let url = config
             .advertise_url
             .clone()
-            .unwrap_or_else(|| format!("http://{addr}"));
+            .unwrap_or_else(|| format!("{scheme}://{addr}"));
         if config.advertise_url.is_none() && addr.ip().is_unspecified() {
             tracing::warn!(
                 url = %url,
@@ -384,6 +415,7 @@ pub async fn run(
             coordinator,
             registration,
             config.heartbeat,
+            config.ca_cert.clone(),
             stop_rx.clone(),
         ))
     });
@@ -401,9 +433,7 @@ pub async fn run(
         let _ = stop_tx.send(true);
     };
     let stopping = state.0.stopping.clone();
-    let server = axum::serve(listener, router(state))
-        .with_graceful_shutdown(signal)
-        .into_future();
+    let server = net::serve(listener, router(state), serving, signal);
     let mut stopped = stop_rx;
     let timeout = config.shutdown_timeout;
     let deadline = async move {

@@ -8,6 +8,7 @@
 //! `POST /v1/workers`, and it grants nothing else (the worker's `PCO_WORKER_TOKEN` guards
 //! the opposite direction).
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 use tokio::sync::watch;
@@ -20,13 +21,16 @@ pub(crate) async fn heartbeat(
     coordinator: String,
     registration: proto::WorkerRegistration,
     every: Duration,
+    ca_cert: Option<PathBuf>,
     mut stop: watch::Receiver<bool>,
 ) {
     let endpoint = format!("{}/v1/workers", coordinator.trim_end_matches('/'));
     let token = std::env::var("PCO_REGISTER_TOKEN")
         .ok()
         .filter(|t| !t.is_empty());
-    let client = match reqwest::Client::builder().timeout(REQUEST_TIMEOUT).build() {
+    let client = net::tls::client_builder(ca_cert.as_deref())
+        .and_then(|b| Ok(b.timeout(REQUEST_TIMEOUT).build()?));
+    let client = match client {
         Ok(c) => c,
         Err(e) => {
             tracing::error!(error = %e, "cannot build the registration client; not registering");
