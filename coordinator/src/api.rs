@@ -461,7 +461,7 @@ async fn openapi() -> Json<utoipa::openapi::OpenApi> {
           workers::register_worker, workers::remove_worker, healthz, metrics, openapi,
           crate::dashboard::index, crate::dashboard::asset),
     components(schemas(
-        proto::BestView, proto::SpectrumGrid,
+        jobs::EventFrame, proto::BestView, proto::SpectrumGrid,
         proto::JobRequest, proto::Experiment, proto::Column, proto::Material, proto::Wave,
         proto::Pulse, proto::Window, proto::Direction, proto::Taper, proto::Lateral,
         proto::Band, proto::OptimizerOptions, proto::OptimizerMethod, proto::Starts,

@@ -143,7 +143,14 @@ async fn stand_in(delay: Duration) -> Result<(String, tokio::task::JoinHandle<()
             ),
         );
     let task = tokio::spawn(async move {
-        let _ = axum::serve(listener, router).await;
+        let router = net::harden(router, net::Limits::default());
+        let _ = net::serve(
+            listener,
+            router,
+            net::Serve::default(),
+            std::future::pending(),
+        )
+        .await;
     });
     Ok((url, task))
 }

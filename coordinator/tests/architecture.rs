@@ -1,7 +1,9 @@
-//! Two rules of ARCHITECTURE.md checked on the coordinator's source:
+//! Rules of ARCHITECTURE.md checked on the coordinator's source:
 //! - its modules import each other without cycles (`crate::a` in `b` is an edge b -> a);
 //! - it never simulates: no path into the physics crate's simulation appears in it (it
-//!   validates experiments and draws; spectra come from workers).
+//!   validates experiments and draws; spectra come from workers);
+//! - both services serve through `net` (its timeouts, limits and TLS): no `axum::serve` in
+//!   the coordinator's or the worker's source.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -181,6 +183,35 @@ fn the_cycle_finder_finds_a_cycle() {
             "api".into()
         ])
     );
+}
+
+#[test]
+fn both_services_serve_through_net() {
+    let worker_src = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../worker/src");
+    let mut files = Vec::new();
+    sources(&src(), &mut files);
+    let coordinator_files = files.len();
+    sources(&worker_src, &mut files);
+    assert!(
+        files.len() > coordinator_files + 10,
+        "{} files",
+        files.len()
+    );
+    let mut found = Vec::new();
+    let mut hardened = 0;
+    for file in &files {
+        for (n, line) in code_lines(file) {
+            if line.contains("axum::serve") || line.contains("hyper::server") {
+                found.push(format!("{}:{n}: {}", file.display(), line.trim()));
+            }
+            if line.contains("net::harden(") {
+                hardened += 1;
+            }
+        }
+    }
+    assert!(found.is_empty(), "served around net:\n{}", found.join("\n"));
+    // The coordinator's router, its bench stand-in and the worker's router.
+    assert!(hardened >= 3, "net::harden called {hardened} times");
 }
 
 #[test]

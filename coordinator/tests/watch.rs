@@ -123,20 +123,23 @@ async fn events_follow_a_running_job_and_continue_after_a_reconnect() {
 
     // Bad input.
     let client = reqwest::Client::new();
-    let r = client
-        .get(&url)
-        .header("last-event-id", "seven")
-        .send()
-        .await
-        .expect("send");
-    assert_eq!(r.status(), 400);
-    let body: Value = r.json().await.expect("json");
-    assert!(
-        body["error"]["message"]
-            .as_str()
-            .is_some_and(|m| m.starts_with("Last-Event-ID:")),
-        "{body}"
-    );
+    // Not a number, and past the largest seq (found by the fuzzer: it was accepted).
+    for bad in ["seven", "9223372036854775808"] {
+        let r = client
+            .get(&url)
+            .header("last-event-id", bad)
+            .send()
+            .await
+            .expect("send");
+        assert_eq!(r.status(), 400, "{bad}");
+        let body: Value = r.json().await.expect("json");
+        assert!(
+            body["error"]["message"]
+                .as_str()
+                .is_some_and(|m| m.starts_with("Last-Event-ID:")),
+            "{body}"
+        );
+    }
     let (s, v) = t.api.get("/v1/jobs/nope/events").await;
     assert_eq!((s, v["error"]["code"].as_str()), (404, Some("not_found")));
     t.stop().await;

@@ -48,9 +48,45 @@ def get(url, token):
         return json.loads(r.read()), r.headers
 
 
-def schemathesis(document, token, har, args, extra=()):
+def post(url, token, body, content_type):
+    req = urllib.request.Request(url, data=body.encode(), method="POST", headers={
+        "Authorization": f"Bearer {token}", "Content-Type": content_type})
+    with urllib.request.urlopen(req, timeout=30) as r:
+        return json.loads(r.read())
+
+
+TINY = {"column": {"k": 2, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}}
+
+CAMPAIGN = "\n".join([
+    'name = "fuzz-campaign"', 'figure = "table1"', 'description = "one tiny search"',
+    "[experiment]", "column = { k = 2, n = 8, buffer = 1, crystal = 2, detector = 3 }",
+    "[optimizer]", "maxfev = 4",
+    "[[job]]", 'id = "tiny"', 'group = "tiny"', 'band = "Gamma_2"', ""])
+
+# The path parameters the fuzzer cannot guess: a job and a campaign made before it runs,
+# and an asset that exists, so those operations reach more than their 404.
+CONFIG = """
+# A job's event stream stays open while the job may still change (a finished job can be
+# resumed); read its first events, then move on.
+max-stream-events = 3
+
+[[operations]]
+include-path-regex = "^/v1/jobs/[{]id[}]"
+parameters = { "path.id" = "${PCO_FUZZ_JOB}" }
+
+[[operations]]
+include-path-regex = "^/v1/campaigns/[{]id[}]"
+parameters = { "path.id" = "${PCO_FUZZ_CAMPAIGN}" }
+
+[[operations]]
+include-name = "GET /assets/{name}"
+parameters = { "path.name" = "app.js" }
+"""
+
+
+def schemathesis(document, token, har, args, config, extra=()):
     cmd = [
-        "st", "run", document,
+        "st", "--config-file", config, "run", document,
         "-H", f"Authorization: Bearer {token}",
         "--checks", "all",
         "--exclude-checks", ",".join(EXCLUDED),
@@ -120,23 +156,35 @@ def main():
             {"PCO_TOKEN": TOKEN, "PCO_REGISTER_TOKEN": REGISTER,
              "PCO_WORKER_TOKEN": WORKER, "RUST_LOG": "error"})
         procs.append(coord)
+        # What exists before the fuzzer runs (and is therefore no junk).
+        seeded_job = post(f"{curl}/v1/jobs", TOKEN, json.dumps({
+            "name": "fuzz-seed", "experiment": TINY,
+            "band": {"omega": [0.0, 2.0], "mu_over_pi": [0.2, 0.4]},
+            "optimizer": {"maxfev": 4}}), "application/json")
+        seeded_campaign = post(f"{curl}/v1/campaigns", TOKEN, CAMPAIGN, "application/toml")
+        config = os.path.join(tmp, "schemathesis.toml")
+        with open(config, "w") as f:
+            f.write(CONFIG)
+        os.environ["PCO_FUZZ_JOB"] = seeded_job["id"]
+        os.environ["PCO_FUZZ_CAMPAIGN"] = seeded_campaign["id"]
 
         runs = [
             ("worker", f"{wurl}/openapi.json", WORKER, os.path.join(tmp, "worker.har"), ()),
             ("coordinator", f"{curl}/openapi.json", TOKEN, os.path.join(tmp, "coord.har"),
-             ("--exclude-path", "/v1/workers", "--exclude-method", "POST")),
+             ("--exclude-name", "POST /v1/workers")),
             # Registration takes its own credential and nothing else.
             ("registration", f"{curl}/openapi.json", REGISTER, os.path.join(tmp, "reg.har"),
-             ("--include-path", "/v1/workers", "--include-method", "POST")),
+             ("--include-name", "POST /v1/workers")),
         ]
         for name, doc, token, har, extra in runs:
-            if schemathesis(doc, token, har, args, extra) != 0:
+            if schemathesis(doc, token, har, args, config, extra) != 0:
                 failures.append(f"schemathesis found failures on the {name}")
 
         # Junk: every stored job, campaign and worker was announced by a 2xx answer.
         coord_entries = har_entries(runs[1][3])
         job_ids = {body["id"] for _, body in created(coord_entries, "POST", "/v1/jobs")}
-        campaigns = created(coord_entries, "POST", "/v1/campaigns")
+        job_ids.add(seeded_job["id"])
+        campaigns = created(coord_entries, "POST", "/v1/campaigns") + [(None, seeded_campaign)]
         campaign_ids = {body["id"] for _, body in campaigns}
         for _, body in campaigns:
             job_ids |= {j["job_id"] for j in body.get("jobs", [])}

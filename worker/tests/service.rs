@@ -491,6 +491,118 @@ async fn a_token_guards_v1_and_leaves_probes_open() {
     server.stop().await;
 }
 
+/// The keys of a JSON object.
+fn keys(v: &Value) -> std::collections::BTreeSet<String> {
+    v.as_object()
+        .map(|o| o.keys().cloned().collect())
+        .unwrap_or_default()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_openapi_document_tells_the_truth() {
+    let server = spawn(ServiceConfig {
+        token: Some("s3cret".into()),
+        ..ServiceConfig::default()
+    })
+    .await;
+    // Open, like the probes.
+    let r = server.get("/openapi.json").send().await.expect("send");
+    assert_eq!(r.status().as_u16(), 200);
+    let doc: Value = r.json().await.expect("json");
+    let paths = doc["paths"].as_object().expect("paths");
+    let documented: std::collections::BTreeSet<(String, String)> = paths
+        .iter()
+        .flat_map(|(p, item)| keys(item).into_iter().map(move |m| (p.clone(), m)))
+        .collect();
+    let served = [
+        ("/v1/evaluate", "post"),
+        ("/v1/info", "get"),
+        ("/healthz", "get"),
+        ("/metrics", "get"),
+        ("/openapi.json", "get"),
+    ];
+    let want: std::collections::BTreeSet<(String, String)> = served
+        .iter()
+        .map(|(p, m)| ((*p).to_owned(), (*m).to_owned()))
+        .collect();
+    assert_eq!(documented, want);
+    for (path, method) in served {
+        let op = &doc["paths"][path][method];
+        // Every operation answers its unlisted rejections with the error body.
+        assert_eq!(
+            op["responses"]["default"]["content"]["application/json"]["schema"]["$ref"],
+            json!("#/components/schemas/ErrorBody"),
+            "{method} {path}"
+        );
+        // The token exactly where the router asks for it; the server agrees.
+        let guarded = path.starts_with("/v1/");
+        assert_eq!(op["security"].is_array(), guarded, "{method} {path}");
+        let unauthenticated = if method == "post" {
+            server.post(path).json(&tiny())
+        } else {
+            server.get(path)
+        };
+        let status = unauthenticated
+            .send()
+            .await
+            .expect("send")
+            .status()
+            .as_u16();
+        assert_eq!(status == 401, guarded, "{method} {path}: {status}");
+        if guarded {
+            assert!(op["responses"]["401"].is_object(), "{method} {path}");
+        }
+    }
+    // The request: only `densities` required, no unknown field, bands of two-element
+    // ranges; the response schema has exactly the fields a real answer carries.
+    let schemas = &doc["components"]["schemas"];
+    let request = &schemas["EvaluationRequest"];
+    assert_eq!(request["required"], json!(["densities"]), "{request}");
+    assert_eq!(request["additionalProperties"], json!(false), "{request}");
+    let band = &schemas["Band"]["properties"]["omega"];
+    assert_eq!(
+        (band["minItems"].clone(), band["maxItems"].clone()),
+        (json!(2), json!(2))
+    );
+    let r = server
+        .post("/v1/evaluate")
+        .bearer_auth("s3cret")
+        .json(&tiny())
+        .send()
+        .await
+        .expect("send");
+    assert_eq!(r.status().as_u16(), 200);
+    let answer: Value = r.json().await.expect("json");
+    assert_eq!(
+        keys(&schemas["EvaluationResponse"]["properties"]),
+        keys(&answer)
+    );
+    let r = server
+        .get("/v1/info")
+        .bearer_auth("s3cret")
+        .send()
+        .await
+        .expect("send");
+    let info: Value = r.json().await.expect("json");
+    let info_schema = &doc["paths"]["/v1/info"]["get"]["responses"]["200"]["content"]
+        ["application/json"]["schema"];
+    let name = info_schema["$ref"]
+        .as_str()
+        .and_then(|r| r.rsplit('/').next())
+        .expect("a $ref");
+    let info_doc = &schemas[name];
+    // `info` is flattened: its fields sit beside the others, in an allOf.
+    let mut documented_info = keys(&info_doc["properties"]);
+    for part in info_doc["allOf"].as_array().into_iter().flatten() {
+        documented_info.extend(keys(&part["properties"]));
+        if let Some(r) = part["$ref"].as_str().and_then(|r| r.rsplit('/').next()) {
+            documented_info.extend(keys(&schemas[r]["properties"]));
+        }
+    }
+    assert_eq!(documented_info, keys(&info), "{info_doc}");
+    server.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn info_and_health() {
     let server = spawn(ServiceConfig {

@@ -135,6 +135,22 @@ pub(super) async fn list_jobs(
     Ok(with_cursor(Json(page).into_response(), next.as_deref()))
 }
 
+/// One frame of the event stream as OpenAPI describes it: its `event` name, its `data`
+/// (the JSON text of a `Job` for `status`, of an `EvaluationRow` for `evaluation`) and, on
+/// an evaluation, its `id` (the row's `seq`, what `Last-Event-ID` takes back). Documentation
+/// only: the stream is written by `job_events`.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+pub(crate) struct EventFrame {
+    /// `status` or `evaluation`.
+    #[schema(pattern = "^(status|evaluation)$")]
+    event: String,
+    /// The JSON text of the `Job` or the `EvaluationRow`.
+    data: String,
+    /// The evaluation's `seq` (evaluation events only).
+    id: Option<String>,
+}
+
 /// The job's live events (module docs).
 #[utoipa::path(get, path = "/v1/jobs/{id}/events", tag = "jobs",
     params(
@@ -142,7 +158,7 @@ pub(super) async fn list_jobs(
         ("Last-Event-ID" = Option<u64>, Header, description = "The last evaluation event seen: continue after it"),
     ),
     responses(
-        (status = 200, description = "`text/event-stream`: `status` and `evaluation` events", content_type = "text/event-stream", body = String),
+        (status = 200, description = "`text/event-stream`: `status` and `evaluation` events", content_type = "text/event-stream", body = EventFrame),
         (status = 400, description = "A Last-Event-ID that is not a row's seq", body = proto::ErrorBody),
         (status = 404, description = "No such job", body = proto::ErrorBody),
     ))]
@@ -158,9 +174,13 @@ pub(super) async fn job_events(
             v.to_str()
                 .ok()
                 .and_then(|s| s.trim().parse::<u64>().ok())
+                // A seq is an SQLite integer: at most i64::MAX, as `after` of the JSON pages.
+                .filter(|&seq| i64::try_from(seq).is_ok())
                 .ok_or_else(|| {
                     Error::InvalidRequest(format!(
-                        "Last-Event-ID: must be an evaluation event's id (a seq), got {v:?}"
+                        "Last-Event-ID: must be an evaluation event's id (a seq, 0 to {}), \
+                         got {v:?}",
+                        i64::MAX
                     ))
                 })?,
         ),

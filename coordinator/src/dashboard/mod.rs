@@ -69,7 +69,10 @@ pub async fn index() -> Response {
 #[utoipa::path(get, path = "/assets/{name}", tag = "dashboard",
     params(("name" = String, Path, description = "`app.js` or `style.css`")),
     responses(
-        (status = 200, description = "The page's script or style sheet", content_type = "text/plain", body = String),
+        (status = 200, description = "The page's script or style sheet", content(
+            (String = "text/javascript"),
+            (String = "text/css"),
+        )),
         (status = 404, description = "No such asset", body = proto::ErrorBody),
     ))]
 pub async fn asset(Path(name): Path<String>) -> Response {
