@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # What TLS costs a worker's throughput at the default column: ROUNDS rounds, each serving
 # one worker over plain HTTP and then the same worker over TLS (a certificate made here by
-# openssl), N default P evaluations from 2 clients each time (throughput.py: a new
-# connection, so a full handshake, per evaluation).
+# openssl), N default P evaluations from 2 clients each time, with a connection kept per
+# client (as the coordinator's pool does) and with a new connection, so a full handshake,
+# per evaluation (throughput.py).
 #   bash docs/experiments/tls-throughput.sh [ROUNDS] [N]
 # Prints one line per measurement; BENCHMARKS.md quotes the medians.
 set -euo pipefail
@@ -29,7 +30,9 @@ measure() { # scheme extra-args...
         sleep 0.1
     done
     echo -n "$scheme: "
-    python3 "$root/docs/experiments/throughput.py" "$url" "$n" 2 P "$tmp/cert.pem"
+    python3 "$root/docs/experiments/throughput.py" "$url" "$n" 2 P --ca "$tmp/cert.pem" --keep-alive
+    echo -n "$scheme: "
+    python3 "$root/docs/experiments/throughput.py" "$url" "$n" 2 P --ca "$tmp/cert.pem"
     kill "$pid"; wait "$pid" 2>/dev/null || true
 }
 

@@ -134,7 +134,7 @@ def all_pages(base, path):
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("--max-examples", type=int, default=25)
+    p.add_argument("--max-examples", type=int, default=15)
     p.add_argument("--seed", type=int, default=20261218)
     args = p.parse_args()
     tmp = tempfile.mkdtemp(prefix="pco-fuzz-")

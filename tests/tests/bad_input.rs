@@ -310,3 +310,100 @@ async fn bad_evaluations_get_4xx_and_simulate_nothing() {
     assert!(message.starts_with("experiment.lateral"), "{v}");
     assert_eq!(api.simulations().await, sims, "a bad request was simulated");
 }
+
+/// Sends `head` on a new connection and reads the answer to its end: the status and the
+/// body, or `None` when the server closed without answering.
+fn raw(url: &str, head: &str) -> Option<(u16, serde_json::Value)> {
+    use std::io::{Read as _, Write as _};
+    let mut s = std::net::TcpStream::connect(url.trim_start_matches("http://")).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    s.write_all(head.as_bytes()).unwrap();
+    let mut out = Vec::new();
+    let _ = s.read_to_end(&mut out);
+    let text = String::from_utf8_lossy(&out).into_owned();
+    let status = text.split_whitespace().nth(1)?.parse().ok()?;
+    let body = text.split("\r\n\r\n").nth(1).unwrap_or("");
+    Some((status, serde_json::from_str(body).unwrap_or(json!(body))))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heads_and_paths_that_break_the_rules_get_the_error_body_and_slow_heads_are_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = worker(1, &[]);
+    let c = coordinator(&dir.path().join("c.db"), &[], &[("PCO_TOKEN", TOKEN)]);
+    let many_headers: String = (0..120).map(|i| format!("x-h{i}: v\r\n")).collect();
+    let long_path = format!("/v1/jobs/{}", "a".repeat(9000));
+    let big_header = format!("x-big: {}\r\n", "b".repeat(40_000));
+    let cases: Vec<(&str, String, String, u16, &str)> = vec![
+        (
+            "coordinator",
+            "/v1/jobs/%FF%FE".into(),
+            String::new(),
+            400,
+            "invalid_request",
+        ),
+        (
+            "coordinator",
+            long_path.clone(),
+            String::new(),
+            414,
+            "too_large",
+        ),
+        (
+            "coordinator",
+            "/v1/jobs".into(),
+            many_headers.clone(),
+            431,
+            "too_large",
+        ),
+        (
+            "coordinator",
+            "/v1/jobs".into(),
+            big_header.clone(),
+            431,
+            "too_large",
+        ),
+        ("worker", "/v1/info".into(), many_headers, 431, "too_large"),
+        (
+            "worker",
+            format!("/v1/{}", "a".repeat(9000)),
+            String::new(),
+            414,
+            "too_large",
+        ),
+        ("worker", "/v1/info".into(), big_header, 431, "too_large"),
+        ("worker", "/nowhere".into(), String::new(), 404, "not_found"),
+    ];
+    for (who, path, headers, want, code) in cases {
+        let url = if who == "worker" { &w.url } else { &c.url };
+        let head = format!(
+            "GET {path} HTTP/1.1\r\nhost: x\r\nauthorization: Bearer {TOKEN}\r\n{headers}\
+             connection: close\r\n\r\n"
+        );
+        let url = url.clone();
+        let (status, body) = tokio::task::spawn_blocking(move || raw(&url, &head))
+            .await
+            .unwrap()
+            .unwrap_or_else(|| panic!("{who} {}: no answer", &path[..path.len().min(40)]));
+        assert_eq!(status, want, "{who}: {body}");
+        assert_eq!(body["error"]["code"], json!(code), "{who}: {body}");
+    }
+    // Half a head, then silence: both close the connection within their 10 s header
+    // timeout (before the change, the coordinator waited for ever).
+    for url in [c.url.clone(), w.url.clone()] {
+        let t0 = std::time::Instant::now();
+        let answer =
+            tokio::task::spawn_blocking(move || raw(&url, "GET /healthz HTTP/1.1\r\nhost: x\r\n"))
+                .await
+                .unwrap();
+        let took = t0.elapsed();
+        assert!(
+            took >= Duration::from_secs(9) && took < Duration::from_secs(25),
+            "closed after {took:?}: {answer:?}"
+        );
+        if let Some((status, _)) = answer {
+            assert_eq!(status, 408);
+        }
+    }
+    assert_eq!(c.api.clone().with_token(TOKEN).row_counts().await, (0, 0));
+}
