@@ -199,8 +199,12 @@ fn lock(m: &Mutex<State>) -> MutexGuard<'_, State> {
 impl Pool {
     /// An empty pool.
     pub fn new(config: PoolConfig, metrics: Arc<Metrics>) -> Result<Pool, net::Error> {
+        // Idle connections are dropped before a worker closes them (`net::Serve`'s header
+        // timeout, 10 s, also bounds a kept-alive connection's idle time), so that an
+        // evaluation is never sent on a connection the worker is closing. While a search
+        // runs they stay busy, and TLS costs no handshake per evaluation.
         let client = net::tls::client_builder(config.ca_cert.as_deref())?
-            .pool_idle_timeout(Duration::from_secs(90))
+            .pool_idle_timeout(Duration::from_secs(5))
             .tcp_nodelay(true)
             .connect_timeout(Duration::from_secs(5))
             .build()?;

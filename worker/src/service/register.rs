@@ -29,7 +29,12 @@ pub(crate) async fn heartbeat(
         .ok()
         .filter(|t| !t.is_empty());
     let client = net::tls::client_builder(ca_cert.as_deref())
-        .and_then(|b| Ok(b.timeout(REQUEST_TIMEOUT).build()?));
+        // Idle connections go before the coordinator closes them (its 10 s header timeout).
+        .and_then(|b| {
+            Ok(b.timeout(REQUEST_TIMEOUT)
+                .pool_idle_timeout(Duration::from_secs(5))
+                .build()?)
+        });
     let client = match client {
         Ok(c) => c,
         Err(e) => {
