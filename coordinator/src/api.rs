@@ -66,24 +66,9 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
     }
 }
 
-/// A JSON body must say so: `application/json` or a `+json` type (parameters such as
-/// `charset` allowed); anything else, or none, is 415 before the body is read.
+/// A JSON body must say so (`net::require_json`): 415 before the body is read.
 fn json_content_type(headers: &axum::http::HeaderMap) -> Result<()> {
-    let given = headers
-        .get(header::CONTENT_TYPE)
-        .map(|v| String::from_utf8_lossy(v.as_bytes()).into_owned());
-    let essence = given
-        .as_deref()
-        .and_then(|t| t.split(';').next())
-        .map(|t| t.trim().to_ascii_lowercase());
-    match essence.as_deref() {
-        Some("application/json") => Ok(()),
-        Some(t) if t.starts_with("application/") && t.ends_with("+json") => Ok(()),
-        _ => Err(Error::UnsupportedMediaType(format!(
-            "body: must be sent as Content-Type: application/json, got {}",
-            given.map_or_else(|| "none".to_owned(), |g| format!("{g:?}"))
-        ))),
-    }
+    net::require_json(headers).map_err(Error::UnsupportedMediaType)
 }
 
 /// The request body, with axum's rejections as API.md errors (413 over the body limit).

@@ -8,14 +8,17 @@
 //!   request body, and the error body on every rejection that lacks one (axum's own 404,
 //!   405 and extractor rejections, a middleware's empty 503).
 //! - [`tls`]: the server's certificate and key, and the clients' extra CA (`--ca-cert`).
+//! - [`require_json`]: the content-type rule of JSON endpoints (415).
 //!
 //! Nothing here knows jobs or physics; it depends on `proto` only for the error body.
 
 mod error;
 mod harden;
+mod media;
 mod serve;
 pub mod tls;
 
 pub use error::Error;
 pub use harden::{harden, is_body_timeout, BodyTimeout, Limits};
+pub use media::require_json;
 pub use serve::{serve, Serve};

@@ -308,6 +308,16 @@ async fn bad_evaluations_get_4xx_and_simulate_nothing() {
     assert_eq!((s, v["error"]["code"].as_str()), (400, Some(bad)), "{v}");
     let message = v["error"]["message"].as_str().unwrap_or_default();
     assert!(message.starts_with("experiment.lateral"), "{v}");
+    // A valid body not sent as JSON: 415 naming what came, before anything is read.
+    let good = format!("{{{e}, {bands}, \"densities\": [1.0, 1.0]}}");
+    for ct in [Some("text/plain"), None] {
+        let (s, v) = api.post_body("/v1/evaluate", ct, good.clone()).await;
+        assert_eq!(
+            (s, v["error"]["code"].as_str()),
+            (415, Some("unsupported_media_type")),
+            "{ct:?}: {v}"
+        );
+    }
     assert_eq!(api.simulations().await, sims, "a bad request was simulated");
 }
 

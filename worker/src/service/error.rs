@@ -24,6 +24,9 @@ pub enum ApiError {
         /// What is wrong there.
         message: String,
     },
+    /// The body is not sent as JSON (415 `unsupported_media_type`); the message says what
+    /// came.
+    UnsupportedMediaType(String),
     /// Missing or wrong bearer token (401 `unauthorized`).
     Unauthorized,
     /// The evaluation ran past the worker's deadline and was stopped (504
@@ -61,6 +64,7 @@ impl ApiError {
             ApiError::Worker(e) => StatusCode::from_u16(wire::http_status(e))
                 .unwrap_or(StatusCode::INTERNAL_SERVER_ERROR),
             ApiError::Json { .. } => StatusCode::BAD_REQUEST,
+            ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::Busy { .. } => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Deadline { .. } => StatusCode::GATEWAY_TIMEOUT,
@@ -77,6 +81,9 @@ impl ApiError {
             ApiError::Worker(e) => wire::error_body(e),
             ApiError::Json { path, message } => {
                 proto::ErrorBody::new(codes::INVALID_REQUEST, format!("{path}: {message}"))
+            }
+            ApiError::UnsupportedMediaType(message) => {
+                proto::ErrorBody::new(codes::UNSUPPORTED_MEDIA_TYPE, message.clone())
             }
             ApiError::Unauthorized => proto::ErrorBody::new(
                 codes::UNAUTHORIZED,

@@ -54,6 +54,7 @@ fn outcome(e: &ApiError) -> Reply {
         ApiError::Internal(_) => Reply::Internal,
         ApiError::Worker(Error::Invalid { .. })
         | ApiError::Json { .. }
+        | ApiError::UnsupportedMediaType(_)
         | ApiError::Unauthorized
         | ApiError::NotFound
         | ApiError::MethodNotAllowed => Reply::Invalid,

@@ -31,6 +31,7 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
+        net::require_json(req.headers()).map_err(ApiError::UnsupportedMediaType)?;
         let cap = req.extensions().get::<BodyCap>().map(|c| c.0);
         // A body that takes too long fails here and `net::harden` answers 408 for it.
         let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
