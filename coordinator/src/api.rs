@@ -473,34 +473,23 @@ struct BearerAuth;
 
 impl utoipa::Modify for BearerAuth {
     fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
-        use utoipa::openapi::security::{
-            HttpAuthScheme, HttpBuilder, SecurityRequirement, SecurityScheme,
-        };
+        use utoipa::openapi::security::SecurityRequirement;
         use utoipa::openapi::{ContentBuilder, Ref, ResponseBuilder};
+        use worker::service::openapi::bearer_scheme;
         let components = openapi.components.get_or_insert_with(Default::default);
         components.add_security_scheme(
             BEARER,
-            SecurityScheme::Http(
-                HttpBuilder::new()
-                    .scheme(HttpAuthScheme::Bearer)
-                    .description(Some(
-                        "The API's token (`PCO_TOKEN`), when the coordinator has one: every \
-                         route under /v1/ but a worker's registration.",
-                    ))
-                    .build(),
+            bearer_scheme(
+                "The API's token (`PCO_TOKEN`), when the coordinator has one: every route \
+                 under /v1/ but a worker's registration.",
             ),
         );
         components.add_security_scheme(
             REGISTER,
-            SecurityScheme::Http(
-                HttpBuilder::new()
-                    .scheme(HttpAuthScheme::Bearer)
-                    .description(Some(
-                        "The registration credential (`PCO_REGISTER_TOKEN`): with tokens \
-                         configured, the only token `POST /v1/workers` takes, and it grants \
-                         nothing else. A worker sends it from its own environment.",
-                    ))
-                    .build(),
+            bearer_scheme(
+                "The registration credential (`PCO_REGISTER_TOKEN`): with tokens configured, \
+                 the only token `POST /v1/workers` takes, and it grants nothing else. A \
+                 worker sends it from its own environment.",
             ),
         );
         let unauthorized = ResponseBuilder::new()

@@ -328,6 +328,19 @@ async fn lists_filter_and_page_without_gaps() {
     assert_eq!(body, json!([]));
     let (_, _, body) = page("status=queued&name=even".into()).await;
     assert!(body.as_array().expect("list").len() <= 4);
+    // Empty parameters, as a form leaves them, are absent: the first page, unfiltered.
+    let (s, _, body) = page("status=&name=&limit=3&cursor=".into()).await;
+    assert_eq!(s, 200, "{body}");
+    let firsts: Vec<&str> = body
+        .as_array()
+        .expect("list")
+        .iter()
+        .filter_map(|j| j["id"].as_str())
+        .collect();
+    assert_eq!(
+        firsts,
+        ids[..3].iter().map(String::as_str).collect::<Vec<_>>()
+    );
     // Bad input names the parameter.
     for (q, field) in [
         ("status=done", "status"),

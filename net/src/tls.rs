@@ -4,7 +4,7 @@
 //! Servers offer HTTP/1.1 only (ALPN `http/1.1`): both services speak HTTP/1.1 to their
 //! clients, and one protocol keeps one set of limits ([`crate::Limits`]) true.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use rustls::pki_types::pem::PemObject as _;
@@ -40,6 +40,42 @@ pub fn server_config(cert: &Path, key: &Path) -> Result<Arc<rustls::ServerConfig
         .map_err(|e| Error::Tls(format!("--tls-cert/--tls-key: {e}")))?;
     config.alpn_protocols = vec![b"http/1.1".to_vec()];
     Ok(Arc::new(config))
+}
+
+/// The TLS flags of both `serve` commands (flattened into their arguments).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct Flags {
+    /// Serve https with this PEM certificate chain (leaf first); needs --tls-key.
+    #[arg(long, value_name = "FILE")]
+    pub tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "FILE")]
+    pub tls_key: Option<PathBuf>,
+    /// A PEM CA certificate (or bundle) to trust, besides the public roots, for the https
+    /// services this one calls (a coordinator's workers, a worker's coordinator).
+    #[arg(long, value_name = "FILE")]
+    pub ca_cert: Option<PathBuf>,
+}
+
+impl Flags {
+    /// Reads every file given, so that a bad one is a usage error naming its flag; the
+    /// certificate and key to serve with, when given.
+    pub fn check(&self) -> Result<Option<(PathBuf, PathBuf)>, Error> {
+        from_flags(self.tls_cert.as_deref(), self.tls_key.as_deref())?;
+        if let Some(ca) = &self.ca_cert {
+            let _readable = client_builder(Some(ca))?;
+        }
+        Ok(self.tls_cert.clone().zip(self.tls_key.clone()))
+    }
+
+    /// `https` with a certificate, else `http`.
+    pub fn scheme(&self) -> &'static str {
+        if self.tls_cert.is_some() {
+            "https"
+        } else {
+            "http"
+        }
+    }
 }
 
 /// Both flags or neither: `Some` server configuration when both are given.

@@ -483,7 +483,7 @@ pub struct ListQuery {
     /// At most this many (default 100, at most 1000).
     #[cfg_attr(feature = "openapi", param(minimum = 1, maximum = 1000))]
     pub limit: Option<u32>,
-    /// The `x-next-cursor` of the previous page.
+    /// The `x-next-cursor` of the previous page (empty: the first page).
     pub cursor: Option<String>,
 }
 

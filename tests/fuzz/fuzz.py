@@ -1,10 +1,10 @@
 """Fuzzes the worker and the coordinator from their /openapi.json with schemathesis.
 
 Both services run as real processes on 127.0.0.1:0 with tokens configured; schemathesis runs
-its examples, coverage and fuzzing phases with every check except
-`positive_data_acceptance` (see EXCLUDED), a bounded number of examples per operation and a
-fixed seed. A run fails on any 5xx, any response the document does not describe, any
-schema-invalid request accepted, any token ignored. Afterwards the coordinator's jobs,
+its examples, coverage and fuzzing phases with every check, a bounded number of examples per
+operation and a fixed seed. A run fails on any 5xx, any response the document does not
+describe, any schema-invalid request accepted, any schema-valid one refused (beyond the
+rules JSON Schema cannot state, see RULES_BEYOND_SCHEMA), any token ignored. Afterwards the coordinator's jobs,
 campaigns and workers are compared with what the fuzzer was told was created (its HAR
 record): a row no 2xx answer announced is junk left by an invalid request, and fails the run.
 """
@@ -23,13 +23,14 @@ BIN = os.environ.get("PCO_BIN_DIR", "target/release")
 
 TOKEN, REGISTER, WORKER = "fuzz-api", "fuzz-register", "fuzz-worker"
 
-# Schema-valid but refused, by rules JSON Schema cannot state: a band's min < max, a
-# column's buffer + crystal + detector = n - 2, one density per crystal layer, an
-# experiment's cost under the worker's caps (SPEC.md and API.md state them; the 400 or 413
-# names the field and the rule). schemathesis builds such bodies by the hundred, and
-# refusing them is correct. The opposite check, negative_data_rejection (a schema-invalid
-# request must be refused), runs.
-EXCLUDED = ["positive_data_acceptance"]
+# Bodies that are schema-valid may still break rules JSON Schema cannot state: a band's
+# min < max, a column's buffer + crystal + detector = n - 2, one density per crystal layer,
+# an experiment's cost under the worker's caps, a campaign's TOML, a worker URL's form; and
+# a list's cursor must be one the server gave, its status one of the jobs' or the
+# campaigns' (SPEC.md and API.md state them; the 400 or 413 names the field and the rule).
+# On the operations taking such input, positive_data_acceptance also takes 400 and 413;
+# everywhere else it holds as schemathesis defines it.
+RULES_BEYOND_SCHEMA = "^(POST /v1/(jobs|campaigns|workers|evaluate)|GET /v1/(jobs|campaigns))$"
 
 
 def start(cmd, env):
@@ -81,7 +82,13 @@ parameters = { "path.id" = "${PCO_FUZZ_CAMPAIGN}" }
 [[operations]]
 include-name = "GET /assets/{name}"
 parameters = { "path.name" = "app.js" }
-"""
+
+[[operations]]
+include-name-regex = "@RULES@"
+checks.positive_data_acceptance.expected-statuses = [
+    "2xx", "400", "401", "404", "409", "413", "429", "5xx",
+]
+""".replace("@RULES@", RULES_BEYOND_SCHEMA)
 
 
 def schemathesis(document, token, har, args, config, extra=()):
@@ -89,7 +96,6 @@ def schemathesis(document, token, har, args, config, extra=()):
         "st", "--config-file", config, "run", document,
         "-H", f"Authorization: Bearer {token}",
         "--checks", "all",
-        "--exclude-checks", ",".join(EXCLUDED),
         "--phases", "examples,coverage,fuzzing",
         "--max-examples", str(args.max_examples),
         "--seed", str(args.seed),

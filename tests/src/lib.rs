@@ -115,6 +115,16 @@ pub fn certificate(dir: &Path, names: &[&str]) -> (PathBuf, PathBuf) {
     (cert, key)
 }
 
+/// Serve `https` with `cert` and `key`, trusting `cert` as the CA of the services called.
+pub fn tls_flags(cmd: &mut Command, cert: &Path, key: &Path) {
+    cmd.arg("--tls-cert")
+        .arg(cert)
+        .arg("--tls-key")
+        .arg(key)
+        .arg("--ca-cert")
+        .arg(cert);
+}
+
 /// A binary of the workspace.
 pub fn bin(name: &str) -> PathBuf {
     bin_dir().join(name)

@@ -8,7 +8,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use e2e::{bin, certificate, ip, job, slow, wait_until, Hosts, Proc};
+use e2e::{bin, certificate, ip, job, slow, tls_flags, wait_until, Hosts, Proc};
 use serde_json::json;
 
 const LONG: Duration = Duration::from_secs(90);
@@ -39,14 +39,7 @@ async fn netns_hosts_or_skip() {
         .map(String::as_str)
         .collect();
     let (cert, key) = certificate(dir.path(), &names);
-    let tls = |cmd: &mut Command| {
-        cmd.arg("--tls-cert")
-            .arg(&cert)
-            .arg("--tls-key")
-            .arg(&key)
-            .arg("--ca-cert")
-            .arg(&cert);
-    };
+    let tls = |cmd: &mut Command| tls_flags(cmd, &cert, &key);
     let mut cmd = Command::new(bin("coordinator"));
     cmd.args([
         "serve",

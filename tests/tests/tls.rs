@@ -8,7 +8,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use e2e::{bin, certificate, job, tiny, wait_until, Api, Proc};
+use e2e::{bin, certificate, job, tiny, tls_flags, wait_until, Api, Proc};
 
 const LONG: Duration = Duration::from_secs(90);
 
@@ -16,14 +16,7 @@ const LONG: Duration = Duration::from_secs(90);
 async fn coordinator_and_worker_over_tls() {
     let dir = tempfile::tempdir().unwrap();
     let (cert, key) = certificate(dir.path(), &["localhost", "127.0.0.1"]);
-    let tls = |cmd: &mut Command| {
-        cmd.arg("--tls-cert")
-            .arg(&cert)
-            .arg("--tls-key")
-            .arg(&key)
-            .arg("--ca-cert")
-            .arg(&cert);
-    };
+    let tls = |cmd: &mut Command| tls_flags(cmd, &cert, &key);
     let mut c = Command::new(bin("coordinator"));
     c.args(["serve", "--listen", "127.0.0.1:0", "--db"])
         .arg(dir.path().join("c.db"))

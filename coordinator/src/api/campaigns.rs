@@ -62,14 +62,14 @@ pub(super) async fn list_campaigns(
         _ => None,
     })?;
     let limit = jobs::list_limit(&q)?;
-    if let Some(c) = q.cursor.as_deref() {
+    if let Some(c) = jobs::cursor(&q) {
         if app.store().campaign(c).await?.is_none() {
             return Err(jobs::bad_cursor("campaign", c));
         }
     }
     let page = app
         .store()
-        .campaign_page(q.name.as_deref(), q.cursor.as_deref(), limit + 1)
+        .campaign_page(q.name.as_deref(), jobs::cursor(&q), limit + 1)
         .await?;
     let (page, next) = jobs::page_of(page, limit, |c| c.id.clone());
     let mut views = campaign::views(app.store(), &page).await?;

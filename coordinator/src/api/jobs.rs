@@ -75,6 +75,7 @@ pub(super) fn list_status<T>(
 ) -> Result<Option<T>> {
     q.status
         .as_deref()
+        .filter(|s| !s.is_empty())
         .map(|s| {
             parse(s).ok_or_else(|| {
                 Error::InvalidRequest(format!(
@@ -84,6 +85,11 @@ pub(super) fn list_status<T>(
             })
         })
         .transpose()
+}
+
+/// The cursor of a list query; an empty one (`cursor=`) is none: the first page.
+pub(super) fn cursor(q: &proto::ListQuery) -> Option<&str> {
+    q.cursor.as_deref().filter(|c| !c.is_empty())
 }
 
 /// A cursor naming no `what` of this store.
@@ -117,7 +123,7 @@ pub(super) async fn list_jobs(
     let names: Vec<&str> = JobStatus::ALL.iter().map(|s| s.as_str()).collect();
     let status = list_status(&q, &names, |s| s.parse::<JobStatus>().ok())?;
     let limit = list_limit(&q)?;
-    if let Some(c) = q.cursor.as_deref() {
+    if let Some(c) = cursor(&q) {
         if app.store().job(c).await?.is_none() {
             return Err(bad_cursor("job", c));
         }
@@ -127,7 +133,7 @@ pub(super) async fn list_jobs(
         .page(&JobFilter {
             status,
             name: q.name.as_deref(),
-            after: q.cursor.as_deref(),
+            after: cursor(&q),
             limit: limit + 1,
         })
         .await?;
@@ -155,7 +161,7 @@ pub(crate) struct EventFrame {
 #[utoipa::path(get, path = "/v1/jobs/{id}/events", tag = "jobs",
     params(
         ("id" = String, Path, description = "Job id"),
-        ("Last-Event-ID" = Option<u64>, Header, description = "The last evaluation event seen: continue after it"),
+        ("Last-Event-ID" = Option<u64>, Header, nullable = false, maximum = 9223372036854775807_u64, description = "The last evaluation event seen (its `id`, a seq): continue after it"),
     ),
     responses(
         (status = 200, description = "`text/event-stream`: `status` and `evaluation` events", content_type = "text/event-stream", body = EventFrame),

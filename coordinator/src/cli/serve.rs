@@ -49,16 +49,8 @@ pub struct Args {
     /// the last evaluations, which a resume then simulates again (to the same bits).
     #[arg(long)]
     no_fsync: bool,
-    /// Serve https with this PEM certificate chain (leaf first); needs --tls-key.
-    #[arg(long, value_name = "FILE")]
-    tls_cert: Option<PathBuf>,
-    /// The PEM private key of --tls-cert.
-    #[arg(long, value_name = "FILE")]
-    tls_key: Option<PathBuf>,
-    /// A PEM CA certificate (or bundle) to trust, besides the public roots, for https
-    /// workers (--worker or registered).
-    #[arg(long, value_name = "FILE")]
-    ca_cert: Option<PathBuf>,
+    #[command(flatten)]
+    tls: net::tls::Flags,
 }
 
 fn seconds(name: &str, v: f64) -> Result<Duration, String> {
@@ -87,11 +79,7 @@ fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
         ));
     }
     // Checked here so that a bad file is a usage error (exit 2) naming the flag.
-    net::tls::from_flags(args.tls_cert.as_deref(), args.tls_key.as_deref())
-        .map_err(|e| e.to_string())?;
-    if let Some(ca) = &args.ca_cert {
-        let _checked = net::tls::client_builder(Some(ca)).map_err(|e| e.to_string())?;
-    }
+    let tls = args.tls.check().map_err(|e| e.to_string())?;
     Ok((
         listen,
         Config {
@@ -106,9 +94,9 @@ fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
                 worker_expiry: seconds("worker-expiry", args.worker_expiry)?,
                 health_interval: seconds("health-interval", args.health_interval)?,
                 worker_token: super::env_token("PCO_WORKER_TOKEN"),
-                ca_cert: args.ca_cert.clone(),
+                ca_cert: args.tls.ca_cert.clone(),
             },
-            tls: args.tls_cert.clone().zip(args.tls_key.clone()),
+            tls,
             max_running: args.max_running.max(1),
             synchronous_full: !args.no_fsync,
             ..Config::default()
@@ -138,12 +126,7 @@ pub async fn run(args: Args) -> ExitCode {
         Ok(a) => a,
         Err(e) => return super::fail(&format!("--listen: {e}")),
     };
-    let scheme = if args.tls_cert.is_some() {
-        "https"
-    } else {
-        "http"
-    };
-    println!("listening on {scheme}://{addr}");
+    println!("listening on {}://{addr}", args.tls.scheme());
     let _ = std::io::stdout().flush();
     match coordinator::serve(listener, app, super::shutdown_signal()).await {
         Ok(()) => ExitCode::SUCCESS,

@@ -71,16 +71,8 @@ pub struct Args {
     /// How long shutdown waits for in-flight evaluations, seconds [default: 60].
     #[arg(long)]
     shutdown_timeout_s: Option<f64>,
-    /// Serve https with this PEM certificate chain (leaf first); needs --tls-key.
-    #[arg(long, value_name = "FILE")]
-    tls_cert: Option<PathBuf>,
-    /// The PEM private key of --tls-cert.
-    #[arg(long, value_name = "FILE")]
-    tls_key: Option<PathBuf>,
-    /// A PEM CA certificate (or bundle) to trust, besides the public roots, when
-    /// registering with an https --coordinator.
-    #[arg(long, value_name = "FILE")]
-    ca_cert: Option<PathBuf>,
+    #[command(flatten)]
+    tls: net::tls::Flags,
 }
 
 /// The token: `--token-file` (trimmed, must not be empty), else `PCO_WORKER_TOKEN` when set
@@ -131,11 +123,7 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
         return Err("--max-eval-s: must be > 0".into());
     }
     // Checked here so that a bad file is a usage error (exit 2) naming the flag.
-    net::tls::from_flags(args.tls_cert.as_deref(), args.tls_key.as_deref())
-        .map_err(|e| e.to_string())?;
-    if let Some(ca) = &args.ca_cert {
-        let _checked = net::tls::client_builder(Some(ca)).map_err(|e| e.to_string())?;
-    }
+    let tls = args.tls.check().map_err(|e| e.to_string())?;
     if let Some(c) = &args.coordinator {
         if !(c.starts_with("http://") || c.starts_with("https://")) {
             return Err(format!(
@@ -164,8 +152,8 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
         coordinator: args.coordinator.clone(),
         advertise_url: args.advertise_url.clone(),
         heartbeat: seconds("--heartbeat-s", args.heartbeat_s, d.heartbeat)?,
-        tls: args.tls_cert.clone().zip(args.tls_key.clone()),
-        ca_cert: args.ca_cert.clone(),
+        tls,
+        ca_cert: args.tls.ca_cert.clone(),
     })
 }
 

@@ -39,20 +39,13 @@ struct Security;
 
 impl utoipa::Modify for Security {
     fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
-        use utoipa::openapi::security::{
-            HttpAuthScheme, HttpBuilder, SecurityRequirement, SecurityScheme,
-        };
+        use utoipa::openapi::security::SecurityRequirement;
         let components = openapi.components.get_or_insert_with(Default::default);
         components.add_security_scheme(
             BEARER,
-            SecurityScheme::Http(
-                HttpBuilder::new()
-                    .scheme(HttpAuthScheme::Bearer)
-                    .description(Some(
-                        "The worker's token (`PCO_WORKER_TOKEN` or `--token-file`), when it \
-                         has one: every route under /v1/.",
-                    ))
-                    .build(),
+            bearer_scheme(
+                "The worker's token (`PCO_WORKER_TOKEN` or `--token-file`), when it has one: \
+                 every route under /v1/.",
             ),
         );
         for (path, item) in openapi.paths.paths.iter_mut() {
@@ -78,6 +71,17 @@ impl utoipa::Modify for Security {
             }
         }
     }
+}
+
+/// An HTTP bearer security scheme described by `description`.
+pub fn bearer_scheme(description: &str) -> utoipa::openapi::security::SecurityScheme {
+    use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+    SecurityScheme::Http(
+        HttpBuilder::new()
+            .scheme(HttpAuthScheme::Bearer)
+            .description(Some(description))
+            .build(),
+    )
 }
 
 /// A response carrying the API.md error body.
