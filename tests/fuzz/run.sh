@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Fuzzes both services from their own OpenAPI documents (schemathesis from PyPI): every
-# check but one (tests/fuzz/fuzz.py says which and why), a bounded number of examples,
-# then looks for rows the invalid requests left behind.
+# check (tests/fuzz/fuzz.py says where 400 and 413 are expected of schema-valid input), a
+# bounded number of examples, then looks for rows the invalid requests left behind.
 #   bash tests/fuzz/run.sh [--max-examples N]
 # Installs schemathesis into the CI venv (${PCO_CI_VENV:-$HOME/.cache/pco-ci-venv}) and
 # builds the release binaries if needed; exits non-zero on any failure.
