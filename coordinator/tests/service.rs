@@ -517,6 +517,18 @@ async fn registered_workers_heartbeat_and_expire() {
     w.stop().await;
 }
 
+/// The stored error of failed job `id`.
+async fn job_error(t: &TestApp, id: &str) -> String {
+    t.app
+        .store()
+        .job(id)
+        .await
+        .expect("job")
+        .expect("exists")
+        .error
+        .expect("error")
+}
+
 /// A stub worker answering every evaluation with `status` and `body`.
 async fn stub(status: StatusCode, body: Value) -> String {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
@@ -573,15 +585,7 @@ async fn worker_failures_fail_the_job_with_the_cause() {
     let id = t.api.create_job(&job("picky", stripe(1), 5)).await;
     let done = t.api.wait_done(&id, LONG).await;
     assert_eq!(done["status"], "failed");
-    let err = t
-        .app
-        .store()
-        .job(&id)
-        .await
-        .expect("job")
-        .expect("exists")
-        .error
-        .expect("error");
+    let err = job_error(&t, &id).await;
     assert!(
         err.contains("evaluation seq 0") && err.contains("rejected"),
         "{err}"
@@ -595,15 +599,7 @@ async fn worker_failures_fail_the_job_with_the_cause() {
     let t = TestApp::spawn(std::slice::from_ref(&liar), |c| c.pool.max_attempts = 2).await;
     let id = t.api.create_job(&job("liar", stripe(1), 5)).await;
     assert_eq!(t.api.wait_done(&id, LONG).await["status"], "failed");
-    let err = t
-        .app
-        .store()
-        .job(&id)
-        .await
-        .expect("job")
-        .expect("exists")
-        .error
-        .expect("error");
+    let err = job_error(&t, &id).await;
     assert!(err.contains("malformed reply"), "{err}");
     t.stop().await;
 
@@ -622,15 +618,7 @@ async fn worker_failures_fail_the_job_with_the_cause() {
     let t = TestApp::spawn(&[slow_a, slow_b], |_| {}).await;
     let id = t.api.create_job(&job("deadline", stripe(1), 5)).await;
     assert_eq!(t.api.wait_done(&id, LONG).await["status"], "failed");
-    let err = t
-        .app
-        .store()
-        .job(&id)
-        .await
-        .expect("job")
-        .expect("exists")
-        .error
-        .expect("error");
+    let err = job_error(&t, &id).await;
     assert!(
         err.contains("deadline_exceeded") || err.contains("max_eval_s"),
         "{err}"
