@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use crate::cancel::Cancel;
-use crate::dem::{self, group_velocity, Plan, PreparedColumn, Recording};
+use crate::dem::{self, group_velocity, Gradient, Plan, PreparedColumn, Recording};
 use crate::error::Result;
 use crate::experiment::Experiment;
 use crate::spectrum::{Band, Spectrum};
@@ -98,6 +98,9 @@ pub struct Evaluation {
     /// Group velocity from the arrival-time fit, m/s (SPEC section 4); meaningful for a
     /// homogeneous column.
     pub group_velocity: Option<f64>,
+    /// `dL_b / dd_i` for every band and crystal layer, when asked for
+    /// ([`evaluate_with_gradient_cancellable`]).
+    pub gradient: Option<Gradient>,
 }
 
 /// Simulates `densities` on the prepared experiment and integrates `bands`.
@@ -128,5 +131,34 @@ pub fn evaluate_cancellable(
         spectrum,
         band_energy,
         group_velocity,
+        gradient: None,
+    })
+}
+
+/// [`evaluate_cancellable`] with the exact gradient of every band energy in the crystal
+/// densities (SPEC section 6, "Gradient"): the forward run keeps checkpoints, the spectrum's
+/// adjoint seeds the pulse's reverse pass (`dem::adjoint`). Every value is the same bits as
+/// [`evaluate_cancellable`] gives.
+pub fn evaluate_with_gradient_cancellable(
+    prep: &PreparedExperiment,
+    densities: &[f64],
+    bands: &[Band],
+    cancel: &Cancel,
+) -> Result<Evaluation> {
+    let exp = &prep.experiment;
+    let (recording, mut tape) =
+        dem::simulate_taped(&prep.column, exp, &prep.plan, densities, cancel)?;
+    cancel.check(|| "stopped after the pulse, before the spectrum".into())?;
+    let spectrum = Spectrum::compute(&recording, &exp.column, exp.window, exp.taper)?;
+    let band_energy = spectrum.band_energies(bands, exp.direction);
+    let seeds = spectrum.band_seeds(&recording, &exp.column, exp.window, bands, exp.direction)?;
+    let gradient = tape.backward(&seeds, cancel)?;
+    let group_velocity = group_velocity(&recording).map(|v| v * prep.column.layer_spacing());
+    Ok(Evaluation {
+        recording,
+        spectrum,
+        band_energy,
+        group_velocity,
+        gradient: Some(gradient),
     })
 }

@@ -27,7 +27,7 @@ type V3 = Vector3<f64>;
 /// then hands each pass's halves to the same threads every step, so the spheres and contacts a
 /// thread writes stay in its core's cache; small dynamic chunks would move them between cores
 /// every pass (measured: two threads were slower than one).
-fn chunk(n: usize) -> usize {
+pub(super) fn chunk(n: usize) -> usize {
     n.div_ceil(rayon::current_num_threads()).max(1)
 }
 
@@ -126,43 +126,43 @@ struct Kick {
 /// Spheres, contacts and the box: everything a step needs.
 #[derive(Debug, Clone)]
 pub struct Assembly {
-    law: HertzMindlin,
-    cell: PeriodicCell,
+    pub(super) law: HertzMindlin,
+    pub(super) cell: PeriodicCell,
     skin: f64,
-    dt: f64,
-    damping: f64,
-    time: f64,
-    drive: Option<Drive>,
+    pub(super) dt: f64,
+    pub(super) damping: f64,
+    pub(super) time: f64,
+    pub(super) drive: Option<Drive>,
 
-    x_ref: Vec<V3>,
+    pub(super) x_ref: Vec<V3>,
     /// Displacement and half-step velocities, packed: what the contact kernel reads.
-    kin: Vec<Kin>,
-    vel: Vec<V3>,
-    angvel: Vec<V3>,
-    force: Vec<V3>,
-    torque: Vec<V3>,
-    inv_mass: Vec<f64>,
-    inv_inertia: Vec<f64>,
-    role: Vec<Role>,
-    layer: Vec<u32>,
+    pub(super) kin: Vec<Kin>,
+    pub(super) vel: Vec<V3>,
+    pub(super) angvel: Vec<V3>,
+    pub(super) force: Vec<V3>,
+    pub(super) torque: Vec<V3>,
+    pub(super) inv_mass: Vec<f64>,
+    pub(super) inv_inertia: Vec<f64>,
+    pub(super) role: Vec<Role>,
+    pub(super) layer: Vec<u32>,
 
     /// The pairs, in contact order: contact `c` is lane `c % 4` of block `c / 4`.
-    pairs: Vec<Pair>,
-    blocks: Vec<ContactBlock>,
+    pub(super) pairs: Vec<Pair>,
+    pub(super) blocks: Vec<ContactBlock>,
     /// Rolling moments, one per block, when rolling resistance is on; empty otherwise.
-    moments: Vec<MomentBlock>,
+    pub(super) moments: Vec<MomentBlock>,
     /// What each contact exerts, a block's four lanes together (padded to whole blocks).
     forces: Vec<[ContactForce; LANES]>,
     /// Adjacency in CSR form: sphere `p` is `i` of the contacts `adj[adj_start[p]..adj_mid[p]]`
     /// and `j` of `adj[adj_mid[p]..adj_start[p + 1]]`, each list in contact order.
-    adj_start: Vec<u32>,
-    adj_mid: Vec<u32>,
-    adj: Vec<u32>,
+    pub(super) adj_start: Vec<u32>,
+    pub(super) adj_mid: Vec<u32>,
+    pub(super) adj: Vec<u32>,
     disp_at_build: Vec<V3>,
     /// Displacements when the drive was set: the actuator moves by the drive from there
     /// (its prepared position, not the bare lattice site).
     drive_origin: Vec<V3>,
-    rebuilds: usize,
+    pub(super) rebuilds: usize,
 }
 
 /// Energies of the assembly, J.

@@ -3,6 +3,7 @@
 //! Prepare once per column ([`prepare`]), plan once per experiment ([`Plan::new`]: scales and
 //! time step), simulate once per density vector ([`simulate`]).
 
+mod adjoint;
 mod assembly;
 mod cell;
 mod chain;
@@ -17,6 +18,7 @@ mod team;
 mod timestep;
 mod velocity;
 
+pub use adjoint::{memory_bytes, segment_length, simulate_taped, Gradient, Tape};
 pub use assembly::{Assembly, Drive, Energy};
 pub use cell::PeriodicCell;
 pub use chain::simulate_chain;

@@ -1,7 +1,7 @@
 //! The pulse experiment (SPEC section 4): the scales it is measured in, the time step, and the
 //! simulation that records the layer-mean velocities.
 
-use super::assembly::Drive;
+use super::assembly::{Assembly, Drive};
 use super::prepare::PreparedColumn;
 use super::recording::Recording;
 use super::timestep::{stiffest_mode_cancellable, LANCZOS_STEPS};
@@ -218,10 +218,24 @@ pub fn simulate_cancellable(
     densities: &[f64],
     cancel: &Cancel,
 ) -> Result<Recording> {
+    let mut asm = pulse_assembly(prepared, exp, plan, densities)?;
+    let layers = exp.column.particle_layers();
+    let velocity = super::team::run_hot(|| run(&mut asm, exp, plan, cancel, |_, _| {}))?;
+    Ok(Recording::of_plan(plan, layers, velocity))
+}
+
+/// The pulse-time assembly of `densities` with the plan's step and drive, after the checks
+/// every run makes.
+pub(super) fn pulse_assembly(
+    prepared: &PreparedColumn,
+    exp: &Experiment,
+    plan: &Plan,
+    densities: &[f64],
+) -> Result<Assembly> {
     exp.validate()?;
     exp.validate_densities(densities)?;
     let layers = exp.column.particle_layers();
-    let values = layers.checked_mul(plan.samples).ok_or_else(|| {
+    layers.checked_mul(plan.samples).ok_or_else(|| {
         Error::too_large(
             "column.n",
             format!(
@@ -233,37 +247,48 @@ pub fn simulate_cancellable(
     let mut asm = prepared.pulse_assembly(&exp.cell_layer_densities(densities));
     asm.set_dt(plan.dt);
     asm.set_drive(Some(plan.drive(exp.wave)));
+    Ok(asm)
+}
+
+/// Runs the pulse on `asm` and returns the recorded layer means, row-major
+/// `[layer][sample]`; `before_step(g, asm)` sees the state before step `g` (0-based), which
+/// the adjoint's checkpoints take and which changes nothing of the run.
+pub(super) fn run(
+    asm: &mut Assembly,
+    exp: &Experiment,
+    plan: &Plan,
+    cancel: &Cancel,
+    mut before_step: impl FnMut(usize, &Assembly),
+) -> Result<Vec<f64>> {
+    let layers = exp.column.particle_layers();
     let axis = exp.wave.axis();
-    let velocity = super::team::run_hot(|| {
-        let mut velocity = vec![0.0; values];
-        let mut means = vec![0.0; layers];
-        for l in 0..plan.samples {
-            if l > 0 {
-                for s in 0..plan.steps_per_sample {
-                    if s % CHECK_EVERY == 0 {
-                        cancel.check(|| {
-                            format!(
-                                "pulse stopped at sample {l} of {} (step {} of {})",
-                                plan.samples,
-                                (l - 1) * plan.steps_per_sample + s,
-                                plan.steps
-                            )
-                        })?;
-                    }
-                    asm.step();
+    let mut velocity = vec![0.0; layers * plan.samples];
+    let mut means = vec![0.0; layers];
+    for l in 0..plan.samples {
+        if l > 0 {
+            for s in 0..plan.steps_per_sample {
+                let g = (l - 1) * plan.steps_per_sample + s;
+                if s % CHECK_EVERY == 0 {
+                    cancel.check(|| {
+                        format!(
+                            "pulse stopped at sample {l} of {} (step {g} of {})",
+                            plan.samples, plan.steps
+                        )
+                    })?;
                 }
-            }
-            asm.layer_mean_velocity(axis, layers, &mut means);
-            for (k, &v) in means.iter().enumerate() {
-                if !v.is_finite() {
-                    return Err(Error::Simulation(format!(
-                        "unstable: layer {k} velocity is {v} at sample {l}"
-                    )));
-                }
-                velocity[k * plan.samples + l] = v;
+                before_step(g, asm);
+                asm.step();
             }
         }
-        Ok(velocity)
-    })?;
-    Ok(Recording::of_plan(plan, layers, velocity))
+        asm.layer_mean_velocity(axis, layers, &mut means);
+        for (k, &v) in means.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(Error::Simulation(format!(
+                    "unstable: layer {k} velocity is {v} at sample {l}"
+                )));
+            }
+            velocity[k * plan.samples + l] = v;
+        }
+    }
+    Ok(velocity)
 }

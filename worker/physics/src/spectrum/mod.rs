@@ -34,6 +34,7 @@
 //! [`Direction`]: crate::experiment::Direction
 
 mod band;
+mod gradient;
 mod power;
 mod taper;
 mod transform;

@@ -54,6 +54,39 @@ pub(super) fn dft2(v: &[f64], n_z: usize, n_t: usize) -> Vec<Complex<f64>> {
     rows
 }
 
+/// `sum_p sum_q X[p][q] exp(+2 pi i (p k / n_z + q l / n_t))`, row-major `[k][l]`: the
+/// unnormalised inverse of [`dft2`] (the transpose of the DFT's matrix, conjugated), which
+/// the band energy's adjoint applies (`gradient.rs`). Same planner, same layout.
+pub(super) fn idft2(x: &[Complex<f64>], n_z: usize, n_t: usize) -> Vec<Complex<f64>> {
+    debug_assert!(n_z >= 1 && n_t >= 1 && x.len() == n_z * n_t);
+    let (fft_t, fft_z) = PLANNER.with(|p| {
+        let mut p = p.borrow_mut();
+        (p.plan_fft_inverse(n_t), p.plan_fft_inverse(n_z))
+    });
+    let zero = Complex::new(0.0, 0.0);
+    let mut scratch = vec![
+        zero;
+        fft_t
+            .get_inplace_scratch_len()
+            .max(fft_z.get_inplace_scratch_len())
+    ];
+    let mut rows = x.to_vec();
+    fft_t.process_with_scratch(&mut rows, &mut scratch);
+    let mut cols = vec![zero; n_z * n_t];
+    for k in 0..n_z {
+        for q in 0..n_t {
+            cols[q * n_z + k] = rows[k * n_t + q];
+        }
+    }
+    fft_z.process_with_scratch(&mut cols, &mut scratch);
+    for q in 0..n_t {
+        for p in 0..n_z {
+            rows[p * n_t + q] = cols[q * n_z + p];
+        }
+    }
+    rows
+}
+
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
