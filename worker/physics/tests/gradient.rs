@@ -12,7 +12,7 @@
 //! magnitude while a correct one passes with room.
 
 use physics::evaluation::{self, PreparedExperiment};
-use physics::experiment::{ColumnShape, Experiment, Lateral, Material, Taper, Wave, Window};
+use physics::experiment::{ColumnShape, Direction, Experiment, Lateral, Taper, Wave, Window};
 use physics::spectrum::Band;
 use physics::Cancel;
 
@@ -63,12 +63,12 @@ fn gradient(prep: &PreparedExperiment, d: &[f64]) -> (Vec<f64>, Vec<Vec<f64>>, b
 /// `dL_b / dd_i` by Richardson-extrapolated differences of the code's own values: central
 /// `(4 D(h/2) - D(h)) / 3` with error `O(h^4)` inside the range; at a bound the one-sided
 /// second-order formula `(-3 f0 + 4 f(s h) - f(2 s h)) / (2 s h)` (`s` pointing inward),
-/// extrapolated the same way, error `O(h^3)`. With `h = 4e-3` (relative densities of order
-/// 1, band energies smooth on that scale: the pulse's frequencies move by `h / 2`) the
-/// truncation error is ~`h^3..h^4` relative, 1e-7..1e-10; round-off is `~1e-15 L / h`,
-/// 1e-13 relative: both under the 1e-6 asked.
+/// extrapolated the same way (its leading error is `O(h^2)` too), error `O(h^3)`. Inside,
+/// `h = 4e-3` (relative densities of order 1; band energies vary on that scale as the
+/// pulse's frequencies move by `h / 2`): truncation `~h^4` relative, below 1e-8 measured.
+/// At a bound `h = 1e-3`, since `O(h^3)` at `4e-3` measured 3e-6: now ~5e-8. Round-off is
+/// `~1e-15 L / h`, 1e-12 relative: both well under the 1e-6 asked.
 fn richardson(prep: &PreparedExperiment, d: &[f64], range: (f64, f64)) -> Vec<Vec<f64>> {
-    let h = 4e-3;
     let nb = bands().len();
     let mut out = vec![vec![0.0; d.len()]; nb];
     let f0 = values(prep, d);
@@ -78,7 +78,8 @@ fn richardson(prep: &PreparedExperiment, d: &[f64], range: (f64, f64)) -> Vec<Ve
         values(prep, &e)
     };
     for i in 0..d.len() {
-        let inside = d[i] - h >= range.0 && d[i] + h <= range.1;
+        let inside = d[i] - 4e-3 >= range.0 && d[i] + 4e-3 <= range.1;
+        let h = if inside { 4e-3 } else { 1e-3 };
         let est = |h: f64| -> Vec<f64> {
             if inside {
                 let (u, w) = (at(i, h), at(i, -h));
@@ -92,9 +93,9 @@ fn richardson(prep: &PreparedExperiment, d: &[f64], range: (f64, f64)) -> Vec<Ve
             }
         };
         let (coarse, fine) = (est(h), est(h / 2.0));
-        let k = if inside { 4.0 } else { 8.0 };
+        // Both formulas' leading error is O(h^2): halving h quarters it.
         for b in 0..nb {
-            out[b][i] = (k * fine[b] - coarse[b]) / (k - 1.0);
+            out[b][i] = (4.0 * fine[b] - coarse[b]) / 3.0;
         }
     }
     out
@@ -144,4 +145,114 @@ fn p_reduced_no_taper_matches_differences() {
         &short(Wave::P, Lateral::Reduced, Taper::None, true),
         &INSIDE,
     );
+}
+
+#[test]
+fn s_reduced_hann_matches_differences() {
+    check(
+        "S reduced hann",
+        &short(Wave::S, Lateral::Reduced, Taper::Hann, true),
+        &INSIDE,
+    );
+}
+
+#[test]
+fn p_full_hann_frictionless_at_the_bounds_matches_differences() {
+    check(
+        "P full hann frictionless bounds",
+        &short(Wave::P, Lateral::Full, Taper::Hann, false),
+        &BOUNDS,
+    );
+}
+
+#[test]
+fn s_full_no_taper_at_the_bounds_matches_differences() {
+    check(
+        "S full none bounds",
+        &short(Wave::S, Lateral::Full, Taper::None, true),
+        &BOUNDS,
+    );
+}
+
+#[test]
+fn s_with_rolling_resistance_full_window_both_directions_matches_differences() {
+    let mut e = short(Wave::S, Lateral::Reduced, Taper::Hann, true);
+    e.material.rolling_stiffness = 2e-3;
+    e.material.rolling_friction = 0.05;
+    e.window = Window::Full;
+    e.direction = Direction::Both;
+    check("S rolling full-window both", &e, &INSIDE);
+}
+
+#[test]
+fn s_frictionless_backward_matches_differences() {
+    let mut e = short(Wave::S, Lateral::Reduced, Taper::None, false);
+    e.direction = Direction::Backward;
+    check("S frictionless backward", &e, &INSIDE);
+}
+
+/// Reduced and full lateral cells integrate the same layer motion (SPEC section 1), so their
+/// gradients agree as their values do.
+#[test]
+fn reduced_and_full_gradients_agree() {
+    for (wave, taper) in [(Wave::P, Taper::None), (Wave::S, Taper::Hann)] {
+        let r = PreparedExperiment::new(&short(wave, Lateral::Reduced, taper, true)).expect("r");
+        let f = PreparedExperiment::new(&short(wave, Lateral::Full, taper, true)).expect("f");
+        let (_, gr, _) = gradient(&r, &INSIDE);
+        let (_, gf, _) = gradient(&f, &INSIDE);
+        for b in 0..gr.len() {
+            let largest = gr[b].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for i in 0..INSIDE.len() {
+                let diff = (gr[b][i] - gf[b][i]).abs();
+                assert!(
+                    diff <= 1e-7 * largest,
+                    "{wave:?} band {b} layer {i}: reduced {} full {} ({:.2e} of the largest)",
+                    gr[b][i],
+                    gf[b][i],
+                    diff / largest
+                );
+            }
+        }
+    }
+}
+
+/// The same bits with one thread or two (each contact's reverse writes only its own bars;
+/// spheres sum them in adjacency order).
+#[test]
+fn gradient_bits_do_not_depend_on_threads() {
+    let exp = short(Wave::S, Lateral::Full, Taper::Hann, true);
+    let prep = PreparedExperiment::new(&exp).expect("prepare");
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| gradient(&prep, &INSIDE))
+    };
+    let bits = |g: &(Vec<f64>, Vec<Vec<f64>>, bool)| {
+        (
+            g.0.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            g.1.iter()
+                .flatten()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>(),
+        )
+    };
+    assert_eq!(bits(&run(1)), bits(&run(2)));
+}
+
+/// A friction cap that the pulse reaches: the answer says the gradient is not smooth.
+#[test]
+fn a_contact_at_its_cap_is_reported_not_smooth() {
+    let mut e = short(Wave::S, Lateral::Reduced, Taper::None, true);
+    e.material.friction_angle_deg = 1e-4;
+    e.pulse.amplitude_ratio = 0.05;
+    let prep = PreparedExperiment::new(&e).expect("prepare");
+    let (_, g, smooth) = gradient(&prep, &INSIDE);
+    assert!(!smooth, "a shear at tan(phi) F_n must be reported");
+    assert!(g.iter().flatten().all(|v| v.is_finite()));
+    // And the default amplitude on the default friction is smooth (checked above too).
+    let prep = PreparedExperiment::new(&short(Wave::S, Lateral::Reduced, Taper::None, true))
+        .expect("prepare");
+    assert!(gradient(&prep, &INSIDE).2);
 }
