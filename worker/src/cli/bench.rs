@@ -1,10 +1,11 @@
-//! `worker bench [--threads N] [--repetitions R] [--wave P|S] [--json]`: both lateral cells
-//! of the default column, side by side.
+//! `worker bench [--threads N] [--repetitions R] [--wave P|S] [--json] [--gradient]`: both
+//! lateral cells of the default column, side by side; with `--gradient`, the exact
+//! gradient's time and memory over the value's on the default and meander-scale columns.
 
 use std::process::ExitCode;
 
 use physics::experiment::Wave;
-use worker::bench::BenchReport;
+use worker::bench::{BenchReport, GradientReport};
 
 /// Arguments of `worker bench`.
 #[derive(clap::Args)]
@@ -21,6 +22,10 @@ pub struct Args {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    /// Measure the exact gradient's cost over the value's instead (default and meander-scale
+    /// columns, P wave).
+    #[arg(long)]
+    gradient: bool,
 }
 
 fn parse_wave(s: &str) -> Result<Wave, String> {
@@ -53,8 +58,55 @@ fn line(r: &BenchReport) -> String {
     )
 }
 
+fn gradient_line(r: &GradientReport) -> String {
+    let mb = |b: Option<u64>| b.map_or("n/a".to_string(), |b| format!("{:.1} MB", b as f64 / 1e6));
+    format!(
+        "{:>7}: {} spheres, {} steps, Nc {}, {} band(s), checkpoints every {} steps, {} threads: \
+         value {:.1} ms, gradient {:.1} ms ({:.2}x); peak memory value {}, gradient {} \
+         (charged {:.1} MB); median of {}",
+        r.column,
+        r.simulated_particles,
+        r.steps,
+        r.crystal,
+        r.bands,
+        r.segment,
+        r.threads,
+        r.value_wall_s * 1e3,
+        r.gradient_wall_s * 1e3,
+        r.time_ratio,
+        mb(r.value_peak_bytes),
+        mb(r.gradient_peak_bytes),
+        r.gradient_model_bytes / 1e6,
+        r.repetitions,
+    )
+}
+
+fn run_gradient(args: &Args) -> ExitCode {
+    let r = match worker::bench::run_gradient(args.threads, args.repetitions) {
+        Ok(r) => r,
+        Err(e) => return super::fail(&e.to_string()),
+    };
+    if args.json {
+        return match serde_json::to_string(&r) {
+            Ok(s) => {
+                println!("{s}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => super::fail(&e.to_string()),
+        };
+    }
+    println!("exact gradient over value (band Omega [0.47, 0.79), mu/pi [0, 1))");
+    for g in &r {
+        println!("{}", gradient_line(g));
+    }
+    ExitCode::SUCCESS
+}
+
 /// Runs the benchmark and prints its report.
 pub fn run(args: Args) -> ExitCode {
+    if args.gradient {
+        return run_gradient(&args);
+    }
     let r = match worker::bench::run(args.threads, args.repetitions, args.wave) {
         Ok(r) => r,
         Err(e) => return super::fail(&e.to_string()),

@@ -103,7 +103,7 @@ pub struct StepInput<'a> {
 /// lane from a scalar takes 12 loads, 8 of them with a shuffle.
 #[cfg(target_feature = "avx")]
 #[inline(always)]
-fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
+pub(super) fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
     use safe_arch::{
         load_unaligned_m128d, m128d, set_m128d_m256d, unpack_hi_m256d, unpack_lo_m256d,
     };
@@ -142,7 +142,7 @@ fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
 /// The kinematics of the four spheres `idx` as lanes: displacement, velocity, spin (x, y, z).
 #[cfg(not(target_feature = "avx"))]
 #[inline(always)]
-fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
+pub(super) fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
     let k = [
         &kin[idx[0] as usize],
         &kin[idx[1] as usize],
@@ -182,12 +182,12 @@ fn columns(rows: [f64x4; 3]) -> [[f64; 4]; LANES] {
 }
 
 #[inline(always)]
-fn load(a: &[[f64; LANES]; 3]) -> [f64x4; 3] {
+pub(super) fn load(a: &[[f64; LANES]; 3]) -> [f64x4; 3] {
     [f64x4::new(a[0]), f64x4::new(a[1]), f64x4::new(a[2])]
 }
 
 #[inline(always)]
-fn store(dst: &mut [[f64; LANES]; 3], v: [f64x4; 3]) {
+pub(super) fn store(dst: &mut [[f64; LANES]; 3], v: [f64x4; 3]) {
     for a in 0..3 {
         dst[a] = v[a].to_array();
     }
@@ -195,7 +195,7 @@ fn store(dst: &mut [[f64; LANES]; 3], v: [f64x4; 3]) {
 
 /// `a b + c`, rounded once (see the module doc).
 #[inline(always)]
-fn fma(a: f64x4, b: f64x4, c: f64x4) -> f64x4 {
+pub(super) fn fma(a: f64x4, b: f64x4, c: f64x4) -> f64x4 {
     #[cfg(target_feature = "fma")]
     {
         a.mul_add(b, c)
@@ -208,7 +208,7 @@ fn fma(a: f64x4, b: f64x4, c: f64x4) -> f64x4 {
 }
 
 #[inline(always)]
-fn cross(a: [f64x4; 3], b: [f64x4; 3]) -> [f64x4; 3] {
+pub(super) fn cross(a: [f64x4; 3], b: [f64x4; 3]) -> [f64x4; 3] {
     [
         fma(a[1], b[2], -(a[2] * b[1])),
         fma(a[2], b[0], -(a[0] * b[2])),
@@ -217,34 +217,34 @@ fn cross(a: [f64x4; 3], b: [f64x4; 3]) -> [f64x4; 3] {
 }
 
 #[inline(always)]
-fn dot(a: [f64x4; 3], b: [f64x4; 3]) -> f64x4 {
+pub(super) fn dot(a: [f64x4; 3], b: [f64x4; 3]) -> f64x4 {
     fma(a[2], b[2], fma(a[1], b[1], a[0] * b[0]))
 }
 
 /// `b + a k`, each component rounded once.
 #[inline(always)]
-fn add_scaled(b: [f64x4; 3], a: [f64x4; 3], k: f64x4) -> [f64x4; 3] {
+pub(super) fn add_scaled(b: [f64x4; 3], a: [f64x4; 3], k: f64x4) -> [f64x4; 3] {
     [fma(a[0], k, b[0]), fma(a[1], k, b[1]), fma(a[2], k, b[2])]
 }
 
 /// `b - a k`, each component rounded once.
 #[inline(always)]
-fn sub_scaled(b: [f64x4; 3], a: [f64x4; 3], k: f64x4) -> [f64x4; 3] {
+pub(super) fn sub_scaled(b: [f64x4; 3], a: [f64x4; 3], k: f64x4) -> [f64x4; 3] {
     add_scaled(b, [-a[0], -a[1], -a[2]], k)
 }
 
 #[inline(always)]
-fn sub(a: [f64x4; 3], b: [f64x4; 3]) -> [f64x4; 3] {
+pub(super) fn sub(a: [f64x4; 3], b: [f64x4; 3]) -> [f64x4; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
 #[inline(always)]
-fn scale(a: [f64x4; 3], s: f64x4) -> [f64x4; 3] {
+pub(super) fn scale(a: [f64x4; 3], s: f64x4) -> [f64x4; 3] {
     [a[0] * s, a[1] * s, a[2] * s]
 }
 
 #[inline(always)]
-fn select(mask: f64x4, t: [f64x4; 3], f: [f64x4; 3]) -> [f64x4; 3] {
+pub(super) fn select(mask: f64x4, t: [f64x4; 3], f: [f64x4; 3]) -> [f64x4; 3] {
     [
         mask.select(t[0], f[0]),
         mask.select(t[1], f[1]),

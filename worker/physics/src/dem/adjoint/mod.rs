@@ -55,9 +55,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
+mod contact;
+
+use contact::{block_vjp, BlockBar, SphereBars};
+
 use super::assembly::{chunk, Assembly};
 use super::column::{Column, Role};
-use super::contact::HertzMindlin;
 use super::kernel::{Kin, MomentBlock, LANES};
 use super::pulse::{pulse_assembly, run, Plan};
 use super::prepare::PreparedColumn;
@@ -230,14 +233,14 @@ struct Adjoint {
     w: Vec<V3>,
     f: Vec<V3>,
     t: Vec<V3>,
-    /// Bars of the stored shear, normal and rolling moment of every contact.
-    state: Vec<[V3; 3]>,
+    /// Bars of the stored shear, normal and rolling moment of every contact, by block.
+    state: Vec<[Rows; 3]>,
     ga: Vec<f64>,
     gb: Vec<f64>,
 }
 
 impl Adjoint {
-    fn new(spheres: usize, contacts: usize) -> Adjoint {
+    fn new(spheres: usize, blocks: usize) -> Adjoint {
         let z = vec![V3::zeros(); spheres];
         Adjoint {
             d: z.clone(),
@@ -245,22 +248,13 @@ impl Adjoint {
             w: z.clone(),
             f: z.clone(),
             t: z,
-            state: vec![[V3::zeros(); 3]; contacts],
+            state: vec![[[[0.0; LANES]; 3]; 3]; blocks],
             ga: vec![0.0; spheres],
             gb: vec![0.0; spheres],
         }
     }
 }
 
-/// What one contact's reverse hands to its two spheres: bars of `d = d_j - d_i`,
-/// `dv = vh_j - vh_i`, `ws = wh_i + wh_j` and `wr = wh_j - wh_i`.
-#[derive(Debug, Clone, Copy, Default)]
-struct ContactBar {
-    d: V3,
-    dv: V3,
-    ws: V3,
-    wr: V3,
-}
 
 /// Bytes the reverse pass holds for a pulse of `steps` steps on `spheres` spheres and
 /// `contacts` contacts with `bands` bands (checkpoints, one segment of states, the adjoint
@@ -295,9 +289,9 @@ impl Tape {
                 )));
             }
         }
-        let contacts = self.asm.pairs.len();
-        let mut adjoints: Vec<Adjoint> = seeds.iter().map(|_| Adjoint::new(n, contacts)).collect();
-        let mut bars = vec![ContactBar::default(); contacts];
+        let blocks = self.asm.blocks.len();
+        let mut adjoints: Vec<Adjoint> = seeds.iter().map(|_| Adjoint::new(n, blocks)).collect();
+        let mut bars: Vec<BlockBar> = vec![[[[0.0; LANES]; 3]; 4]; blocks];
         let smooth = AtomicBool::new(true);
         let mut states: Vec<Snapshot> = Vec::with_capacity(self.segment + 1);
         let segments = self.checkpoints.len();
@@ -364,7 +358,7 @@ impl Tape {
         post: &Snapshot,
         seed: &[f64],
         adj: &mut Adjoint,
-        bars: &mut [ContactBar],
+        bars: &mut [BlockBar],
         smooth: &AtomicBool,
         check_smooth: bool,
     ) {
@@ -411,42 +405,27 @@ impl Tape {
                     }
                 });
         }
-        // The contacts.
+        // The contacts, a block of four at a time.
         {
             let law = asm.law;
             let blocks = &asm.blocks;
-            let moments = &pre.moments;
-            let rolling = !moments.is_empty();
-            let (lf, lt) = (&adj.f, &adj.t);
-            let per_contact = chunk(bars.len());
+            let rolling = !pre.moments.is_empty();
+            let spheres = SphereBars {
+                force: &adj.f,
+                torque: &adj.t,
+            };
+            let per_block = chunk(bars.len());
             bars.par_iter_mut()
                 .zip(adj.state.par_iter_mut())
                 .enumerate()
-                .with_min_len(per_contact)
+                .with_min_len(per_block)
                 .for_each(|(c, (bar, st))| {
-                    let (blk, l) = (&blocks[c / LANES], c % LANES);
-                    let col = |m: &Rows| V3::new(m[0][l], m[1][l], m[2][l]);
-                    let (i, j) = (blk.i[l] as usize, blk.j[l] as usize);
-                    let input = ContactInput {
-                        branch: col(&blk.branch),
-                        length: blk.length[l],
-                        ki: &post.kin[i],
-                        kj: &post.kin[j],
-                        shear: col(&pre.shear[c / LANES]),
-                        normal: col(&pre.normal[c / LANES]),
-                        moment: rolling.then(|| col(&moments[c / LANES])),
-                        dt,
-                    };
-                    let out = OutputBar {
-                        force: lf[j] - lf[i],
-                        torque: lt[i] + lt[j],
-                        moment: st[2] + (lt[j] - lt[i]),
-                        shear: st[0],
-                        normal: st[1],
-                    };
-                    let (b, pre_bar, ok) = contact_vjp(&law, &input, &out);
-                    *bar = b;
-                    *st = pre_bar;
+                    let state = (
+                        &pre.shear[c],
+                        &pre.normal[c],
+                        rolling.then(|| &pre.moments[c]),
+                    );
+                    let ok = block_vjp(&law, &blocks[c], &post.kin, state, &spheres, st, bar, dt);
                     if check_smooth && !ok {
                         smooth.store(false, Ordering::Relaxed);
                     }
@@ -475,17 +454,19 @@ impl Tape {
                     }
                     let (s, m, e) = (start[p] as usize, mid[p] as usize, start[p + 1] as usize);
                     let (mut bd, mut bv, mut bw) = (*ld, *lv, *lw);
+                    let lane = |c: u32, k: usize| {
+                        let (r, l) = (&bars[c as usize / LANES][k], c as usize % LANES);
+                        V3::new(r[0][l], r[1][l], r[2][l])
+                    };
                     for &c in &list[s..m] {
-                        let b = &bars[c as usize];
-                        bd -= b.d;
-                        bv -= b.dv;
-                        bw += b.ws - b.wr;
+                        bd -= lane(c, 0);
+                        bv -= lane(c, 1);
+                        bw += lane(c, 2) - lane(c, 3);
                     }
                     for &c in &list[m..e] {
-                        let b = &bars[c as usize];
-                        bd += b.d;
-                        bv += b.dv;
-                        bw += b.ws + b.wr;
+                        bd += lane(c, 0);
+                        bv += lane(c, 1);
+                        bw += lane(c, 2) + lane(c, 3);
                     }
                     // d' = d + dt vh.
                     bv += bd * dt;
@@ -504,341 +485,3 @@ impl Tape {
     }
 }
 
-/// What a contact's step read: its fixed geometry, the two spheres' kinematics and its
-/// stored state before the step.
-struct ContactInput<'a> {
-    branch: V3,
-    length: f64,
-    ki: &'a Kin,
-    kj: &'a Kin,
-    shear: V3,
-    normal: V3,
-    moment: Option<V3>,
-    dt: f64,
-}
-
-/// The bars of what a contact's step produced: the force on `j`, the torque on both, the
-/// rolling moment (as exerted and as stored), the stored shear and normal.
-struct OutputBar {
-    force: V3,
-    torque: V3,
-    moment: V3,
-    shear: V3,
-    normal: V3,
-}
-
-/// `a . b` as the kernel computes it (fused), for the overlap's sign.
-fn dot_fused(a: &V3, b: &V3) -> f64 {
-    a.z.mul_add(b.z, a.y.mul_add(b.y, a.x * b.x))
-}
-
-/// The bar of a vector `x` capped to length `cap` (`x cap / |x|` when `|x|^2 > cap^2`):
-/// returns the bar of `x` and of `cap`.
-fn cap_bar(x: V3, mag2: f64, cap: f64, bar: V3) -> (V3, f64) {
-    let r = mag2.sqrt();
-    let k = cap / r;
-    let along = x.dot(&bar);
-    (bar * k - x * (k * along / mag2), along / r)
-}
-
-/// The transposed Jacobian of one contact's step (`HertzMindlin::interact_block`, one
-/// lane): given the bars of its outputs, the bars of its inputs (the spheres' part as a
-/// [`ContactBar`], the stored state's as `[shear, normal, moment]`), and whether the step
-/// was differentiable (no cap reached, no contact opened or closed).
-fn contact_vjp(law: &HertzMindlin, c: &ContactInput, out: &OutputBar) -> (ContactBar, [V3; 3], bool) {
-    let zero = V3::zeros();
-    let d = c.kj.disp - c.ki.disp;
-    let br = c.branch;
-    let branch = br + d;
-    let dist = dot_fused(&branch, &branch).sqrt();
-    let stretch = 2.0f64.mul_add(dot_fused(&br, &d), dot_fused(&d, &d)) / (dist + c.length);
-    let u = (2.0 * law.radius - c.length) - stretch;
-    let was_touching = c.normal != zero;
-    if u <= 0.0 {
-        // Apart: every output is zero whatever the inputs.
-        return (ContactBar::default(), [zero; 3], !was_touching);
-    }
-    let mut smooth = was_touching;
-    let n = branch * (1.0 / dist);
-    let sq = u.sqrt();
-    let fnm = law.normal_coef * u * sq;
-    let ws = c.ki.angvel + c.kj.angvel;
-    let wr = c.kj.angvel - c.ki.angvel;
-    let half_dt = 0.5 * c.dt;
-    let twist = half_dt * ws.dot(&n);
-    let p = c.normal;
-    let turn = p.cross(&n) + n * twist;
-
-    let mut bar = ContactBar::default();
-    let mut bar_n = out.normal + out.force * fnm;
-    let mut bar_fn = n.dot(&out.force);
-    let mut bar_u = 0.0;
-    let mut bar_sq = 0.0;
-    let mut bar_turn = zero;
-    let mut bar_shear0 = zero;
-    let mut bar_moment0 = zero;
-
-    if law.shear_coef > 0.0 {
-        let s0 = c.shear;
-        let s1 = s0 - s0.cross(&turn);
-        let spin = ws.cross(&n);
-        let dv = c.kj.vel - c.ki.vel;
-        let vc = dv - spin * law.radius;
-        let along = vc.dot(&n);
-        let vt = vc - n * along;
-        let ksdt = law.shear_coef * sq * c.dt;
-        let s2 = s1 - vt * ksdt;
-        let cap = law.friction * fnm;
-        let mag2 = s2.dot(&s2);
-        let over = mag2 > cap * cap;
-        let shear = if over { s2 * (cap / mag2.sqrt()) } else { s2 };
-        let arm = law.radius - 0.5 * u;
-        // torque = arm (shear x n); force += shear; the shear is also stored.
-        let bt = out.torque * arm;
-        let bar_shear = out.shear + out.force + n.cross(&bt);
-        bar_n += bt.cross(&shear);
-        bar_u -= 0.5 * out.torque.dot(&shear.cross(&n));
-        let bar_s2 = if over {
-            smooth = false;
-            let (bx, bcap) = cap_bar(s2, mag2, cap, bar_shear);
-            bar_fn += law.friction * bcap;
-            bx
-        } else {
-            bar_shear
-        };
-        // s2 = s1 - vt ksdt, ksdt = shear_coef sqrt(u) dt.
-        let bar_vt = -bar_s2 * ksdt;
-        bar_sq += law.shear_coef * c.dt * -vt.dot(&bar_s2);
-        // vt = vc - n (vc . n).
-        let bar_along = -n.dot(&bar_vt);
-        let bar_vc = bar_vt + n * bar_along;
-        bar_n += -bar_vt * along + vc * bar_along;
-        // vc = dv - R (ws x n).
-        bar.dv = bar_vc;
-        let bar_spin = -bar_vc * law.radius;
-        bar.ws += n.cross(&bar_spin);
-        bar_n += bar_spin.cross(&ws);
-        // s1 = s0 - s0 x turn.
-        bar_shear0 = bar_s2 - turn.cross(&bar_s2);
-        bar_turn += s0.cross(&bar_s2);
-    }
-    if let Some(m0) = c.moment {
-        let m1 = m0 - m0.cross(&turn);
-        let k_dt = law.rolling_stiffness * c.dt;
-        let m2 = m1 - wr * k_dt;
-        let cap = law.rolling_cap * fnm;
-        let mag2 = m2.dot(&m2);
-        let bar_m2 = if mag2 > cap * cap {
-            smooth = false;
-            let (bx, bcap) = cap_bar(m2, mag2, cap, out.moment);
-            bar_fn += law.rolling_cap * bcap;
-            bx
-        } else {
-            out.moment
-        };
-        bar.wr = -bar_m2 * k_dt;
-        bar_moment0 = bar_m2 - turn.cross(&bar_m2);
-        bar_turn += m0.cross(&bar_m2);
-    }
-    // turn = p x n + n twist, twist = (dt/2) ws . n.
-    bar_n += bar_turn * twist;
-    let bar_twist = n.dot(&bar_turn);
-    bar.ws += n * (half_dt * bar_twist);
-    bar_n += ws * (half_dt * bar_twist);
-    let bar_p = n.cross(&bar_turn);
-    bar_n += bar_turn.cross(&p);
-    // fn = normal_coef u sqrt(u).
-    bar_u += law.normal_coef * sq * bar_fn;
-    bar_sq += law.normal_coef * u * bar_fn;
-    bar_u += bar_sq / (2.0 * sq);
-    // n = l / |l|, u = 2R - |l|, l = l_ref + d.
-    bar.d = (bar_n - n * n.dot(&bar_n)) / dist - n * bar_u;
-    (bar, [bar_shear0, bar_p, bar_moment0], smooth)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::experiment::Material;
-
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        }
-        fn v3(&mut self, s: f64) -> V3 {
-            V3::new(self.next(), self.next(), self.next()) * s
-        }
-    }
-
-    /// One contact's step as the kernel computes it (via `interact_block` on one lane):
-    /// the scalar outputs dotted with fixed weights, so one number to differentiate.
-    fn forward(law: &HertzMindlin, x: &[f64], w: &[f64], rolling: bool) -> f64 {
-        use super::super::kernel::{ContactBlock, ContactForce, StepInput};
-        let v = |o: usize| V3::new(x[o], x[o + 1], x[o + 2]);
-        let kin = vec![
-            Kin {
-                disp: v(0),
-                vel: v(3),
-                angvel: v(6),
-            },
-            Kin {
-                disp: v(9),
-                vel: v(12),
-                angvel: v(15),
-            },
-        ];
-        let mut b = ContactBlock::default();
-        b.i[0] = 0;
-        b.j[0] = 1;
-        let br = V3::new(0.3e-3, -0.2e-3, 2.0e-3 - 2.5e-7);
-        let br = br * ((2.0e-3 - 2.5e-7) / br.norm());
-        let mut mb: MomentBlock = [[0.0; LANES]; 3];
-        for a in 0..3 {
-            b.branch[a][0] = br[a];
-            b.shear[a][0] = x[18 + a];
-            b.normal[a][0] = x[21 + a];
-            mb[a][0] = x[24 + a];
-        }
-        b.length[0] = br.norm();
-        let mut out = [ContactForce::default(); LANES];
-        law.interact_block(
-            &mut b,
-            rolling.then_some(&mut mb),
-            &mut out,
-            &StepInput { kin: &kin, dt: 7e-8 },
-        );
-        let mut s = 0.0;
-        for a in 0..3 {
-            s += w[a] * out[0].force[a]
-                + w[3 + a] * out[0].torque[a]
-                + w[6 + a] * mb[a][0]
-                + w[9 + a] * b.shear[a][0]
-                + w[12 + a] * b.normal[a][0];
-        }
-        s
-    }
-
-    /// The contact's transposed Jacobian against central differences of the kernel itself,
-    /// on random states (with friction and rolling, capped and not): every input's bar.
-    #[test]
-    fn contact_vjp_matches_central_differences_of_the_kernel() {
-        let mut rng = Rng(7);
-        for (rolling, capped) in [(false, false), (true, false), (true, true)] {
-            let law = HertzMindlin::new(&Material {
-                rolling_stiffness: if rolling { 1e-3 } else { 0.0 },
-                rolling_friction: if rolling { 0.05 } else { 0.0 },
-                ..Material::default()
-            });
-            for _ in 0..20 {
-                let mut x = vec![0.0; 27];
-                let scales = [1e-8, 1e-2, 1e1];
-                for s in 0..2 {
-                    for (q, sc) in scales.iter().enumerate() {
-                        let r = rng.v3(*sc);
-                        x[9 * s + 3 * q..9 * s + 3 * q + 3].copy_from_slice(r.as_slice());
-                    }
-                }
-                let br = V3::new(0.3e-3, -0.2e-3, 2.0e-3 - 2.5e-7).normalize();
-                let prev = (br + rng.v3(1e-4)).normalize();
-                let shear_scale = if capped { 10.0 } else { 1e-3 };
-                let sh = rng.v3(shear_scale);
-                let mo = rng.v3(if capped { 1e-2 } else { 1e-7 });
-                x[18..21].copy_from_slice(sh.as_slice());
-                x[21..24].copy_from_slice(prev.as_slice());
-                x[24..27].copy_from_slice(mo.as_slice());
-                let w: Vec<f64> = (0..15).map(|_| rng.next()).collect();
-                // Analytic bars.
-                let v = |o: usize| V3::new(x[o], x[o + 1], x[o + 2]);
-                let ki = Kin {
-                    disp: v(0),
-                    vel: v(3),
-                    angvel: v(6),
-                };
-                let kj = Kin {
-                    disp: v(9),
-                    vel: v(12),
-                    angvel: v(15),
-                };
-                let br_full = V3::new(0.3e-3, -0.2e-3, 2.0e-3 - 2.5e-7);
-                let br_full = br_full * ((2.0e-3 - 2.5e-7) / br_full.norm());
-                let input = ContactInput {
-                    branch: br_full,
-                    length: br_full.norm(),
-                    ki: &ki,
-                    kj: &kj,
-                    shear: v(18),
-                    normal: v(21),
-                    moment: rolling.then(|| v(24)),
-                    dt: 7e-8,
-                };
-                let wv = |o: usize| V3::new(w[o], w[o + 1], w[o + 2]);
-                let out = OutputBar {
-                    force: wv(0),
-                    torque: wv(3),
-                    moment: if rolling { wv(6) } else { V3::zeros() },
-                    shear: wv(9),
-                    normal: wv(12),
-                };
-                let (b, st, _) = contact_vjp(&law, &input, &out);
-                let mut analytic = vec![0.0; 27];
-                let put = |a: &mut Vec<f64>, o: usize, v: V3| {
-                    for q in 0..3 {
-                        a[o + q] += v[q];
-                    }
-                };
-                put(&mut analytic, 0, -b.d);
-                put(&mut analytic, 9, b.d);
-                put(&mut analytic, 3, -b.dv);
-                put(&mut analytic, 12, b.dv);
-                put(&mut analytic, 6, b.ws - b.wr);
-                put(&mut analytic, 15, b.ws + b.wr);
-                put(&mut analytic, 18, st[0]);
-                put(&mut analytic, 21, st[1]);
-                if rolling {
-                    put(&mut analytic, 24, st[2]);
-                }
-                let w_use: Vec<f64> = if rolling {
-                    w.clone()
-                } else {
-                    w.iter()
-                        .enumerate()
-                        .map(|(i, &v)| if (6..9).contains(&i) { 0.0 } else { v })
-                        .collect()
-                };
-                for k in 0..27 {
-                    if !rolling && k >= 24 {
-                        continue;
-                    }
-                    let scale = x[k].abs().max(match k % 9 {
-                        0..=2 if k < 18 => 1e-9,
-                        3..=5 if k < 18 => 1e-3,
-                        _ if k < 18 => 1.0,
-                        _ => 1e-4,
-                    });
-                    let h = 1e-5 * scale;
-                    let f = |dx: f64| {
-                        let mut y = x.clone();
-                        y[k] += dx;
-                        forward(&law, &y, &w_use, rolling)
-                    };
-                    // Richardson: (4 D(h/2) - D(h)) / 3, O(h^4).
-                    let d1 = (f(h) - f(-h)) / (2.0 * h);
-                    let d2 = (f(h / 2.0) - f(-h / 2.0)) / h;
-                    let numeric = (4.0 * d2 - d1) / 3.0;
-                    let err = (numeric - analytic[k]).abs();
-                    let tol = 1e-5 * analytic[k].abs().max(numeric.abs()) + 1e-9 * (f(0.0).abs() / scale);
-                    assert!(
-                        err <= tol,
-                        "rolling {rolling} capped {capped} input {k}: analytic {} numeric {numeric}",
-                        analytic[k]
-                    );
-                }
-            }
-        }
-    }
-}
