@@ -221,17 +221,28 @@ fn select(mask: f64x4, t: W, f: W) -> W {
     ]
 }
 
-/// The vectors `v[idx[l]]` as lanes.
-#[inline(always)]
-fn gather_v3(v: &[V3], idx: &[u32; LANES]) -> W {
-    let k = idx.map(|i| &v[i as usize]);
-    [0, 1, 2].map(|a| f64x4::new([k[0][a], k[1][a], k[2][a], k[3][a]]))
+/// The adjoint variables of one sphere: the bars of its displacement `d`, velocity `v`
+/// and spin `w` (between passes: of the half-step `vh`, `wh`), of the force `f` and torque
+/// `t` on it, and the accumulated `dL/da`, `dL/db` of its `a = half / m`, `b = half / I`.
+#[derive(Debug, Clone, Copy, Default)]
+pub(in crate::dem) struct SphereAdjoint {
+    pub(in crate::dem) d: V3,
+    pub(in crate::dem) v: V3,
+    pub(in crate::dem) w: V3,
+    pub(in crate::dem) f: V3,
+    pub(in crate::dem) t: V3,
+    pub(in crate::dem) ga: f64,
+    pub(in crate::dem) gb: f64,
 }
 
-/// The bars a block's reverse reads of its spheres: `dL/dF'` and `dL/dT'` per sphere.
-pub(super) struct SphereBars<'a> {
-    pub(super) force: &'a [V3],
-    pub(super) torque: &'a [V3],
+/// The force and torque bars of the four spheres `idx`, as lanes.
+#[inline(always)]
+fn gather_bars(s: &[SphereAdjoint], idx: &[u32; LANES]) -> (W, W) {
+    let k = idx.map(|i| &s[i as usize]);
+    (
+        [0, 1, 2].map(|a| f64x4::new([k[0].f[a], k[1].f[a], k[2].f[a], k[3].f[a]])),
+        [0, 1, 2].map(|a| f64x4::new([k[0].t[a], k[1].t[a], k[2].t[a], k[3].t[a]])),
+    )
 }
 
 /// What a block's four contacts hand to their spheres ([`ContactBar`] as lanes: `d`, `dv`,
@@ -249,7 +260,7 @@ pub(super) fn block_vjp(
     b: &ContactBlock,
     kin: &[Kin],
     (shear, normal, moment): (&Rows, &Rows, Option<&MomentBlock>),
-    spheres: &SphereBars,
+    spheres: &[SphereAdjoint],
     state: &mut [Rows; 3],
     out: &mut BlockBar,
     dt: f64,
@@ -286,10 +297,8 @@ pub(super) fn block_vjp(
     let twist = half_dt * dot(ws, n);
     let turn = add(cross(p, n), scale(n, twist));
 
-    let lf_i = gather_v3(spheres.force, &b.i);
-    let lf_j = gather_v3(spheres.force, &b.j);
-    let lt_i = gather_v3(spheres.torque, &b.i);
-    let lt_j = gather_v3(spheres.torque, &b.j);
+    let (lf_i, lt_i) = gather_bars(spheres, &b.i);
+    let (lf_j, lt_j) = gather_bars(spheres, &b.j);
     let b_force = sub(lf_j, lf_i);
     let b_torque = add(lt_i, lt_j);
     let b_moment = add(load(&state[2]), sub(lt_j, lt_i));
@@ -626,10 +635,15 @@ mod tests {
                 }
                 let before = state;
                 let mut out = [[[0.0; LANES]; 3]; 4];
-                let spheres = SphereBars {
-                    force: &lf,
-                    torque: &lt,
-                };
+                let spheres: Vec<SphereAdjoint> = lf
+                    .iter()
+                    .zip(&lt)
+                    .map(|(f, t)| SphereAdjoint {
+                        f: *f,
+                        t: *t,
+                        ..SphereAdjoint::default()
+                    })
+                    .collect();
                 let dt = 7e-8;
                 block_vjp(
                     &law,

@@ -57,7 +57,7 @@ use rayon::prelude::*;
 
 mod contact;
 
-use contact::{block_vjp, BlockBar, SphereBars};
+use contact::{block_vjp, BlockBar, SphereAdjoint};
 
 use super::assembly::{chunk, Assembly};
 use super::column::{Column, Role};
@@ -225,36 +225,22 @@ pub fn simulate_taped(
     Ok((Recording::of_plan(plan, layers, velocity), tape))
 }
 
-/// The adjoint variables of one band: the bars of every sphere's state and of every
-/// contact's stored state, and the accumulated `dL/da_p`, `dL/db_p`.
+/// The adjoint variables of one band: the bars of every sphere's state, of every
+/// contact's stored state (by block: shear, normal, rolling moment), and the accumulated
+/// `dL/da_p`, `dL/db_p`.
 struct Adjoint {
-    d: Vec<V3>,
-    v: Vec<V3>,
-    w: Vec<V3>,
-    f: Vec<V3>,
-    t: Vec<V3>,
-    /// Bars of the stored shear, normal and rolling moment of every contact, by block.
+    spheres: Vec<SphereAdjoint>,
     state: Vec<[Rows; 3]>,
-    ga: Vec<f64>,
-    gb: Vec<f64>,
 }
 
 impl Adjoint {
     fn new(spheres: usize, blocks: usize) -> Adjoint {
-        let z = vec![V3::zeros(); spheres];
         Adjoint {
-            d: z.clone(),
-            v: z.clone(),
-            w: z.clone(),
-            f: z.clone(),
-            t: z,
+            spheres: vec![SphereAdjoint::default(); spheres],
             state: vec![[[[0.0; LANES]; 3]; 3]; blocks],
-            ga: vec![0.0; spheres],
-            gb: vec![0.0; spheres],
         }
     }
 }
-
 
 /// Bytes the reverse pass holds for a pulse of `steps` steps on `spheres` spheres and
 /// `contacts` contacts with `bands` bands (checkpoints, one segment of states, the adjoint
@@ -321,6 +307,9 @@ impl Tape {
                     }
                     let (pre, post) = (&states[g - first], &states[g - first + 1]);
                     for (b, adj) in adjoints.iter_mut().enumerate() {
+                        if g + 1 == this.steps {
+                            this.seed_and_kick(g, post, &seeds[b], adj);
+                        }
                         this.reverse_step(g, pre, post, &seeds[b], adj, &mut bars, &smooth, b == 0);
                     }
                 }
@@ -338,18 +327,43 @@ impl Tape {
     fn layer_gradient(&self, adj: &Adjoint) -> Vec<f64> {
         let half = 0.5 * self.asm.dt;
         let mut g = vec![0.0; self.densities.len()];
-        for p in 0..self.asm.len() {
+        for (p, s) in adj.spheres.iter().enumerate() {
             if let (Some(i), Role::Free) = (self.crystal[p], self.asm.role[p]) {
                 let a = self.asm.inv_mass[p] * half;
                 let b = self.asm.inv_inertia[p] * half;
-                g[i] -= (a * adj.ga[p] + b * adj.gb[p]) / self.densities[i];
+                g[i] -= (a * s.ga + b * s.gb) / self.densities[i];
             }
         }
         g
     }
 
+    /// The seed of the velocities recorded after step `g` (if it ended a sample), then the
+    /// reverse of that step's second half kick, `v' = vh + a F'`, `w' = wh + b T'`, with
+    /// `F'`, `T'` of `post`: afterwards `v`, `w` hold the bars of `vh`, `wh`, and `f`, `t`
+    /// those of `F'`, `T'`.
+    fn seed_and_kick(&self, g: usize, post: &Snapshot, seed: &[f64], adj: &mut Adjoint) {
+        let asm = &self.asm;
+        let half = 0.5 * asm.dt;
+        for (p, s) in adj.spheres.iter_mut().enumerate() {
+            self.seed_sphere(g, p, seed, s);
+            kick_back(s, asm.role[p], asm.inv_mass[p] * half, asm.inv_inertia[p] * half, &post.force[p], &post.torque[p]);
+        }
+    }
+
+    /// Adds the seed of sphere `p`'s velocity recorded after step `g`, if it ended a sample.
+    #[inline(always)]
+    fn seed_sphere(&self, g: usize, p: usize, seed: &[f64], s: &mut SphereAdjoint) {
+        let done = g + 1;
+        if done % self.steps_per_sample == 0 {
+            let l = done / self.steps_per_sample;
+            let k = self.asm.layer[p] as usize;
+            s.v[self.axis] += seed[k * self.samples + l] / self.layer_count[k] as f64;
+        }
+    }
+
     /// Runs step `g` (0-based; `pre` the state before it, `post` after it) backwards for one
-    /// band's adjoint.
+    /// band's adjoint, whose `f`, `t`, `v`, `w` hold the bars of `F'`, `T'`, `vh`, `wh` (its
+    /// second half kick is undone); on return step `g - 1`'s second half kick is undone too.
     #[allow(clippy::too_many_arguments)]
     fn reverse_step(
         &self,
@@ -365,100 +379,55 @@ impl Tape {
         let asm = &self.asm;
         let half = 0.5 * asm.dt;
         let dt = asm.dt;
-        let n = asm.len();
-        let per_sphere = chunk(n);
-        // The recording read the layer means of v' after this step.
-        let done = g + 1;
-        if done % self.steps_per_sample == 0 {
-            let l = done / self.steps_per_sample;
-            for p in 0..n {
-                let k = asm.layer[p] as usize;
-                adj.v[p][self.axis] += seed[k * self.samples + l] / self.layer_count[k] as f64;
-            }
-        }
-        // Second half kick: v' = vh + a F', w' = wh + b T'. Afterwards adj.v and adj.w hold
-        // the bars of vh and wh, adj.f and adj.t those of F' and T'.
-        {
-            let role = &asm.role;
-            let inv_mass = &asm.inv_mass;
-            let inv_inertia = &asm.inv_inertia;
-            adj.v
-                .par_iter_mut()
-                .zip(adj.w.par_iter_mut())
-                .zip(adj.f.par_iter_mut().zip(adj.t.par_iter_mut()))
-                .zip(adj.ga.par_iter_mut().zip(adj.gb.par_iter_mut()))
-                .enumerate()
-                .with_min_len(per_sphere)
-                .for_each(|(p, (((lv, lw), (lf, lt)), (ga, gb)))| {
-                    if role[p] == Role::Free {
-                        let a = inv_mass[p] * half;
-                        let b = inv_inertia[p] * half;
-                        *lf += *lv * a;
-                        *ga += post.force[p].dot(lv);
-                        *lt += *lw * b;
-                        *gb += post.torque[p].dot(lw);
-                    } else {
-                        *lv = V3::zeros();
-                        *lw = V3::zeros();
-                        *lf = V3::zeros();
-                        *lt = V3::zeros();
-                    }
-                });
-        }
         // The contacts, a block of four at a time.
         {
             let law = asm.law;
             let blocks = &asm.blocks;
             let rolling = !pre.moments.is_empty();
-            let spheres = SphereBars {
-                force: &adj.f,
-                torque: &adj.t,
-            };
-            let per_block = chunk(bars.len());
-            bars.par_iter_mut()
-                .zip(adj.state.par_iter_mut())
+            let spheres = &adj.spheres;
+            let per = chunk(bars.len());
+            bars.par_chunks_mut(per)
+                .zip(adj.state.par_chunks_mut(per))
                 .enumerate()
-                .with_min_len(per_block)
-                .for_each(|(c, (bar, st))| {
-                    let state = (
-                        &pre.shear[c],
-                        &pre.normal[c],
-                        rolling.then(|| &pre.moments[c]),
-                    );
-                    let ok = block_vjp(&law, &blocks[c], &post.kin, state, &spheres, st, bar, dt);
+                .for_each(|(k, (bar, st))| {
+                    let mut ok = true;
+                    for (o, (bar, st)) in bar.iter_mut().zip(st).enumerate() {
+                        let c = k * per + o;
+                        let state = (
+                            &pre.shear[c],
+                            &pre.normal[c],
+                            rolling.then(|| &pre.moments[c]),
+                        );
+                        ok &= block_vjp(&law, &blocks[c], &post.kin, state, spheres, st, bar, dt);
+                    }
                     if check_smooth && !ok {
                         smooth.store(false, Ordering::Relaxed);
                     }
                 });
         }
-        // Gather per sphere, then the drift and the first half kick.
-        {
-            let role = &asm.role;
-            let inv_mass = &asm.inv_mass;
-            let inv_inertia = &asm.inv_inertia;
-            let (start, mid, list) = (&asm.adj_start, &asm.adj_mid, &asm.adj);
-            let bars = &*bars;
-            adj.d
-                .par_iter_mut()
-                .zip(adj.v.par_iter_mut().zip(adj.w.par_iter_mut()))
-                .zip(adj.f.par_iter_mut().zip(adj.t.par_iter_mut()))
-                .zip(adj.ga.par_iter_mut().zip(adj.gb.par_iter_mut()))
-                .enumerate()
-                .with_min_len(per_sphere)
-                .for_each(|(p, (((ld, (lv, lw)), (lf, lt)), (ga, gb)))| {
-                    if role[p] != Role::Free {
-                        *ld = V3::zeros();
-                        *lf = V3::zeros();
-                        *lt = V3::zeros();
-                        return;
+        // Per sphere: its contacts' bars, the drift d' = d + dt vh, the first half kick
+        // vh = v + a F, wh = w + b T; then step g - 1's seed and second half kick.
+        let (start, mid, list) = (&asm.adj_start, &asm.adj_mid, &asm.adj);
+        let bars = &*bars;
+        let per = chunk(adj.spheres.len());
+        adj.spheres
+            .par_chunks_mut(per)
+            .enumerate()
+            .for_each(|(k, chunk)| {
+                for (o, s) in chunk.iter_mut().enumerate() {
+                    let p = k * per + o;
+                    let role = asm.role[p];
+                    if role != Role::Free {
+                        *s = SphereAdjoint { ga: s.ga, gb: s.gb, ..SphereAdjoint::default() };
+                        continue;
                     }
-                    let (s, m, e) = (start[p] as usize, mid[p] as usize, start[p + 1] as usize);
-                    let (mut bd, mut bv, mut bw) = (*ld, *lv, *lw);
+                    let (b0, m, e) = (start[p] as usize, mid[p] as usize, start[p + 1] as usize);
+                    let (mut bd, mut bv, mut bw) = (s.d, s.v, s.w);
                     let lane = |c: u32, k: usize| {
                         let (r, l) = (&bars[c as usize / LANES][k], c as usize % LANES);
                         V3::new(r[0][l], r[1][l], r[2][l])
                     };
-                    for &c in &list[s..m] {
+                    for &c in &list[b0..m] {
                         bd -= lane(c, 0);
                         bv -= lane(c, 1);
                         bw += lane(c, 2) - lane(c, 3);
@@ -468,20 +437,41 @@ impl Tape {
                         bv += lane(c, 1);
                         bw += lane(c, 2) + lane(c, 3);
                     }
-                    // d' = d + dt vh.
                     bv += bd * dt;
-                    *ld = bd;
-                    // vh = v + a F, wh = w + b T.
-                    let a = inv_mass[p] * half;
-                    let b = inv_inertia[p] * half;
-                    *lv = bv;
-                    *lw = bw;
-                    *lf = bv * a;
-                    *lt = bw * b;
-                    *ga += pre.force[p].dot(&bv);
-                    *gb += pre.torque[p].dot(&bw);
-                });
-        }
+                    let a = asm.inv_mass[p] * half;
+                    let b = asm.inv_inertia[p] * half;
+                    let (force, torque) = (&pre.force[p], &pre.torque[p]);
+                    s.d = bd;
+                    s.v = bv;
+                    s.w = bw;
+                    s.f = bv * a;
+                    s.t = bw * b;
+                    s.ga += force.dot(&bv);
+                    s.gb += torque.dot(&bw);
+                    if g > 0 {
+                        self.seed_sphere(g - 1, p, seed, s);
+                        kick_back(s, role, a, b, force, torque);
+                    }
+                }
+            });
     }
 }
 
+/// The reverse of a second half kick `v' = vh + a F'`, `w' = wh + b T'` for one sphere
+/// (`s.v`, `s.w` the bars of `v'`, `w'`, which become those of `vh`, `wh`); a grip's
+/// prescribed motion has no bars.
+#[inline(always)]
+fn kick_back(s: &mut SphereAdjoint, role: Role, a: f64, b: f64, force: &V3, torque: &V3) {
+    if role == Role::Free {
+        s.f += s.v * a;
+        s.ga += force.dot(&s.v);
+        s.t += s.w * b;
+        s.gb += torque.dot(&s.w);
+    } else {
+        *s = SphereAdjoint {
+            ga: s.ga,
+            gb: s.gb,
+            ..SphereAdjoint::default()
+        };
+    }
+}
