@@ -235,6 +235,13 @@ pub(in crate::dem) struct SphereAdjoint {
     pub(in crate::dem) gb: f64,
 }
 
+/// The displacements of the four spheres `idx`, as lanes.
+#[inline(always)]
+fn disp(kin: &[Kin], idx: &[u32; LANES]) -> W {
+    let k = idx.map(|i| &kin[i as usize].disp);
+    [0, 1, 2].map(|a| f64x4::new([k[0][a], k[1][a], k[2][a], k[3][a]]))
+}
+
 /// The force and torque bars of the four spheres `idx`, as lanes.
 #[inline(always)]
 fn gather_bars(s: &[SphereAdjoint], idx: &[u32; LANES]) -> (W, W) {
@@ -250,16 +257,19 @@ fn gather_bars(s: &[SphereAdjoint], idx: &[u32; LANES]) -> (W, W) {
 pub(super) type BlockBar = [Rows; 4];
 
 /// [`contact_vjp`] on the four lanes of block `b` (the same statements; lanes that do not
-/// touch give zero bars). `kin` is the step's kinematics, `shear`, `normal`, `moment` the
-/// block's state before the step, `state` the bars of its stored state after the step (on
+/// touch give zero bars). `kin` is the step's kinematics, `prev` the previous step's (whose
+/// overlap and normal the block stored: recomputed here from the displacements instead of
+/// kept, which halves what a step keeps), `shear` and `moment` the block's state before the
+/// step, `state` the bars of its stored state after the step (on
 /// return: before it). Returns false when a lane was not differentiable.
 #[allow(clippy::too_many_arguments)]
-#[inline(always)]
+#[inline(never)]
 pub(super) fn block_vjp(
     law: &HertzMindlin,
     b: &ContactBlock,
     kin: &[Kin],
-    (shear, normal, moment): (&Rows, &Rows, Option<&MomentBlock>),
+    prev: &[Kin],
+    (shear, moment): (&Rows, Option<&MomentBlock>),
     spheres: &[SphereAdjoint],
     state: &mut [Rows; 3],
     out: &mut BlockBar,
@@ -276,15 +286,18 @@ pub(super) fn block_vjp(
     let branch = add(br, d);
     let dist = (branch[0] * branch[0] + branch[1] * branch[1] + branch[2] * branch[2]).sqrt();
     let stretch = (f64x4::splat(2.0) * dot(br, d) + dot(d, d)) / (dist + length);
-    // The kernel decides touching with its own fused arithmetic; the lanes here recompute
-    // the overlap the same way up to rounding, and the touch mask is the kernel's own: the
-    // stored normal after the step is non-zero exactly where it touched. That is the
-    // next step's `normal`, which the caller does not have, so decide by the overlap (a
+    // Touching is decided by the overlap as the kernel finds it, up to its rounding (a
     // contact within rounding of zero overlap is not smooth anyway).
-    let u = (f64x4::splat(2.0 * law.radius) - length) - stretch;
+    let two_r = f64x4::splat(2.0 * law.radius) - length;
+    let u = two_r - stretch;
     let touch = u.simd_gt(zero);
-    let p = load(normal);
-    let was = p[0].simd_ne(zero) | p[1].simd_ne(zero) | p[2].simd_ne(zero);
+    // The previous step's normal, zero where it did not touch (as the kernel stores it).
+    let pd = sub(disp(prev, &b.j), disp(prev, &b.i));
+    let pbranch = add(br, pd);
+    let pdist2 = dot(pbranch, pbranch);
+    // |l| < 2R, which the kernel's overlap > 0 is up to rounding.
+    let was = pdist2.simd_lt(f64x4::splat(4.0 * law.radius * law.radius));
+    let p = select(was, scale(pbranch, one / pdist2.sqrt()), z3);
     let mut rough = touch ^ was;
     let up = touch.select(u, one);
     let inv_dist = one / dist;
@@ -331,18 +344,22 @@ pub(super) fn block_vjp(
         let mag2 = dot(s2, s2);
         let over = mag2.simd_gt(cap * cap);
         rough |= over & touch;
-        let r = mag2.sqrt();
-        let k = cap / r;
-        let sh = select(over, scale(s2, k), s2);
         let arm = radius - f64x4::splat(0.5) * up;
         let bt = scale(b_torque, arm);
         let bar_shear = add(add(b_shear, b_force), cross(n, bt));
+        // The capped branch only where a lane took it (it costs a root and three divisions).
+        let (sh, bar_s2) = if over.any() {
+            let r = mag2.sqrt();
+            let k = cap / r;
+            let along_bar = dot(s2, bar_shear);
+            let capped = sub(scale(bar_shear, k), scale(s2, k * along_bar / mag2));
+            bar_fn += over.select(f64x4::splat(law.friction) * along_bar / r, zero);
+            (select(over, scale(s2, k), s2), select(over, capped, bar_shear))
+        } else {
+            (s2, bar_shear)
+        };
         bar_n = add(bar_n, cross(bt, sh));
         bar_u -= f64x4::splat(0.5) * dot(b_torque, cross(sh, n));
-        let along_bar = dot(s2, bar_shear);
-        let capped = sub(scale(bar_shear, k), scale(s2, k * along_bar / mag2));
-        let bar_s2 = select(over, capped, bar_shear);
-        bar_fn += over.select(f64x4::splat(law.friction) * along_bar / r, zero);
         let bar_vt = scale(bar_s2, -ksdt);
         bar_sq -= f64x4::splat(law.shear_coef * dt) * dot(vt, bar_s2);
         let bar_along = -dot(n, bar_vt);
@@ -364,12 +381,16 @@ pub(super) fn block_vjp(
         let mag2 = dot(m2, m2);
         let over = mag2.simd_gt(cap * cap);
         rough |= over & touch;
-        let r = mag2.sqrt();
-        let k = cap / r;
-        let along_bar = dot(m2, b_moment);
-        let capped = sub(scale(b_moment, k), scale(m2, k * along_bar / mag2));
-        let bar_m2 = select(over, capped, b_moment);
-        bar_fn += over.select(f64x4::splat(law.rolling_cap) * along_bar / r, zero);
+        let bar_m2 = if over.any() {
+            let r = mag2.sqrt();
+            let k = cap / r;
+            let along_bar = dot(m2, b_moment);
+            let capped = sub(scale(b_moment, k), scale(m2, k * along_bar / mag2));
+            bar_fn += over.select(f64x4::splat(law.rolling_cap) * along_bar / r, zero);
+            select(over, capped, b_moment)
+        } else {
+            b_moment
+        };
         bar_wr = scale(bar_m2, -k_dt);
         bar_moment0 = sub(bar_m2, cross(turn, bar_m2));
         bar_turn = add(bar_turn, cross(m0, bar_m2));
@@ -605,11 +626,18 @@ mod tests {
                         angvel: rng.v3(1e1),
                     })
                     .collect();
+                // The previous step's kinematics: lane 1's spheres apart then (fresh now).
+                let mut prev: Vec<Kin> = (0..8)
+                    .map(|_| Kin {
+                        disp: rng.v3(1e-8),
+                        ..Kin::default()
+                    })
+                    .collect();
+                prev[5].disp = V3::new(0.0, 0.0, 1e-6);
                 let lf: Vec<V3> = (0..8).map(|_| rng.v3(1.0)).collect();
                 let lt: Vec<V3> = (0..8).map(|_| rng.v3(1e3)).collect();
                 let mut b = ContactBlock::default();
-                let (mut shear, mut normal, mut moment) =
-                    ([[0.0; LANES]; 3], [[0.0; LANES]; 3], [[0.0; LANES]; 3]);
+                let (mut shear, mut moment) = ([[0.0; LANES]; 3], [[0.0; LANES]; 3]);
                 let mut state = [[[0.0; LANES]; 3]; 3];
                 for l in 0..LANES {
                     b.i[l] = l as u32;
@@ -618,13 +646,11 @@ mod tests {
                     // Lane 3 of every other case apart; lane 1 fresh; lane 2 capped.
                     let len = if l == 3 && case % 2 == 0 { 2.0e-3 + 1e-7 } else { 2.0e-3 - 2.5e-7 };
                     b.length[l] = len;
-                    let prev = (dir + rng.v3(1e-4)).normalize();
                     let sh = rng.v3(if l == 2 { 10.0 } else { 1e-3 });
                     let mo = rng.v3(if l == 2 { 1e-2 } else { 1e-7 });
                     for a in 0..3 {
                         b.branch[a][l] = dir[a] * len;
                         if l != 1 {
-                            normal[a][l] = prev[a];
                             shear[a][l] = sh[a];
                             moment[a][l] = mo[a];
                         }
@@ -649,7 +675,8 @@ mod tests {
                     &law,
                     &b,
                     &kin,
-                    (&shear, &normal, rolling.then_some(&moment)),
+                    &prev,
+                    (&shear, rolling.then_some(&moment)),
                     &spheres,
                     &mut state,
                     &mut out,
@@ -658,13 +685,20 @@ mod tests {
                 for l in 0..LANES {
                     let col = |m: &Rows| V3::new(m[0][l], m[1][l], m[2][l]);
                     let (i, j) = (l, l + 4);
+                    // The reference's previous normal, as the kernel stored it.
+                    let pb = col(&b.branch) + prev[j].disp - prev[i].disp;
+                    let normal = if 2.0 * law.radius - pb.norm() > 0.0 {
+                        pb / pb.norm()
+                    } else {
+                        V3::zeros()
+                    };
                     let input = ContactInput {
                         branch: col(&b.branch),
                         length: b.length[l],
                         ki: &kin[i],
                         kj: &kin[j],
                         shear: col(&shear),
-                        normal: col(&normal),
+                        normal,
                         moment: rolling.then(|| col(&moment)),
                         dt,
                     };

@@ -98,7 +98,19 @@ pub(super) struct Snapshot {
 }
 
 impl Snapshot {
-    /// Copies `asm`'s changing state into `self`, reusing its buffers.
+    /// Copies what the reverse pass reads of a step's state into `self` (not the
+    /// full-step velocities and the normals, which it does not read or recomputes),
+    /// reusing its buffers: a record, which cannot be restored.
+    fn take_record(&mut self, asm: &Assembly) {
+        copy(&mut self.kin, &asm.kin);
+        copy(&mut self.force, &asm.force);
+        copy(&mut self.torque, &asm.torque);
+        self.shear.clear();
+        self.shear.extend(asm.blocks.iter().map(|b| b.shear));
+        copy(&mut self.moments, &asm.moments);
+    }
+
+    /// Copies `asm`'s changing state into `self`, reusing its buffers: a checkpoint.
     fn take(&mut self, asm: &Assembly) {
         self.time = asm.time;
         copy(&mut self.kin, &asm.kin);
@@ -295,10 +307,10 @@ impl Tape {
                             format!("gradient stopped re-running step {g} of {}", this.steps)
                         })?;
                     }
-                    states[i].take(&this.asm);
+                    states[i].take_record(&this.asm);
                     this.asm.step();
                 }
-                states[last - first].take(&this.asm);
+                states[last - first].take_record(&this.asm);
                 for g in (first..last).rev() {
                     if (g - first) % CHECK_EVERY == 0 {
                         cancel.check(|| {
@@ -393,12 +405,10 @@ impl Tape {
                     let mut ok = true;
                     for (o, (bar, st)) in bar.iter_mut().zip(st).enumerate() {
                         let c = k * per + o;
-                        let state = (
-                            &pre.shear[c],
-                            &pre.normal[c],
-                            rolling.then(|| &pre.moments[c]),
+                        let state = (&pre.shear[c], rolling.then(|| &pre.moments[c]));
+                        ok &= block_vjp(
+                            &law, &blocks[c], &post.kin, &pre.kin, state, spheres, st, bar, dt,
                         );
-                        ok &= block_vjp(&law, &blocks[c], &post.kin, state, spheres, st, bar, dt);
                     }
                     if check_smooth && !ok {
                         smooth.store(false, Ordering::Relaxed);
