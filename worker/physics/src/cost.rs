@@ -31,6 +31,12 @@
 //!   (`2N x samples x 8` bytes) and the spectrum of its window
 //!   ([`SPECTRUM_BYTES_PER_VALUE`] a windowed value).
 //!
+//! - **the gradient** (an evaluation with `gradient: true`, SPEC section 6): the forward
+//!   run, its re-run segment by segment, and one reverse pass per band, each about
+//!   [`REVERSE_WORK`] forward steps: work `contacts x steps x (2 + REVERSE_WORK x bands)`;
+//!   memory adds the checkpoints, one segment's states and the adjoint variables
+//!   ([`crate::dem::memory_bytes`]). [`Cost::with_gradient`].
+//!
 //! Every count is computed in `f64` (astronomical values become large or infinite, never
 //! wrapped) or with checked integer arithmetic. The field a refusal names is the one that,
 //! put back to its default, shrinks the over-cap quantity the most (e.g. `column.n` for a
@@ -60,6 +66,11 @@ pub const LANCZOS_BYTES_PER_SPHERE: u64 = 80 * 6 * 8;
 /// (16), the DFT's two complex arrays (32), the power (8) and the energy grids and response
 /// built from it (8).
 pub const SPECTRUM_BYTES_PER_VALUE: u64 = 64;
+
+/// Forward steps' worth of work in one band's reverse step (the contact's transposed
+/// Jacobian recomputes the kernel's intermediates and twice as many products): measured
+/// 1.8-2.5 on the development machine (BENCHMARKS.md, `worker bench --gradient`).
+pub const REVERSE_WORK: f64 = 2.5;
 
 /// The caps a worker refuses work above (all inclusive).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -468,6 +479,33 @@ impl Cost {
     }
 }
 
+impl Cost {
+    /// The cost of the same evaluation with the gradient of `bands` bands (module docs):
+    /// the forward run, its re-run and a reverse pass per band, and the reverse pass's
+    /// memory on top.
+    pub fn with_gradient(&self, bands: usize) -> Cost {
+        let factor = 2.0 + REVERSE_WORK * bands as f64;
+        let reverse = crate::dem::memory_bytes(
+            self.simulated_particles as usize,
+            self.contacts as usize,
+            self.steps.min(usize::MAX as f64) as usize,
+            bands,
+        );
+        Cost {
+            work: self.work * factor,
+            memory_bytes: self.memory_bytes + reverse,
+            ..*self
+        }
+    }
+}
+
+/// [`Cost::estimate`] with the gradient of `bands` bands, and [`Cost::check`].
+pub fn check_gradient(exp: &Experiment, caps: &Caps, bands: usize) -> Result<Cost> {
+    let cost = Cost::estimate(exp)?.with_gradient(bands);
+    cost.check(exp, caps)?;
+    Ok(cost)
+}
+
 /// [`Cost::estimate`] and [`Cost::check`]: the cost of `exp` if it is within `caps`.
 pub fn check(exp: &Experiment, caps: &Caps) -> Result<Cost> {
     let cost = Cost::estimate(exp)?;
@@ -699,5 +737,26 @@ mod tests {
                 assert!(after.check(&e, &GENEROUS).is_ok());
             }
         }
+    }
+
+    #[test]
+    fn a_gradient_costs_more_work_and_memory_per_band() {
+        let exp = Experiment::default();
+        let value = Cost::estimate(&exp).expect("estimate");
+        let one = value.with_gradient(1);
+        let three = value.with_gradient(3);
+        assert_eq!(one.work, value.work * (2.0 + REVERSE_WORK));
+        assert!(three.work > one.work && one.memory_bytes > value.memory_bytes);
+        assert!(three.memory_bytes > one.memory_bytes);
+        // A cap the value fits under but the gradient does not is refused naming a field.
+        let caps = Caps {
+            particles: u64::MAX,
+            steps: u64::MAX,
+            work: (value.work * 2.0) as u64,
+            memory_bytes: u64::MAX,
+        };
+        assert!(check(&exp, &caps).is_ok());
+        let e = check_gradient(&exp, &caps, 1).expect_err("over the work cap");
+        assert!(e.to_string().contains("max_work"), "{e}");
     }
 }
