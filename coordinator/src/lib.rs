@@ -47,6 +47,7 @@ pub mod dashboard;
 pub mod error;
 pub mod fixed;
 pub mod jobs;
+pub mod lbfgsb;
 pub mod local;
 pub mod metrics;
 pub mod pool;
