@@ -14,8 +14,18 @@
 //!   restarts from a fresh seeded layout. The screen ends when the budget of distinct
 //!   layouts is spent (the last round cut to fit) or no walker can go on.
 //!
-//! Ties go to the earlier layout in the screen's order; NaN (a failed simulation) is never
-//! lower than anything.
+//! - Ranked (seeded, [`Screen::ranked`]): the same descent where `Nc` neighbours a round
+//!   are too many (at `Nc = 64`, 64 evaluations a move). A walker's layout is asked with
+//!   its gradient ([`Screen::wants_gradient`]); its flips are ranked by their first-order
+//!   change `g_i (d_flipped - d_i)`, most negative first, and each round asks only the next
+//!   `flips` of them not evaluated yet. The walker moves to its best evaluated neighbour
+//!   once one is strictly lower, then asks the new layout again with its gradient (a
+//!   layout screened without one); with every neighbour evaluated and none lower it
+//!   stands on a local minimum and restarts.
+//!
+//! Ties go to the earlier layout in the screen's order (ranked flips: the lower layer);
+//! NaN (a failed simulation) is never lower than anything, and a NaN gradient component
+//! ranks its flip last.
 
 use std::collections::HashMap;
 
@@ -50,6 +60,14 @@ struct Walker {
     retired: bool,
 }
 
+/// Default flips a ranked round asks per walker.
+pub const DEFAULT_FLIPS: usize = 8;
+
+/// Walkers of the ranked descent: fewer than the plain one's, since each goes much
+/// further within a budget (a move costs `flips + 1` evaluations, not `Nc`), and two
+/// walkers of eight flips still give a pool sixteen evaluations a round.
+pub const RANKED_WALKERS: usize = 2;
+
 /// The screen's state.
 #[derive(Debug, Clone)]
 pub struct Screen {
@@ -65,6 +83,12 @@ pub struct Screen {
     /// The batch handed out and not yet answered.
     pending: Vec<u64>,
     started: bool,
+    /// Flips asked per walker and round in the ranked descent; `None` for the plain one.
+    flips: Option<usize>,
+    /// Gradients handed back (ranked descent), by layout.
+    gradients: HashMap<u64, Vec<f64>>,
+    /// Layouts of the current batch asked with their gradient.
+    want: Vec<u64>,
 }
 
 /// `a` is strictly better than `b` (NaN never is).
@@ -87,7 +111,29 @@ impl Screen {
             values: HashMap::new(),
             pending: Vec::new(),
             started: false,
+            flips: None,
+            gradients: HashMap::new(),
+            want: Vec::new(),
         }
+    }
+
+    /// A seeded screen whose descent ranks each walker's flips by the gradient at its
+    /// layout and asks `flips` (at least 1) of them a round (module docs). Exhaustive when
+    /// `2^Nc <= budget`, as [`Screen::new`].
+    pub fn ranked(nc: usize, budget: u64, seed: u64, flips: usize) -> Screen {
+        let mut s = Screen::new(nc, budget, seed);
+        s.flips = Some(flips.max(1));
+        s
+    }
+
+    /// Whether the screen ranks flips by the gradient (and so asks for some).
+    pub fn is_ranked(&self) -> bool {
+        self.flips.is_some() && !self.exhaustive
+    }
+
+    /// Whether `layout` of the current batch is asked with its gradient.
+    pub fn wants_gradient(&self, layout: u64) -> bool {
+        self.want.contains(&layout)
     }
 
     /// Whether every layout is screened.
@@ -149,7 +195,12 @@ impl Screen {
         } else {
             if !self.started {
                 let mut starts = Vec::new();
-                for _ in 0..WALKERS {
+                let walkers = if self.is_ranked() {
+                    RANKED_WALKERS
+                } else {
+                    WALKERS
+                };
+                for _ in 0..walkers {
                     match self.draw(&starts) {
                         Some(l) => starts.push(l),
                         None => break,
@@ -159,10 +210,26 @@ impl Screen {
                     .into_iter()
                     .map(|at| Walker { at, retired: false })
                     .collect();
+            } else if self.is_ranked() {
+                self.advance_ranked();
             } else {
                 self.advance();
             }
-            self.round()
+            if self.is_ranked() {
+                self.round_ranked()
+            } else {
+                self.round()
+            }
+        };
+        self.want = if self.is_ranked() {
+            batch
+                .iter()
+                .copied()
+                .filter(|l| self.walkers.iter().any(|w| !w.retired && w.at == *l))
+                .filter(|l| !self.gradients.contains_key(l))
+                .collect()
+        } else {
+            Vec::new()
         };
         self.started = true;
         let first = self.asked();
@@ -185,6 +252,98 @@ impl Screen {
         }
         batch.truncate(self.left());
         batch
+    }
+
+    /// A walker's flips, best first by their first-order change at its layout (NaN last,
+    /// ties by layer).
+    fn ranked_flips(&self, at: u64) -> Vec<u64> {
+        let Some(g) = self.gradients.get(&at) else {
+            return Vec::new();
+        };
+        let change = |i: usize| {
+            let sign = if at >> i & 1 == 1 { -1.0 } else { 1.0 };
+            let c = g.get(i).copied().unwrap_or(f64::NAN) * sign;
+            if c.is_nan() {
+                f64::INFINITY
+            } else {
+                c
+            }
+        };
+        let mut layers: Vec<usize> = (0..self.nc).collect();
+        layers.sort_by(|&a, &b| change(a).total_cmp(&change(b)).then(a.cmp(&b)));
+        layers.into_iter().map(|i| at ^ (1 << i)).collect()
+    }
+
+    /// The layouts of a ranked round: a walker without the gradient at its layout asks for
+    /// it (once per round, whether or not its value is known); one with it asks its next
+    /// `flips` ranked neighbours not evaluated yet. Without repeats, cut to the budget.
+    fn round_ranked(&self) -> Vec<u64> {
+        let flips = self.flips.unwrap_or(DEFAULT_FLIPS);
+        let mut batch: Vec<u64> = Vec::new();
+        for w in self.walkers.iter().filter(|w| !w.retired) {
+            if !self.gradients.contains_key(&w.at) {
+                if !batch.contains(&w.at) {
+                    batch.push(w.at);
+                }
+                continue;
+            }
+            let mut asked = 0;
+            for l in self.ranked_flips(w.at) {
+                if asked == flips {
+                    break;
+                }
+                if !self.values.contains_key(&l) && !batch.contains(&l) {
+                    batch.push(l);
+                    asked += 1;
+                }
+            }
+        }
+        batch.truncate(self.left());
+        batch
+    }
+
+    /// Moves every walker after a ranked round: to its best evaluated neighbour if that is
+    /// lower; else it stays while neighbours are left to ask; else (a local minimum) to a
+    /// fresh layout, else it retires.
+    fn advance_ranked(&mut self) {
+        let mut fresh = Vec::new();
+        for k in 0..self.walkers.len() {
+            if self.walkers[k].retired {
+                continue;
+            }
+            let at = self.walkers[k].at;
+            if !self.gradients.contains_key(&at) {
+                // Its gradient was asked this round (a failed one leaves it at a minimum).
+                if self.values.get(&at).is_some_and(|v| !v.is_nan()) {
+                    continue;
+                }
+            }
+            let here = self.values.get(&at).copied().unwrap_or(f64::NAN);
+            let mut best: Option<(u64, f64)> = None;
+            let mut left = false;
+            for i in 0..self.nc {
+                let n = at ^ (1 << i);
+                match self.values.get(&n) {
+                    Some(&v) => {
+                        if best.is_none_or(|(_, b)| better(v, b)) {
+                            best = Some((n, v));
+                        }
+                    }
+                    None => left = true,
+                }
+            }
+            match best {
+                Some((n, v)) if better(v, here) => self.walkers[k].at = n,
+                _ if left && self.gradients.contains_key(&at) => {}
+                _ => match self.draw(&fresh) {
+                    Some(l) => {
+                        fresh.push(l);
+                        self.walkers[k].at = l;
+                    }
+                    None => self.walkers[k].retired = true,
+                },
+            }
+        }
     }
 
     /// Moves every walker after a round: to its best neighbour if that is lower, else to a
@@ -223,6 +382,16 @@ impl Screen {
     pub fn record(&mut self, layout: u64, value: f64) {
         self.values.insert(layout, value);
         self.pending.retain(|&l| l != layout);
+    }
+
+    /// Hands back the value of a layout of the current batch with its gradient `d value /
+    /// d densities`, one entry per layer (for a layout [`Screen::wants_gradient`] names; a
+    /// missing one leaves the walker at a minimum).
+    pub fn record_with_gradient(&mut self, layout: u64, value: f64, gradient: Option<Vec<f64>>) {
+        if let Some(g) = gradient {
+            self.gradients.insert(layout, g);
+        }
+        self.record(layout, value);
     }
 
     /// Whether the batch handed out is fully answered.
@@ -347,5 +516,80 @@ mod tests {
         let mut s = Screen::new(2, 4, 0);
         run(&mut s, |l| if l == 0 { f64::NAN } else { 1.0 });
         assert_eq!(s.best(4), vec![(1, 1.0), (2, 1.0), (3, 1.0)]);
+    }
+
+    /// Runs a ranked screen against `f` with gradient `grad`, answering in reverse order.
+    fn run_ranked(
+        screen: &mut Screen,
+        f: impl Fn(u64) -> f64,
+        grad: impl Fn(u64) -> Vec<f64>,
+    ) -> Vec<(u64, bool)> {
+        let mut asked = Vec::new();
+        loop {
+            let batch = screen.next_batch();
+            if batch.is_empty() {
+                return asked;
+            }
+            let wants: Vec<bool> = batch.iter().map(|&(_, l)| screen.wants_gradient(l)).collect();
+            for (&(_, l), &w) in batch.iter().zip(&wants).rev() {
+                screen.record_with_gradient(l, f(l), w.then(|| grad(l)));
+            }
+            asked.extend(batch.into_iter().map(|(_, l)| l).zip(wants));
+        }
+    }
+
+    /// A separable landscape over 64 bits: `sum_i w_i b_i` with weights of both signs, whose
+    /// gradient (the weights, per unit density) ranks every flip exactly.
+    fn weights() -> Vec<f64> {
+        let mut rng = SplitMix64::new(9);
+        (0..64)
+            .map(|_| (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.3)
+            .collect()
+    }
+
+    #[test]
+    fn ranked_descent_reaches_the_minimum_with_a_few_flips_a_move() {
+        let w = weights();
+        let f = |l: u64| (0..64).map(|i| if l >> i & 1 == 1 { w[i] } else { 0.0 }).sum::<f64>();
+        let target: u64 = (0..64).filter(|&i| w[i] < 0.0).fold(0, |m, i| m | 1 << i);
+        let mut s = Screen::ranked(64, 2000, 1, 4);
+        assert!(s.is_ranked());
+        let asked = run_ranked(&mut s, f, |_| w.clone());
+        assert_eq!(s.best(1)[0].0, target, "the separable minimum");
+        // About 32 moves from a random layout: ranked, `flips` (4) plus the gradient at each
+        // layout moved to, for each of the two walkers; the plain descent asks 64 a move.
+        let first_hit = asked.iter().position(|&(l, _)| l == target).expect("reached");
+        assert!(first_hit < 2 * 40 * 5, "ranked reached it after {first_hit} asks");
+        let mut plain = Screen::new(64, 20_000, 1);
+        let plain_asked = run(&mut plain, f);
+        let plain_hit = plain_asked.iter().position(|&l| l == target).expect("plain reached");
+        assert!(plain_hit > 5 * first_hit, "plain {plain_hit} asks, ranked {first_hit}");
+        // Gradients were asked at walker layouts only, each once.
+        let with: Vec<u64> = asked.iter().filter(|a| a.1).map(|a| a.0).collect();
+        let mut unique = with.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), with.len(), "a gradient was asked twice");
+    }
+
+    #[test]
+    fn ranked_screen_is_reproducible_and_within_budget() {
+        let w = weights();
+        let f = |l: u64| {
+            (0..64).map(|i| if l >> i & 1 == 1 { w[i] } else { 0.0 }).sum::<f64>()
+                + ((l.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 60) as f64) * 0.05
+        };
+        let g = |l: u64| (0..64).map(|i| w[i] + ((l >> i & 1) as f64) * 0.01).collect();
+        let mut a = Screen::ranked(64, 300, 5, 8);
+        let asked = run_ranked(&mut a, f, g);
+        assert_eq!(asked.len(), 300);
+        let mut b = Screen::ranked(64, 300, 5, 8);
+        assert_eq!(run_ranked(&mut b, f, g), asked, "same job, same layouts");
+    }
+
+    #[test]
+    fn a_ranked_screen_of_few_layers_is_exhaustive() {
+        let s = Screen::ranked(8, 4096, 0, 8);
+        assert!(s.is_exhaustive() && !s.is_ranked());
     }
 }
