@@ -459,8 +459,87 @@ fn fixed_sections(
         }
     }
     if campaign.figure == Figure::Fig6 {
+        let bands: Vec<(String, proto::Band)> = campaign
+            .jobs
+            .iter()
+            .flat_map(|j| j.spec.bands.first().map(|b| (j.id.clone(), *b)))
+            .collect();
+        band_deltas(md, &loaded, &bands);
         fig6(md, &loaded, out, w);
     }
+}
+
+/// `S` summed over the cells of `grid` inside `band` (SPEC section 5's rule: a coordinate
+/// is inside `[a, b)` when `>= a - 1e-9` and `< b - 1e-9`), or `None` on an empty grid.
+fn band_sum(grid: &proto::SpectrumGrid, band: &proto::Band) -> Option<f64> {
+    let inside = |x: f64, [a, b]: [f64; 2]| x >= a - 1e-9 && x < b - 1e-9;
+    let mut sum = 0.0;
+    let mut cells = 0;
+    for (p, &mu) in grid.mu.iter().enumerate() {
+        if !inside(mu, band.mu_over_pi) {
+            continue;
+        }
+        for (q, &om) in grid.omega.iter().enumerate() {
+            if inside(om, band.omega) {
+                sum += grid.at(p, q)?;
+                cells += 1;
+            }
+        }
+    }
+    (cells > 0).then_some(sum)
+}
+
+/// For a Fig. 6 campaign with searches: every fixed entry's delta on each search's band,
+/// `L(entry, band) / L(reference, band)` from the stored spectra (the forward spectrum,
+/// the cells the band integral takes), the reference each group's first entry. So the
+/// designed crystal's delta (the searches' table) can be read beside the hand-made ones.
+fn band_deltas(
+    md: &mut String,
+    loaded: &[(&FixedEntry, Option<proto::EvaluationResponse>)],
+    bands: &[(String, proto::Band)],
+) {
+    if bands.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "## Fixed entries on the searches' bands
+");
+    let _ = writeln!(
+        md,
+        "`delta = L(entry, band) / L(reference, band)` from the stored forward spectra, the \
+         reference each group's first entry (compare with the searches' deltas above).\n"
+    );
+    let mut header = String::from("| group | entry |");
+    let mut rule = String::from("|---|---|");
+    for (id, b) in bands {
+        let _ = write!(
+            header,
+            " `{id}`: Ω [{}, {}), μ/π [{}, {}) |",
+            b.omega[0], b.omega[1], b.mu_over_pi[0], b.mu_over_pi[1]
+        );
+        rule.push_str("---|");
+    }
+    let _ = writeln!(md, "{header}\n{rule}");
+    let mut reference: Option<(&str, &proto::SpectrumGrid)> = None;
+    for (f, r) in loaded {
+        let Some(grid) = r.as_ref().and_then(|r| r.spectrum.as_ref()) else {
+            continue;
+        };
+        if reference.is_none_or(|(g, _)| g != f.group) {
+            reference = Some((&f.group, grid));
+        }
+        let Some((_, rg)) = reference else { continue };
+        let mut row = format!("| {} | `{}` |", f.group, f.id);
+        for (_, b) in bands {
+            match (band_sum(grid, b), band_sum(rg, b)) {
+                (Some(e), Some(r)) if r > 0.0 => {
+                    let _ = write!(row, " {:.3e} |", e / r);
+                }
+                _ => row.push_str(" n/a |"),
+            }
+        }
+        let _ = writeln!(md, "{row}");
+    }
+    let _ = writeln!(md);
 }
 
 fn fig6(
@@ -676,5 +755,28 @@ mod tests {
     fn fit_of_a_line() {
         let (s, _) = fit(&[(0.0, 1.0), (1.0, 1.5), (2.0, 2.0)]).expect("fit");
         assert!((s - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn band_sum_takes_the_cells_the_band_integral_takes() {
+        // mu/pi = 0, 0.5, 1 and Omega = 0, 0.5, 1.0, 1.5: S = 10 p + q.
+        let grid = proto::SpectrumGrid {
+            mu: vec![0.0, 0.5, 1.0],
+            omega: vec![0.0, 0.5, 1.0, 1.5],
+            energy: (0..3)
+                .flat_map(|p| (0..4).map(move |q| (10 * p + q) as f64))
+                .collect(),
+        };
+        // mu/pi [0.5, 1): row 1 only; Omega [0.5, 1.5): columns 1 and 2 (1.5 excluded).
+        let band = proto::Band {
+            omega: [0.5, 1.5],
+            mu_over_pi: [0.5, 1.0],
+        };
+        assert_eq!(band_sum(&grid, &band), Some(11.0 + 12.0));
+        let empty = proto::Band {
+            omega: [0.6, 0.9],
+            mu_over_pi: [0.5, 1.0],
+        };
+        assert_eq!(band_sum(&grid, &empty), None);
     }
 }
