@@ -138,6 +138,8 @@ async fn stand_in(delay: Duration) -> Result<(String, tokio::task::JoinHandle<()
                         fingerprint: req.experiment.fingerprint(),
                         elapsed_s: 0.0,
                         spectrum: None,
+                        band_gradient: None,
+                        smooth: None,
                     })
                 },
             ),
@@ -252,7 +254,7 @@ pub async fn run(evaluations: usize, synchronous_full: bool) -> Result<BenchRepo
         experiment: tiny_experiment(),
         band: crate::spec::stripes()[1],
         optimizer: proto::OptimizerOptions {
-            ftol: 0.0,
+            ftol: Some(0.0),
             maxfev: Some(evaluations.max(1) as u64),
             ..proto::OptimizerOptions::default()
         },

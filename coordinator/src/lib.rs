@@ -47,6 +47,10 @@ pub mod dashboard;
 pub mod error;
 pub mod fixed;
 pub mod jobs;
+// The port of SciPy's L-BFGS-B lives on branch `lbfgsb`; until it is merged, a stand-in
+// with its API.
+#[path = "lbfgsb_stand_in.rs"]
+pub mod lbfgsb;
 pub mod local;
 pub mod metrics;
 pub mod pool;

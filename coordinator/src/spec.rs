@@ -9,13 +9,24 @@
 use std::f64::consts::FRAC_PI_2;
 
 use crate::error::{Error, Result};
+use crate::lbfgsb::LbfgsbOptions;
 use crate::powell::{PowellError, PowellOptions};
 use crate::search::{
-    screen, seeds, Method, DEFAULT_POLISH, DEFAULT_SCREEN_BUDGET, MAX_SCREEN_BUDGET, MAX_STARTS,
+    screen, seeds, Local, Method, DEFAULT_POLISH, DEFAULT_SCREEN_BUDGET, MAX_SCREEN_BUDGET,
+    MAX_STARTS,
 };
 
 /// Longest accepted job name, in bytes.
 pub const MAX_NAME_LEN: usize = 200;
+
+/// Largest `optimizer.maxcor`: L-BFGS-B keeps `2 maxcor` vectors of `Nc` values and a
+/// `2 maxcor` square matrix, so a job's memory is bounded.
+pub const MAX_MAXCOR: u64 = 1000;
+/// Largest `optimizer.maxls`.
+pub const MAX_MAXLS: u64 = 1000;
+
+/// Powell's default `xtol` and `ftol` (SciPy's).
+const POWELL_TOL: f64 = 1e-4;
 
 /// The paper's five stripes `Gamma_i: Omega in [0, 2), mu / pi in [0.2 (i - 1), 0.2 i)`
 /// (SPEC section 6), with the edges written as decimal literals (`0.6`, not `3 * 0.2`), so a
@@ -71,6 +82,34 @@ impl DensityMap {
         }
     }
 
+    /// The unknowns of densities, `X = arccos(((dmax + dmin)/2 - d) / ((dmax - dmin)/2))`,
+    /// the argument clamped into `[-1, 1]` against rounding, and a density at a bound
+    /// mapped to its bound's `X` exactly (`0` for `dmin`, `pi` for `dmax`, as the screen's
+    /// layouts; the formula would give `~1e-8` off there, where `arccos` is steep): how an
+    /// L-BFGS-B search's points (densities) are shown in the job's `X`. `d(X(d))` is `d`
+    /// up to rounding; a row keeps the densities evaluated exactly beside it.
+    pub fn unknowns(&self, densities: &[f64]) -> Vec<f64> {
+        let mid = (self.hi + self.lo) / 2.0;
+        let half = (self.hi - self.lo) / 2.0;
+        densities
+            .iter()
+            .map(|&d| {
+                if d <= self.lo {
+                    0.0
+                } else if d >= self.hi {
+                    std::f64::consts::PI
+                } else {
+                    ((mid - d) / half).clamp(-1.0, 1.0).acos()
+                }
+            })
+            .collect()
+    }
+
+    /// The bounds of every density, `[dmin, dmax]`: L-BFGS-B's box.
+    pub fn bounds(&self, dimension: usize) -> Vec<(f64, f64)> {
+        vec![(self.lo, self.hi); dimension]
+    }
+
     /// `d(X)` for every coordinate.
     pub fn densities(&self, x: &[f64]) -> Vec<f64> {
         let mid = (self.hi + self.lo) / 2.0;
@@ -111,11 +150,127 @@ pub fn validate_experiment(experiment: &proto::Experiment) -> Result<physics::Ex
     Ok(domain)
 }
 
+/// The local search of a request: `method` itself, or a global job's `polish_method`
+/// (refused on any other method). An explicit `"powell"` polish is written as omitted, the
+/// form global jobs were stored in before L-BFGS-B polishes existed.
+fn resolve_local(opt: &mut proto::OptimizerOptions) -> Result<Local> {
+    match opt.method {
+        proto::OptimizerMethod::Powell | proto::OptimizerMethod::Lbfgsb
+            if opt.polish_method.is_some() =>
+        {
+            Err(Error::InvalidRequest(
+                "optimizer.polish_method: only for method \"global\"; omit it".to_owned(),
+            ))
+        }
+        proto::OptimizerMethod::Powell => Ok(Local::Powell),
+        proto::OptimizerMethod::Lbfgsb => Ok(Local::Lbfgsb),
+        proto::OptimizerMethod::Global => match opt.polish_method {
+            None | Some(proto::PolishMethod::Powell) => {
+                opt.polish_method = None;
+                Ok(Local::Powell)
+            }
+            Some(proto::PolishMethod::Lbfgsb) => Ok(Local::Lbfgsb),
+        },
+    }
+}
+
+/// Refuses the options of the other local search, naming the first one set, and writes
+/// `local`'s defaults into the request (so the stored request says what ran).
+fn fill_local_options(opt: &mut proto::OptimizerOptions, local: Local) -> Result<()> {
+    let only = |field: &str, what: &str| {
+        Error::InvalidRequest(format!(
+            "optimizer.{field}: only for {what}; omit it (this job's local search is {})",
+            local.name()
+        ))
+    };
+    match local {
+        Local::Powell => {
+            let lbfgsb = "L-BFGS-B (method \"lbfgsb\", or polish_method \"lbfgsb\")";
+            for (field, set) in [
+                ("maxcor", opt.maxcor.is_some()),
+                ("gtol", opt.gtol.is_some()),
+                ("maxls", opt.maxls.is_some()),
+                ("maxfun", opt.maxfun.is_some()),
+            ] {
+                if set {
+                    return Err(only(field, lbfgsb));
+                }
+            }
+            opt.xtol.get_or_insert(POWELL_TOL);
+            opt.ftol.get_or_insert(POWELL_TOL);
+        }
+        Local::Lbfgsb => {
+            let powell = "Powell";
+            if opt.xtol.is_some() {
+                return Err(only("xtol", powell));
+            }
+            if opt.maxfev.is_some() {
+                return Err(only("maxfev", "Powell (L-BFGS-B's limit is maxfun)"));
+            }
+            if opt.direc.is_some() {
+                return Err(only("direc", powell));
+            }
+            let d = LbfgsbOptions::default();
+            opt.maxcor.get_or_insert(d.maxcor as u64);
+            opt.ftol.get_or_insert(d.ftol);
+            opt.gtol.get_or_insert(d.gtol);
+            opt.maxls.get_or_insert(d.maxls as u64);
+            opt.maxiter.get_or_insert(d.maxiter);
+            opt.maxfun.get_or_insert(d.maxfun);
+        }
+    }
+    Ok(())
+}
+
+/// L-BFGS-B's options from a request whose defaults [`fill_local_options`] wrote, each
+/// checked against its rule (400 naming it).
+fn lbfgsb_options(opt: &proto::OptimizerOptions) -> Result<LbfgsbOptions> {
+    let bad =
+        |field: &str, rule: String| Error::InvalidRequest(format!("optimizer.{field}: {rule}"));
+    let count = |field: &str, v: Option<u64>, most: u64| -> Result<u64> {
+        let v = v.unwrap_or(0);
+        if !(1..=most).contains(&v) {
+            return Err(bad(field, format!("must be between 1 and {most}, got {v}")));
+        }
+        Ok(v)
+    };
+    let tolerance = |field: &str, v: Option<f64>| -> Result<f64> {
+        match v {
+            Some(v) if v.is_finite() && v >= 0.0 => Ok(v),
+            other => Err(bad(
+                field,
+                format!(
+                    "must be finite and at least 0, got {}",
+                    other.unwrap_or(f64::NAN)
+                ),
+            )),
+        }
+    };
+    let to_usize = |field: &str, v: u64| {
+        usize::try_from(v).map_err(|_| bad(field, format!("too large, got {v}")))
+    };
+    let options = LbfgsbOptions {
+        maxcor: to_usize("maxcor", count("maxcor", opt.maxcor, MAX_MAXCOR)?)?,
+        ftol: tolerance("ftol", opt.ftol)?,
+        gtol: tolerance("gtol", opt.gtol)?,
+        maxls: to_usize("maxls", count("maxls", opt.maxls, MAX_MAXLS)?)?,
+        maxiter: count("maxiter", opt.maxiter, u64::MAX)?,
+        maxfun: count("maxfun", opt.maxfun, u64::MAX)?,
+    };
+    // The port's own rules, should they be stricter than the ones above.
+    options
+        .validate()
+        .map_err(|e| Error::InvalidRequest(format!("optimizer: {e}")))?;
+    Ok(options)
+}
+
 /// Checks the options of multi-start and global searches, fills their defaults in (so the
-/// stored request says what ran) and resolves them. `"powell"` without `starts` leaves the
-/// request as it was, so jobs stored before these options existed keep their canonical form.
+/// stored request says what ran) and resolves them. A single search without `starts`
+/// leaves the request as it was, so jobs stored before these options existed keep their
+/// canonical form.
 fn resolve_method(
     opt: &mut proto::OptimizerOptions,
+    local: Local,
     dimension: usize,
     x0: &[f64],
 ) -> Result<Method> {
@@ -128,7 +283,7 @@ fn resolve_method(
         )
     };
     match opt.method {
-        proto::OptimizerMethod::Powell => {
+        proto::OptimizerMethod::Powell | proto::OptimizerMethod::Lbfgsb => {
             if opt.screen_budget.is_some() {
                 return Err(only_global("screen_budget"));
             }
@@ -142,7 +297,7 @@ fn resolve_method(
                         "only seeds `starts` (a count) or the global screen; omit it".to_owned(),
                     ));
                 }
-                return Ok(Method::Powell);
+                return Ok(Method::Single(local));
             };
             let points = match starts {
                 proto::Starts::Count(m) => {
@@ -201,14 +356,14 @@ fn resolve_method(
                     points.clone()
                 }
             };
-            Ok(Method::MultiStart(points))
+            Ok(Method::MultiStart(local, points))
         }
         proto::OptimizerMethod::Global => {
             if opt.starts.is_some() {
                 return Err(bad(
                     "starts",
-                    "only for method \"powell\" (a global search's polishes start from the \
-                     best screened layouts)"
+                    "only for methods \"powell\" and \"lbfgsb\" (a global search's \
+                     polishes start from the best screened layouts)"
                         .to_owned(),
                 ));
             }
@@ -241,6 +396,7 @@ fn resolve_method(
                 budget,
                 polish: polish as usize,
                 seed,
+                local,
             })
         }
     }
@@ -261,8 +417,14 @@ pub struct JobSpec {
     pub bands: Vec<proto::Band>,
     /// The mapping from unknowns to densities.
     pub map: DensityMap,
-    /// Powell's options (of every Powell search of the job).
+    /// Powell's options (of every Powell search of the job; the defaults when it runs
+    /// none).
     pub powell: PowellOptions,
+    /// L-BFGS-B's options (of every L-BFGS-B search of the job; the defaults when it runs
+    /// none).
+    pub lbfgsb: LbfgsbOptions,
+    /// L-BFGS-B's box: `density_range` for every crystal density.
+    pub bounds: Vec<(f64, f64)>,
     /// How the job searches.
     pub method: Method,
 }
@@ -300,6 +462,8 @@ impl JobSpec {
                     .to_owned(),
             ));
         }
+        let local = resolve_local(&mut request.optimizer)?;
+        fill_local_options(&mut request.optimizer, local)?;
         let opt = &request.optimizer;
         let x0 = match &opt.x0 {
             None => vec![FRAC_PI_2; dimension],
@@ -327,12 +491,23 @@ impl JobSpec {
             })
             .transpose()
         };
-        let powell = PowellOptions {
-            xtol: opt.xtol,
-            ftol: opt.ftol,
-            maxiter: to_usize("maxiter", opt.maxiter)?,
-            maxfev: to_usize("maxfev", opt.maxfev)?,
-            direc: opt.direc.clone(),
+        if dimension == 0 {
+            return Err(Error::InvalidExperiment(
+                "column.crystal: a search needs at least one crystal cell layer".to_owned(),
+            ));
+        }
+        let (powell, lbfgsb) = match local {
+            Local::Powell => (
+                PowellOptions {
+                    xtol: opt.xtol.unwrap_or(POWELL_TOL),
+                    ftol: opt.ftol.unwrap_or(POWELL_TOL),
+                    maxiter: to_usize("maxiter", opt.maxiter)?,
+                    maxfev: to_usize("maxfev", opt.maxfev)?,
+                    direc: opt.direc.clone(),
+                },
+                LbfgsbOptions::default(),
+            ),
+            Local::Lbfgsb => (PowellOptions::default(), lbfgsb_options(opt)?),
         };
         powell.validate(dimension).map_err(|e| match e {
             PowellError::InvalidOption { field, reason } => {
@@ -344,7 +519,7 @@ impl JobSpec {
             other => Error::InvalidRequest(format!("optimizer: {other}")),
         })?;
 
-        let method = resolve_method(&mut request.optimizer, dimension, &x0)?;
+        let method = resolve_method(&mut request.optimizer, local, dimension, &x0)?;
         if !global {
             request.optimizer.x0 = Some(x0.clone());
         }
@@ -357,8 +532,10 @@ impl JobSpec {
             dimension,
             x0,
             bands,
+            bounds: map.bounds(dimension),
             map,
             powell,
+            lbfgsb,
             method,
         })
     }
@@ -432,11 +609,65 @@ mod tests {
         assert!(m.densities(&[f64::INFINITY])[0].is_nan());
     }
 
-    /// Bad options of multi-start and global searches, each with the field it must name.
+    /// Bad options of multi-start, global and L-BFGS-B searches, each with the field it
+    /// must name.
     fn search_cases() -> Vec<(serde_json::Value, &'static str, bool)> {
         let job =
             |o: serde_json::Value| json!({"experiment": tiny(), "band": band(), "optimizer": o});
+        let lbfgsb = |extra: serde_json::Value| {
+            let mut o = json!({"method": "lbfgsb"});
+            if let (Some(o), Some(e)) = (o.as_object_mut(), extra.as_object()) {
+                o.extend(e.clone());
+            }
+            job(o)
+        };
         vec![
+            (lbfgsb(json!({"maxcor": 0})), "optimizer.maxcor", false),
+            (lbfgsb(json!({"maxcor": 1001})), "optimizer.maxcor", false),
+            (lbfgsb(json!({"ftol": -1e-9})), "optimizer.ftol", false),
+            (lbfgsb(json!({"gtol": -1.0})), "optimizer.gtol", false),
+            (lbfgsb(json!({"maxls": 0})), "optimizer.maxls", false),
+            (lbfgsb(json!({"maxiter": 0})), "optimizer.maxiter", false),
+            (lbfgsb(json!({"maxfun": 0})), "optimizer.maxfun", false),
+            (lbfgsb(json!({"xtol": 1e-3})), "optimizer.xtol", false),
+            (lbfgsb(json!({"maxfev": 10})), "optimizer.maxfev", false),
+            (
+                lbfgsb(json!({"direc": [[1.0, 0.0], [0.0, 1.0]]})),
+                "optimizer.direc",
+                false,
+            ),
+            (lbfgsb(json!({"polish": 2})), "optimizer.polish", false),
+            (
+                lbfgsb(json!({"polish_method": "lbfgsb"})),
+                "optimizer.polish_method",
+                false,
+            ),
+            (lbfgsb(json!({"seed": 1})), "optimizer.seed", false),
+            (lbfgsb(json!({"starts": 0})), "optimizer.starts", false),
+            (job(json!({"maxcor": 5})), "optimizer.maxcor", false),
+            (job(json!({"gtol": 1e-6})), "optimizer.gtol", false),
+            (job(json!({"maxls": 5})), "optimizer.maxls", false),
+            (job(json!({"maxfun": 5})), "optimizer.maxfun", false),
+            (
+                job(json!({"polish_method": "powell"})),
+                "optimizer.polish_method",
+                false,
+            ),
+            (
+                job(json!({"method": "global", "maxfun": 5})),
+                "optimizer.maxfun",
+                false,
+            ),
+            (
+                job(json!({"method": "global", "polish_method": "lbfgsb", "xtol": 1e-3})),
+                "optimizer.xtol",
+                false,
+            ),
+            (
+                job(json!({"method": "global", "polish_method": "lbfgsb", "gtol": -1.0})),
+                "optimizer.gtol",
+                false,
+            ),
             (
                 job(json!({"method": "global", "polish": 0})),
                 "optimizer.polish",
@@ -501,7 +732,8 @@ mod tests {
             Method::Global {
                 budget: DEFAULT_SCREEN_BUDGET,
                 polish: DEFAULT_POLISH as usize,
-                seed: 0
+                seed: 0,
+                local: Local::Powell,
             }
         );
         let o = &global.request.optimizer;
@@ -516,7 +748,7 @@ mod tests {
             "experiment": tiny(), "band": band(), "optimizer": {"starts": 3, "seed": 5}
         })))
         .expect("multi");
-        let Method::MultiStart(points) = &multi.method else {
+        let Method::MultiStart(Local::Powell, points) = &multi.method else {
             panic!("{:?}", multi.method)
         };
         assert_eq!(points.len(), 3);
@@ -533,10 +765,118 @@ mod tests {
 
         let plain =
             JobSpec::new(request(json!({"experiment": tiny(), "band": band()}))).expect("plain");
-        assert_eq!(plain.method, Method::Powell);
-        let v: serde_json::Value =
-            serde_json::from_str(&plain.canonical_json().expect("json")).expect("json");
+        assert_eq!(plain.method, Method::Single(Local::Powell));
+        let text = plain.canonical_json().expect("json");
+        let v: serde_json::Value = serde_json::from_str(&text).expect("json");
         assert!(v["optimizer"].get("seed").is_none(), "{v}");
+        // A Powell job's stored request is what it was before L-BFGS-B existed, byte for
+        // byte (campaigns find their jobs by it).
+        assert!(
+            text.contains(
+                r#""optimizer":{"method":"powell","xtol":0.0001,"ftol":0.0001,"maxiter":null,"maxfev":null,"x0":[1.5707963267948966,1.5707963267948966],"direc":null}"#
+            ),
+            "{text}"
+        );
+        // So is a Powell-polished global job's, whether or not it says so.
+        for o in [
+            json!({"method": "global"}),
+            json!({"method": "global", "polish_method": "powell"}),
+        ] {
+            let g = JobSpec::new(request(
+                json!({"experiment": tiny(), "band": band(), "optimizer": o}),
+            ))
+            .expect("global");
+            assert_eq!(g.canonical_json().ok(), global.canonical_json().ok());
+        }
+    }
+
+    #[test]
+    fn lbfgsb_jobs_resolve_and_fill_scipys_defaults() {
+        let one = JobSpec::new(request(json!({
+            "experiment": tiny(), "band": band(), "optimizer": {"method": "lbfgsb"}
+        })))
+        .expect("lbfgsb");
+        assert_eq!(one.method, Method::Single(Local::Lbfgsb));
+        assert_eq!(one.lbfgsb, LbfgsbOptions::default());
+        assert_eq!(one.bounds, vec![(0.4, 1.6); 2]);
+        let o = &one.request.optimizer;
+        assert_eq!(
+            (o.maxcor, o.ftol, o.gtol, o.maxls, o.maxiter, o.maxfun),
+            (
+                Some(10),
+                Some(2.220446049250313e-09),
+                Some(1e-5),
+                Some(20),
+                Some(15000),
+                Some(15000)
+            )
+        );
+        assert_eq!((o.xtol, &o.x0), (None, &Some(vec![FRAC_PI_2; 2])));
+        let back = JobSpec::from_stored(&one.canonical_json().expect("json")).expect("back");
+        assert_eq!(back, one);
+        // Given options are kept, and an explicit default is the same job.
+        let tuned = JobSpec::new(request(json!({
+            "experiment": tiny(), "band": band(),
+            "optimizer": {"method": "lbfgsb", "maxcor": 5, "ftol": 1e-12, "gtol": 0.0,
+                          "maxls": 7, "maxiter": 30, "maxfun": 40, "starts": 2}
+        })))
+        .expect("tuned");
+        assert_eq!(
+            tuned.lbfgsb,
+            LbfgsbOptions {
+                maxcor: 5,
+                ftol: 1e-12,
+                gtol: 0.0,
+                maxls: 7,
+                maxiter: 30,
+                maxfun: 40,
+            }
+        );
+        let Method::MultiStart(Local::Lbfgsb, points) = &tuned.method else {
+            panic!("{:?}", tuned.method)
+        };
+        assert_eq!(points.len(), 2);
+        let explicit = JobSpec::new(request(json!({
+            "experiment": tiny(), "band": band(),
+            "optimizer": {"method": "L-BFGS-B", "maxcor": 10, "gtol": 1e-5}
+        })))
+        .expect("explicit");
+        assert_eq!(explicit.canonical_json().ok(), one.canonical_json().ok());
+
+        let polished = JobSpec::new(request(json!({
+            "experiment": tiny(), "band": band(),
+            "optimizer": {"method": "global", "polish_method": "lbfgsb", "polish": 2}
+        })))
+        .expect("global");
+        assert_eq!(
+            polished.method,
+            Method::Global {
+                budget: DEFAULT_SCREEN_BUDGET,
+                polish: 2,
+                seed: 0,
+                local: Local::Lbfgsb,
+            }
+        );
+        assert_eq!(
+            polished.request.optimizer.polish_method,
+            Some(proto::PolishMethod::Lbfgsb)
+        );
+        assert_eq!(polished.request.optimizer.maxfun, Some(15000));
+    }
+
+    #[test]
+    fn unknowns_of_densities_invert_the_map() {
+        let m = DensityMap::new([0.4, 1.6]);
+        assert_eq!(m.unknowns(&[1.0]), vec![FRAC_PI_2]);
+        assert_eq!(m.unknowns(&[0.4, 1.6]), vec![0.0, std::f64::consts::PI]);
+        for d in [0.4, 0.41, 0.7, 1.0, 1.3, 1.599, 1.6] {
+            let back = m.densities(&m.unknowns(&[d]))[0];
+            assert!((back - d).abs() < 1e-12, "{d} -> {back}");
+        }
+        // Rounding past a bound is clamped, not NaN.
+        let past = f64::from_bits(1.6f64.to_bits() + 1);
+        assert_eq!(m.unknowns(&[past]), vec![std::f64::consts::PI]);
+        assert!(m.unknowns(&[f64::NAN])[0].is_nan());
     }
 
     #[test]

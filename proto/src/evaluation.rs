@@ -56,6 +56,13 @@ pub struct EvaluationRequest {
     /// Whether the response carries the spectrum grid (default `false`).
     #[cfg_attr(feature = "openapi", schema(required = false))]
     pub spectrum: bool,
+    /// Whether the response carries `band_gradient` and `smooth`, the exact gradient of
+    /// every band energy in the crystal densities (default `false`; SPEC section 6,
+    /// "Gradient": it costs a backward pass after the pulse). Not written when `false`, so
+    /// a request without it serialises as before the field existed.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    #[cfg_attr(feature = "openapi", schema(required = false))]
+    pub gradient: bool,
 }
 
 #[derive(Deserialize)]
@@ -68,6 +75,8 @@ struct EvaluationRequestDe {
     bands: Vec<Band>,
     #[serde(default)]
     spectrum: bool,
+    #[serde(default)]
+    gradient: bool,
 }
 
 map_only!(EvaluationRequest, EvaluationRequestDe);
@@ -145,6 +154,18 @@ pub struct EvaluationResponse {
     /// The spectrum grid when the request asked for it, else `null`.
     #[serde(default)]
     pub spectrum: Option<SpectrumGrid>,
+    /// With `"gradient": true`: `dL_b / dd_i`, one row per requested band (request order),
+    /// one entry per crystal layer (`d_i` the relative density), every entry finite.
+    /// Absent (never `null`) otherwise, so an answer without it is the JSON it always was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = Vec<Vec<f64>>))]
+    pub band_gradient: Option<Vec<Vec<f64>>>,
+    /// With `"gradient": true`: `false` when a contact reached its tangential cap or opened
+    /// or closed during the pulse, so the gradient is that of the branch taken (SPEC
+    /// section 6). Absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = bool))]
+    pub smooth: Option<bool>,
 }
 
 /// `Some(v)` when `v` is finite, else `None`: how a worker fills `group_velocity`.
@@ -177,6 +198,8 @@ mod tests {
             fingerprint: Experiment::default().fingerprint(),
             elapsed_s: 0.08,
             spectrum: None,
+            band_gradient: None,
+            smooth: None,
         }
     }
 
@@ -188,6 +211,7 @@ mod tests {
         assert_eq!(r.densities, vec![1.0, 0.4]);
         assert!(r.bands.is_empty());
         assert!(!r.spectrum);
+        assert!(!r.gradient);
 
         let err = serde_json::from_value::<EvaluationRequest>(json!({"bands": []}))
             .expect_err("densities required")
@@ -230,6 +254,8 @@ mod tests {
             json!({"densities": ["1.0"]}),
             json!({"densities": [], "spectrum": "yes"}),
             json!({"densities": [], "spectrum": 1}),
+            json!({"densities": [], "gradient": "yes"}),
+            json!({"densities": [], "gradient": null}),
             json!({"densities": [], "bands": {"omega": [0, 2], "mu_over_pi": [0, 1]}}),
             json!({"densities": [], "bands": [{"omega": [0, 1, 2], "mu_over_pi": [0, 1]}]}),
         ] {
@@ -261,12 +287,54 @@ mod tests {
                 mu_over_pi: [0.6, 0.8],
             }],
             spectrum: true,
+            gradient: false,
         };
         let s = serde_json::to_string(&r).expect("serialize");
         assert_eq!(
             serde_json::from_str::<EvaluationRequest>(&s).expect("parse"),
             r
         );
+        // Without a gradient the request is written as before the field existed (stored
+        // requests compare byte for byte); with one it says so and reads back.
+        assert!(!s.contains("gradient"), "{s}");
+        let asked = EvaluationRequest {
+            gradient: true,
+            ..r
+        };
+        let s = serde_json::to_string(&asked).expect("serialize");
+        assert!(s.contains("\"gradient\":true"), "{s}");
+        assert_eq!(
+            serde_json::from_str::<EvaluationRequest>(&s).expect("parse"),
+            asked
+        );
+    }
+
+    #[test]
+    fn response_without_gradient_is_written_as_before_and_with_it_round_trips() {
+        // The exact text of an answer to a request without gradient: no new key.
+        let s = serde_json::to_string(&response()).expect("serialize");
+        assert!(!s.contains("band_gradient") && !s.contains("smooth"), "{s}");
+        let back: EvaluationResponse = serde_json::from_str(&s).expect("parse");
+        assert_eq!(back.band_gradient, None);
+        assert_eq!(back.smooth, None);
+
+        let mut r = response();
+        r.band_gradient = Some(vec![
+            vec![1.5e-9, -0.0, 3.0e-12],
+            vec![0.1 + 0.2, 0.0, -1e-300],
+        ]);
+        r.smooth = Some(false);
+        let v = serde_json::to_value(&r).expect("serialize");
+        assert_eq!(v["smooth"], json!(false));
+        assert_eq!(v["band_gradient"].as_array().map(Vec::len), Some(2));
+        let s = serde_json::to_string(&r).expect("serialize");
+        let back: EvaluationResponse = serde_json::from_str(&s).expect("parse");
+        assert_eq!(back, r);
+        // Bit for bit, -0.0 included.
+        let bits = |g: &Option<Vec<Vec<f64>>>| -> Vec<u64> {
+            g.iter().flatten().flatten().map(|v| v.to_bits()).collect()
+        };
+        assert_eq!(bits(&back.band_gradient), bits(&r.band_gradient));
     }
 
     #[test]

@@ -48,7 +48,7 @@ struct JobRequestDe {
 map_only!(JobRequest, JobRequestDe);
 
 /// The search method (SPEC section 7): `"powell"` (`"Powell"`, SciPy's spelling, is
-/// accepted too) or `"global"`.
+/// accepted too), `"lbfgsb"` (`"L-BFGS-B"` too) or `"global"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum OptimizerMethod {
@@ -56,13 +56,30 @@ pub enum OptimizerMethod {
     #[default]
     #[serde(rename = "powell", alias = "Powell")]
     Powell,
-    /// A screen of binary layouts, then Powell polishes from the best of them.
+    /// A screen of binary layouts, then Powell (or L-BFGS-B) polishes from the best of them.
     #[serde(rename = "global")]
     Global,
+    /// SciPy's L-BFGS-B over the crystal densities themselves, bounded by `density_range`,
+    /// with the exact gradient the workers compute (SPEC sections 6-7).
+    #[serde(rename = "lbfgsb", alias = "L-BFGS-B")]
+    Lbfgsb,
 }
 
-/// `optimizer.starts` of a Powell job: the starting points themselves, or how many (`x0`
-/// and `M - 1` points seeded by `seed`).
+/// `optimizer.polish_method` of a global job: the local search each polish runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub enum PolishMethod {
+    /// Powell from the layout's `X` (the default: the global search as it always was).
+    #[default]
+    #[serde(rename = "powell", alias = "Powell")]
+    Powell,
+    /// L-BFGS-B from the layout's densities.
+    #[serde(rename = "lbfgsb", alias = "L-BFGS-B")]
+    Lbfgsb,
+}
+
+/// `optimizer.starts` of a Powell or L-BFGS-B job: the starting points themselves (in `X`),
+/// or how many (`x0` and `M - 1` points seeded by `seed`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
@@ -74,7 +91,9 @@ pub enum Starts {
 }
 
 /// Options of the search, named and defaulted as SciPy's
-/// `minimize(method="Powell", options=...)` (SPEC section 7).
+/// `minimize(method="Powell", options=...)` and `minimize(method="L-BFGS-B", options=...)`
+/// (SPEC section 7). An option of the other method is refused, naming it; `null` (or
+/// omitted) takes the method's default, which the stored request then spells out.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[cfg_attr(
     feature = "openapi",
@@ -82,25 +101,30 @@ pub enum Starts {
     serde(default, deny_unknown_fields)
 )]
 pub struct OptimizerOptions {
-    /// `"powell"` (default) or `"global"`.
+    /// `"powell"` (default), `"lbfgsb"` or `"global"`.
     pub method: OptimizerMethod,
-    /// Tolerance on `X` of the line searches (default `1e-4`).
-    pub xtol: f64,
-    /// Relative tolerance on the objective for convergence (default `1e-4`).
-    pub ftol: f64,
-    /// Maximum number of iterations; `null` means SciPy's default (`1000 Nc` when `maxfev` is
-    /// also `null`).
+    /// Powell only: tolerance on `X` of the line searches (default `1e-4`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub xtol: Option<f64>,
+    /// Relative tolerance on the objective for convergence: Powell's (default `1e-4`), or
+    /// L-BFGS-B's `(f_k - f_{k+1}) / max(|f_k|, |f_{k+1}|, 1) <= ftol` (default
+    /// `2.220446049250313e-09`, SciPy's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ftol: Option<f64>,
+    /// Maximum number of iterations; `null` means SciPy's default (Powell: `1000 Nc` when
+    /// `maxfev` is also `null`; L-BFGS-B: `15000`).
     pub maxiter: Option<u64>,
-    /// Maximum number of objective evaluations; `null` means SciPy's default (`1000 Nc` when
-    /// `maxiter` is also `null`).
+    /// Powell only: maximum number of objective evaluations; `null` means SciPy's default
+    /// (`1000 Nc` when `maxiter` is also `null`). L-BFGS-B's is `maxfun`.
     pub maxfev: Option<u64>,
     /// Starting point, length `column.crystal`; `null` means all `pi / 2` (the homogeneous
     /// column).
     pub x0: Option<Vec<f64>>,
-    /// Initial set of direction vectors, `Nc` rows of length `Nc`; `null` means the identity.
+    /// Powell only: initial set of direction vectors, `Nc` rows of length `Nc`; `null`
+    /// means the identity.
     pub direc: Option<Vec<Vec<f64>>>,
-    /// `"powell"` only: several concurrent searches, the best wins. Omitted: one search
-    /// from `x0`.
+    /// `"powell"` and `"lbfgsb"`: several concurrent searches, the best wins. Omitted: one
+    /// search from `x0`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub starts: Option<Starts>,
     /// `"global"` only: most binary layouts screened (default 4096); exhaustive when
@@ -113,6 +137,24 @@ pub struct OptimizerOptions {
     /// Seed of the seeded screen (`"global"`) and of seeded starts (default 0).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
+    /// `"global"` only: the local search of each polish, `"powell"` (default) or
+    /// `"lbfgsb"`. The stored request of a Powell-polished job omits it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polish_method: Option<PolishMethod>,
+    /// L-BFGS-B only: the number of corrections kept for the limited-memory Hessian
+    /// (default 10).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub maxcor: Option<u64>,
+    /// L-BFGS-B only: stop when the largest component of the projected gradient is at most
+    /// this (default `1e-5`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gtol: Option<f64>,
+    /// L-BFGS-B only: most evaluations of one line search (default 20).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub maxls: Option<u64>,
+    /// L-BFGS-B only: maximum number of objective evaluations (default 15000).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub maxfun: Option<u64>,
 }
 
 #[derive(Deserialize)]
@@ -123,8 +165,8 @@ pub struct OptimizerOptions {
 )]
 struct OptimizerOptionsDe {
     method: OptimizerMethod,
-    xtol: f64,
-    ftol: f64,
+    xtol: Option<f64>,
+    ftol: Option<f64>,
     maxiter: Option<u64>,
     maxfev: Option<u64>,
     x0: Option<Vec<f64>>,
@@ -133,6 +175,11 @@ struct OptimizerOptionsDe {
     screen_budget: Option<u64>,
     polish: Option<u64>,
     seed: Option<u64>,
+    polish_method: Option<PolishMethod>,
+    maxcor: Option<u64>,
+    gtol: Option<f64>,
+    maxls: Option<u64>,
+    maxfun: Option<u64>,
 }
 
 map_only!(OptimizerOptions, OptimizerOptionsDe);
@@ -141,8 +188,8 @@ impl Default for OptimizerOptions {
     fn default() -> Self {
         OptimizerOptions {
             method: OptimizerMethod::Powell,
-            xtol: 1e-4,
-            ftol: 1e-4,
+            xtol: None,
+            ftol: None,
             maxiter: None,
             maxfev: None,
             x0: None,
@@ -151,6 +198,11 @@ impl Default for OptimizerOptions {
             screen_budget: None,
             polish: None,
             seed: None,
+            polish_method: None,
+            maxcor: None,
+            gtol: None,
+            maxls: None,
+            maxfun: None,
         }
     }
 }
@@ -218,24 +270,43 @@ pub struct Best {
 }
 
 /// The outcome of a finished search, as SciPy's `OptimizeResult` names it; `fun` is `delta`.
+/// A Powell result has `direc`; an L-BFGS-B one `jac` and `njev` instead.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct JobResult {
-    /// Final unknowns `X_f`.
+    /// Final unknowns `X_f` (of an L-BFGS-B search: its densities mapped back,
+    /// `X = arccos(((dmax + dmin)/2 - d) / ((dmax - dmin)/2))`).
     pub x: Vec<f64>,
+    /// The relative densities of the result, `d(X_f)` (of an L-BFGS-B search: the point
+    /// it ended on, exactly).
+    #[serde(default)]
+    pub densities: Vec<f64>,
     /// `delta = L^(X_f)`; `null` when the search ended on NaN (status 3: JSON has no NaN).
     #[cfg_attr(feature = "openapi", schema(nullable))]
     pub fun: f64,
     /// Objective evaluations (cache hits included, as SciPy counts calls).
     pub nfev: u64,
-    /// Powell iterations.
+    /// Iterations of the search.
     pub nit: u64,
-    /// SciPy's status: 0 converged, 1 `maxfev` reached, 2 `maxiter` reached, 3 NaN met.
+    /// SciPy's status. Powell: 0 converged, 1 `maxfev` reached, 2 `maxiter` reached, 3 NaN
+    /// met; L-BFGS-B: 0 converged, 1 a limit reached, 2 abnormal (e.g. the line search
+    /// failed).
     pub status: i32,
     /// SciPy's message, e.g. `Optimization terminated successfully.`
     pub message: String,
-    /// Final direction set, `Nc` rows of length `Nc`.
-    pub direc: Vec<Vec<f64>>,
+    /// Powell: the final direction set, `Nc` rows of length `Nc`. Absent for L-BFGS-B.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = Vec<Vec<f64>>))]
+    pub direc: Option<Vec<Vec<f64>>>,
+    /// L-BFGS-B: the gradient of `fun` in the densities at the result, `d fun / d d_i`.
+    /// Absent for Powell.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = Vec<f64>))]
+    pub jac: Option<Vec<f64>>,
+    /// L-BFGS-B: gradient evaluations (every evaluation carries one). Absent for Powell.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = u64))]
+    pub njev: Option<u64>,
     /// A global or multi-start job's phases; absent for a single Powell search.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     // Absent, never `null`: not required, and not nullable either.
@@ -253,13 +324,15 @@ pub enum Phase {
     Powell,
     /// The global search's screen of binary layouts.
     Screen,
-    /// A Powell polish of the global search from one of the best layouts.
+    /// A polish of the global search (Powell or L-BFGS-B) from one of the best layouts.
     Polish,
+    /// A single L-BFGS-B search, or one of a multi-start L-BFGS-B job's.
+    Lbfgsb,
 }
 
 impl Phase {
     /// Every phase.
-    pub const ALL: [Phase; 3] = [Phase::Powell, Phase::Screen, Phase::Polish];
+    pub const ALL: [Phase; 4] = [Phase::Powell, Phase::Screen, Phase::Polish, Phase::Lbfgsb];
 
     /// The wire name, e.g. `"screen"` (also for storage).
     pub fn as_str(self) -> &'static str {
@@ -267,6 +340,7 @@ impl Phase {
             Phase::Powell => "powell",
             Phase::Screen => "screen",
             Phase::Polish => "polish",
+            Phase::Lbfgsb => "lbfgsb",
         }
     }
 }
@@ -281,7 +355,7 @@ pub struct Phases {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[cfg_attr(feature = "openapi", schema(value_type = ScreenSummary))]
     pub screen: Option<ScreenSummary>,
-    /// Every Powell search (the polishes of a global job, the starts of a multi-start one),
+    /// Every local search (the polishes of a global job, the starts of a multi-start one),
     /// in start order.
     pub starts: Vec<StartSummary>,
 }
@@ -300,11 +374,12 @@ pub struct ScreenSummary {
     pub fun: f64,
 }
 
-/// One Powell search of a global or multi-start job: its start and SciPy's fields.
+/// One local search (Powell or L-BFGS-B) of a global or multi-start job: its start and
+/// SciPy's fields.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct StartSummary {
-    /// `"polish"` or `"powell"`.
+    /// `"polish"`, `"powell"` or `"lbfgsb"`.
     pub phase: Phase,
     /// Its index (the `start` of its evaluations).
     pub start: u64,
@@ -330,17 +405,17 @@ pub struct StartSummary {
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct JobProgress {
-    /// The phase running now: `"screen"`, `"polish"` or `"powell"`.
+    /// The phase running now: `"screen"`, `"polish"`, `"powell"` or `"lbfgsb"`.
     pub phase: Phase,
     /// Screen layouts evaluated so far (0 without a screen).
     pub screen_done: u64,
     /// Layouts the screen will evaluate at most (0 without a screen).
     pub screen_total: u64,
-    /// Powell searches running now.
+    /// Local searches (Powell or L-BFGS-B) running now.
     pub starts_running: u64,
-    /// Powell searches finished.
+    /// Local searches finished.
     pub starts_done: u64,
-    /// Powell searches in all.
+    /// Local searches in all.
     pub starts_total: u64,
 }
 
@@ -419,6 +494,12 @@ pub struct EvaluationRow {
     /// Normalised objective `L^ = band_energy / baseline`; `null` when not finite.
     #[cfg_attr(feature = "openapi", schema(nullable))]
     pub value: f64,
+    /// `d value / d densities` (the band's `dL / dd_i` over the baseline), one entry per
+    /// crystal layer; `null` when none was computed (a search that needs no gradient, a
+    /// failed simulation, a row stored before gradients existed).
+    #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
+    pub gradient: Option<Vec<f64>>,
     /// `"worker"` or `"cache"`.
     pub source: EvaluationSource,
     /// URL of the worker that simulated it; `null` for a cache hit.
@@ -525,7 +606,14 @@ mod tests {
         assert_eq!(r.name.as_deref(), Some("run-04"));
         assert_eq!(r.experiment, Experiment::default());
         assert_eq!(r.band.mu_over_pi, [0.6, 0.8]);
-        assert_eq!(r.optimizer, OptimizerOptions::default());
+        assert_eq!(
+            r.optimizer,
+            OptimizerOptions {
+                xtol: Some(1e-4),
+                ftol: Some(1e-4),
+                ..OptimizerOptions::default()
+            }
+        );
     }
 
     #[test]
@@ -535,7 +623,8 @@ mod tests {
         assert_eq!(r.experiment, Experiment::default());
         let o = r.optimizer;
         assert_eq!(o.method, OptimizerMethod::Powell);
-        assert_eq!((o.xtol, o.ftol), (1e-4, 1e-4));
+        // Unset: the method's defaults, which the coordinator writes into the stored request.
+        assert_eq!((o.xtol, o.ftol), (None, None));
         assert_eq!((o.maxiter, o.maxfev), (None, None));
         assert_eq!((o.x0, o.direc), (None, None));
 
@@ -634,22 +723,125 @@ mod tests {
             status: JobStatus::Succeeded,
             result: Some(JobResult {
                 x: vec![0.1, 0.2],
+                densities: vec![0.41, 0.42],
                 fun: 0.039,
                 nfev: 300,
                 nit: 4,
                 status: 0,
                 message: "Optimization terminated successfully.".into(),
-                direc: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+                direc: Some(vec![vec![1.0, 0.0], vec![0.0, 1.0]]),
+                jac: None,
+                njev: None,
                 phases: None,
             }),
             ..j
         };
         let v = serde_json::to_value(&finished).expect("serialize");
         assert_eq!(v["status"], "succeeded");
-        for k in ["x", "fun", "nfev", "nit", "status", "message", "direc"] {
+        for k in [
+            "x",
+            "densities",
+            "fun",
+            "nfev",
+            "nit",
+            "status",
+            "message",
+            "direc",
+        ] {
             assert!(v["result"].get(k).is_some(), "result.{k}");
         }
-        assert_eq!(serde_json::from_value::<Job>(v).expect("parse"), finished);
+        for k in ["jac", "njev", "phases"] {
+            assert!(v["result"].get(k).is_none(), "result.{k}");
+        }
+        assert_eq!(
+            serde_json::from_value::<Job>(v).expect("parse"),
+            finished.clone()
+        );
+
+        // An L-BFGS-B result: jac and njev instead of direc.
+        let lbfgsb = JobResult {
+            direc: None,
+            jac: Some(vec![-1.5e-3, 0.0]),
+            njev: Some(300),
+            message: "CONVERGENCE: RELATIVE REDUCTION OF F <= FACTR*EPSMCH".into(),
+            ..finished.result.clone().expect("result")
+        };
+        let v = serde_json::to_value(&lbfgsb).expect("serialize");
+        assert!(v.get("direc").is_none(), "{v}");
+        assert_eq!(v["njev"], 300);
+        assert_eq!(v["jac"], json!([-1.5e-3, 0.0]));
+        assert_eq!(
+            serde_json::from_value::<JobResult>(v).expect("parse"),
+            lbfgsb
+        );
+        // A result stored before `densities` existed still reads.
+        let mut old = serde_json::to_value(&finished.result).expect("serialize");
+        old.as_object_mut().expect("object").remove("densities");
+        let old: JobResult = serde_json::from_value(old).expect("parse");
+        assert!(old.densities.is_empty());
+    }
+
+    #[test]
+    fn lbfgsb_options_parse_and_round_trip() {
+        let o: OptimizerOptions = serde_json::from_value(json!({
+            "method": "lbfgsb", "maxcor": 5, "ftol": 1e-12, "gtol": 1e-7, "maxls": 30,
+            "maxiter": 100, "maxfun": 200, "starts": 2, "seed": 4
+        }))
+        .expect("parse");
+        assert_eq!(o.method, OptimizerMethod::Lbfgsb);
+        assert_eq!(
+            (o.maxcor, o.ftol, o.gtol, o.maxls, o.maxiter, o.maxfun),
+            (
+                Some(5),
+                Some(1e-12),
+                Some(1e-7),
+                Some(30),
+                Some(100),
+                Some(200)
+            )
+        );
+        let s = serde_json::to_string(&o).expect("serialize");
+        assert_eq!(
+            serde_json::from_str::<OptimizerOptions>(&s).expect("parse"),
+            o
+        );
+        // SciPy's spelling of the method, and a global job's polish method.
+        let scipy: OptimizerOptions =
+            serde_json::from_value(json!({"method": "L-BFGS-B"})).expect("scipy");
+        assert_eq!(scipy.method, OptimizerMethod::Lbfgsb);
+        assert_eq!(
+            serde_json::to_value(OptimizerMethod::Lbfgsb).expect("json"),
+            json!("lbfgsb")
+        );
+        let g: OptimizerOptions =
+            serde_json::from_value(json!({"method": "global", "polish_method": "lbfgsb"}))
+                .expect("global");
+        assert_eq!(g.polish_method, Some(PolishMethod::Lbfgsb));
+        for bad in [
+            json!({"polish_method": "nelder-mead"}),
+            json!({"maxcor": -1}),
+            json!({"maxls": 1.5}),
+            json!({"gtol": "small"}),
+            json!({"maxfun": []}),
+        ] {
+            assert!(
+                serde_json::from_value::<OptimizerOptions>(bad.clone()).is_err(),
+                "{bad}"
+            );
+        }
+        // Options a request does not set are not written.
+        let v = serde_json::to_value(OptimizerOptions::default()).expect("json");
+        for k in [
+            "polish_method",
+            "maxcor",
+            "gtol",
+            "maxls",
+            "maxfun",
+            "xtol",
+            "ftol",
+        ] {
+            assert!(v.get(k).is_none(), "{k}");
+        }
     }
 
     #[test]
@@ -696,7 +888,9 @@ mod tests {
         );
         for p in Phase::ALL {
             assert_eq!(p.as_str().parse::<Phase>().expect("parse"), p);
+            assert_eq!(serde_json::to_value(p).expect("json"), json!(p.as_str()));
         }
+        assert_eq!("lbfgsb".parse::<Phase>().ok(), Some(Phase::Lbfgsb));
     }
 
     #[test]
@@ -724,6 +918,7 @@ mod tests {
                 densities: vec![1.0; 2],
                 band_energy: 1.23e-9,
                 value: 1.0,
+                gradient: Some(vec![-2.5e-3, 0.0]),
                 source: EvaluationSource::Worker,
                 worker: Some("http://127.0.0.1:7001".into()),
                 elapsed_s: 0.08,
@@ -738,6 +933,7 @@ mod tests {
                 densities: vec![0.4; 2],
                 band_energy: 2.0e-10,
                 value: 0.16,
+                gradient: None,
                 source: EvaluationSource::Cache,
                 worker: None,
                 elapsed_s: 0.0,
@@ -751,6 +947,9 @@ mod tests {
         assert_eq!(v[0]["source"], "worker");
         assert_eq!(v[1]["source"], "cache");
         assert_eq!(v[1]["worker"], serde_json::Value::Null);
+        // No gradient is written as null, never left out.
+        assert_eq!(v[1]["gradient"], serde_json::Value::Null);
+        assert_eq!(v[0]["gradient"], json!([-2.5e-3, 0.0]));
         assert_eq!(
             serde_json::from_value::<Vec<EvaluationRow>>(v).expect("parse"),
             rows

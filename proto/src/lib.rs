@@ -60,6 +60,6 @@ pub use fingerprint::FINGERPRINT_VERSION;
 pub use job::{
     Best, BestView, EvaluationRow, EvaluationSource, EvaluationsQuery, Job, JobProgress,
     JobRequest, JobResult, JobStatus, ListQuery, OptimizerMethod, OptimizerOptions, Phase, Phases,
-    ScreenSummary, StartSummary, Starts,
+    PolishMethod, ScreenSummary, StartSummary, Starts,
 };
 pub use workers::{WorkerInfo, WorkerRegistration, WorkerRemoval, WorkerView};

@@ -218,6 +218,9 @@ pub struct EvaluationInput {
     pub bands: Vec<Band>,
     /// Whether the response carries the spectrum grid.
     pub spectrum: bool,
+    /// Whether the evaluation computes, and the response carries, the gradient of every
+    /// band energy in the densities.
+    pub gradient: bool,
     /// `proto::Experiment::fingerprint` of the request's experiment.
     pub fingerprint: String,
 }
@@ -235,6 +238,7 @@ impl TryFrom<&proto::EvaluationRequest> for EvaluationInput {
             densities: r.densities.clone(),
             bands,
             spectrum: r.spectrum,
+            gradient: r.gradient,
             fingerprint: r.experiment.fingerprint(),
         })
     }
@@ -290,6 +294,8 @@ pub fn response(
             energy: g.energy,
         }
     });
+    // Only when asked: an answer to a request without gradient is what it always was.
+    let gradient = ev.gradient.as_ref().filter(|_| input.gradient);
     proto::EvaluationResponse {
         band_energy: ev.band_energy.clone(),
         group_velocity: ev.group_velocity.and_then(proto::evaluation::finite),
@@ -302,7 +308,67 @@ pub fn response(
         fingerprint: input.fingerprint.clone(),
         elapsed_s,
         spectrum,
+        band_gradient: gradient.map(|g| g.band_gradient.clone()),
+        smooth: gradient.map(|g| g.smooth),
     }
+}
+
+/// Evaluates `input` on its prepared experiment: with the gradient when the request asked
+/// for it (the same values, bit for bit), else without. The one place both the service and
+/// `worker evaluate` choose between the two; the service then refuses a non-finite answer
+/// ([`check_finite`]).
+pub fn evaluate_input(
+    prep: &physics::evaluation::PreparedExperiment,
+    input: &EvaluationInput,
+    cancel: &physics::Cancel,
+) -> Result<physics::evaluation::Evaluation> {
+    use physics::evaluation::{evaluate_cancellable, evaluate_with_gradient_cancellable};
+    if input.gradient {
+        evaluate_with_gradient_cancellable(prep, &input.densities, &input.bands, cancel)
+    } else {
+        evaluate_cancellable(prep, &input.densities, &input.bands, cancel)
+    }
+}
+
+/// JSON has no NaN or infinity: an evaluation whose band energies or gradient are not all
+/// finite went unstable, and is answered as such (`simulation_failed`), naming the entry.
+pub fn check_finite(ev: &physics::evaluation::Evaluation, input: &EvaluationInput) -> Result<()> {
+    if let Some((i, e)) = ev
+        .band_energy
+        .iter()
+        .enumerate()
+        .find(|(_, e)| !e.is_finite())
+    {
+        return Err(Error::Simulation(format!("band_energy[{i}] is {e}")));
+    }
+    if !input.gradient {
+        return Ok(());
+    }
+    let Some(g) = &ev.gradient else {
+        return Err(Error::Simulation(
+            "band_gradient: the evaluation computed no gradient".into(),
+        ));
+    };
+    let layers = input.densities.len();
+    if g.band_gradient.len() != input.bands.len() {
+        return Err(Error::Simulation(format!(
+            "band_gradient: {} rows for {} bands",
+            g.band_gradient.len(),
+            input.bands.len()
+        )));
+    }
+    for (b, row) in g.band_gradient.iter().enumerate() {
+        if row.len() != layers {
+            return Err(Error::Simulation(format!(
+                "band_gradient[{b}]: {} entries for {layers} crystal layers",
+                row.len()
+            )));
+        }
+        if let Some((i, v)) = row.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(Error::Simulation(format!("band_gradient[{b}][{i}] is {v}")));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -174,6 +174,7 @@ fn time_step_depends_on_the_experiment_only() {
             mu_over_pi: [0.6, 0.8],
         }],
         spectrum: false,
+        gradient: false,
     };
     // A fresh preparation and plan per request, as two workers would make them: sharing one
     // plan would make this test pass whatever the planner did.

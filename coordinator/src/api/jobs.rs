@@ -299,7 +299,7 @@ async fn send_status(
 #[utoipa::path(get, path = "/v1/jobs/{id}/evaluations.csv", tag = "jobs",
     params(("id" = String, Path, description = "Job id")),
     responses(
-        (status = 200, description = "`text/csv`: a header, then one line per row in seq order: `seq,source,worker,elapsed_s,band_energy,value,x0..,d0..,created_at,phase,start,step,L_Gamma_1..L_Gamma_5`", content_type = "text/csv", body = String),
+        (status = 200, description = "`text/csv`: a header, then one line per row in seq order: `seq,source,worker,elapsed_s,band_energy,value,x0..,d0..,created_at,phase,start,step,L_Gamma_1..L_Gamma_5,g0..` (`g_i`: the row's gradient, d value / d d_i, empty when none was computed)", content_type = "text/csv", body = String),
         (status = 404, description = "No such job", body = proto::ErrorBody),
     ))]
 pub(super) async fn evaluations_csv(

@@ -223,6 +223,7 @@ impl FixedEntry {
             densities: self.densities.clone(),
             bands: stripes().to_vec(),
             spectrum: true,
+            gradient: false,
         }
     }
 

@@ -8,7 +8,8 @@ pub mod serve;
 
 use std::process::ExitCode;
 
-/// `coordinator`: Powell searches over granular phononic crystals, stored in SQLite and
+/// `coordinator`: searches over the layer densities of granular phononic crystals (methods
+/// `powell`, `lbfgsb` and `global`, the first two with `starts`), stored in SQLite and
 /// evaluated by a pool of workers.
 #[derive(clap::Parser)]
 #[command(version, about)]

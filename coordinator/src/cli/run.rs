@@ -22,6 +22,7 @@ use coordinator::jobs::Found;
 use coordinator::jobs::Progress;
 use coordinator::local::LocalWorker;
 use coordinator::metrics::Served;
+use coordinator::search::{Local, Method};
 use coordinator::spec::JobSpec;
 use coordinator::{App, Config, Error};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -31,6 +32,9 @@ use proto::JobStatus;
 #[derive(clap::Args)]
 pub struct Args {
     /// The job: a `POST /v1/jobs` body as JSON, or the same as TOML; or a campaign TOML.
+    /// Its `optimizer.method` is `powell` (the default), `lbfgsb` (L-BFGS-B over the
+    /// densities, with the workers' exact gradient) or `global` (a screen of binary
+    /// layouts, then `polish_method` `powell` or `lbfgsb` from the best).
     job: PathBuf,
     /// Worker services to start in this process.
     #[arg(long, default_value_t = 1)]
@@ -109,7 +113,7 @@ fn bar(quiet: bool, maxfev: Option<u64>) -> ProgressBar {
 }
 
 /// The progress bar's account of a multi-phase search: the screen's count while it runs,
-/// then the Powell searches running and done.
+/// then the local (Powell or L-BFGS-B) searches running and done.
 fn phase_text(p: &proto::JobProgress) -> String {
     match p.phase {
         proto::Phase::Screen => format!(" | screen {}/{}", p.screen_done, p.screen_total),
@@ -187,10 +191,15 @@ async fn drive(
         }
     };
 
-    // A single search's evaluations are bounded by maxfev; a multi-start or global job's are
-    // not known ahead, so it gets a spinner with its phase in the message.
-    let single = spec.method == coordinator::search::Method::Powell;
-    let pb = bar(args.quiet, spec.request.optimizer.maxfev.filter(|_| single));
+    // A single search's evaluations are bounded by maxfev (Powell) or maxfun (L-BFGS-B); a
+    // multi-start or global job's are not known ahead, so it gets a spinner with its phase
+    // in the message.
+    let limit = match spec.method {
+        Method::Single(Local::Powell) => spec.request.optimizer.maxfev,
+        Method::Single(Local::Lbfgsb) => spec.request.optimizer.maxfun,
+        Method::MultiStart(..) | Method::Global { .. } => None,
+    };
+    let pb = bar(args.quiet, limit);
     let mut best = f64::INFINITY;
     let mut replayed = 0u64;
     let signal = super::shutdown_signal();

@@ -403,13 +403,24 @@ impl Inner {
         }
         let mut replay = Replays::new(self.store.replay(id).await?)?;
         let mut baseline = job.baseline;
-        // A single Powell search from the homogeneous column measures the baseline as its
-        // first evaluation; every other search needs it before its first value.
-        let first_is_baseline = spec.method == Method::Powell
+        // A single search from the homogeneous column measures the baseline as its first
+        // evaluation; every other search needs it before its first value.
+        let first_is_baseline = matches!(spec.method, Method::Single(_))
             && bits::same_bits(&spec.map.densities(&spec.x0), &spec.homogeneous());
         if baseline.is_none() && !first_is_baseline {
+            // With the gradient when a search needing one starts there: its first point is
+            // then served by the baseline's simulation.
+            let gradient = match &spec.method {
+                Method::MultiStart(local, points) => {
+                    local.needs_gradient()
+                        && points
+                            .iter()
+                            .any(|p| bits::same_bits(&spec.map.densities(p), &spec.homogeneous()))
+                }
+                Method::Single(_) | Method::Global { .. } => false,
+            };
             let b = tokio::select! {
-                b = self.measure_baseline(id, &spec) => b?,
+                b = self.measure_baseline(id, &spec, gradient) => b?,
                 e = stopped(&mut stop) => return Err(e),
             };
             baseline = Some(b);
@@ -424,42 +435,31 @@ impl Inner {
             progress,
         });
         let result = match &spec.method {
-            Method::Powell => {
+            Method::Single(local) => {
+                let phase = local.phase();
                 run.set_progress(|p| {
-                    p.phase = Phase::Powell;
+                    p.phase = phase;
                     p.starts_total = 1;
                     p.starts_running = 1;
                 });
                 let r = run
-                    .powell(
-                        Phase::Powell,
-                        0,
-                        spec.x0.clone(),
-                        replay.take(Phase::Powell, 0),
-                    )
+                    .local(*local, phase, 0, spec.x0.clone(), replay.take(phase, 0))
                     .await?;
-                Ok(JobResult {
-                    x: r.x,
-                    fun: r.fun,
-                    nfev: r.nfev as u64,
-                    nit: r.nit as u64,
-                    status: r.status.code(),
-                    message: r.message,
-                    direc: r.direc,
-                    phases: None,
-                })
+                Ok(r.into_result())
             }
-            Method::MultiStart(points) => {
-                run.set_progress(|p| p.phase = Phase::Powell);
+            Method::MultiStart(local, points) => {
+                let phase = local.phase();
+                run.set_progress(|p| p.phase = phase);
                 let starts = run
-                    .starts(Phase::Powell, points.clone(), &mut replay)
+                    .starts(*local, phase, points.clone(), &mut replay)
                     .await?;
-                run.conclude(None, starts).await
+                run.conclude(*local, None, starts).await
             }
             Method::Global {
                 budget,
                 polish,
                 seed,
+                local,
             } => {
                 let screen = run.screen(*budget, *seed, replay.take_screen()).await?;
                 let best = screen.best(*polish);
@@ -482,8 +482,10 @@ impl Inner {
                     .map(|&(l, _)| screen::layout_x(l, spec.dimension))
                     .collect();
                 run.set_progress(|p| p.phase = Phase::Polish);
-                let starts = run.starts(Phase::Polish, points, &mut replay).await?;
-                run.conclude(Some(summary), starts).await
+                let starts = run
+                    .starts(*local, Phase::Polish, points, &mut replay)
+                    .await?;
+                run.conclude(*local, Some(summary), starts).await
             }
         };
         result
@@ -517,11 +519,12 @@ impl Inner {
     }
 
     /// Measures and stores `L(d = 1, band)` for a job whose search does not start at the
-    /// homogeneous column.
-    async fn measure_baseline(&self, id: &str, spec: &JobSpec) -> Result<f64> {
+    /// homogeneous column (with the gradient when `gradient`, for a search that starts
+    /// there).
+    async fn measure_baseline(&self, id: &str, spec: &JobSpec, gradient: bool) -> Result<f64> {
         let what = "baseline (d = 1)";
         let densities = spec.homogeneous();
-        let (point, _flight) = self.point(id, spec, &densities, what).await?;
+        let (point, _flight) = self.point(id, spec, &densities, gradient, what).await?;
         let (b, source, sim) = match point {
             Point::Cached(s) => (s.energy(spec.band()), EvaluationSource::Cache, None),
             Point::Simulated(s) => (s.energy(spec.band()), EvaluationSource::Worker, Some(s)),

@@ -74,22 +74,25 @@ impl Inner {
         })
     }
 
-    /// The simulation of `densities`: from the cache when it has the job's band, else from
-    /// a job simulating the same point right now (SPEC 6: one simulation serves every band
-    /// it was asked for), else from the pool. With the point comes the [`Flight`] this job
-    /// leads, if any: keep it until the simulation is stored, so that no job asks the pool
-    /// for the point between the answer and the cache.
+    /// The simulation of `densities`: from the cache when it has the job's band (and its
+    /// gradient, when `gradient`), else from a job simulating the same point right now
+    /// (SPEC 6: one simulation serves every band it was asked for), else from the pool
+    /// (asked for the gradient when `gradient`: the richer answer then replaces the cached
+    /// one, which keeps answering searches without gradient too). With the point comes
+    /// the [`Flight`] this job leads, if any: keep it until the simulation is stored, so
+    /// that no job asks the pool for the point between the answer and the cache.
     pub(super) async fn point(
         &self,
         job_id: &str,
         spec: &JobSpec,
         densities: &[f64],
+        gradient: bool,
         what: &str,
     ) -> Result<(Point, Option<Flight<'_>>)> {
         let key: FlightKey = (spec.fingerprint.clone(), bits::encode(densities));
         let flight = loop {
             if let Some(sim) = self.store.simulation(&spec.fingerprint, densities).await? {
-                if sim.energy(spec.band()).is_some() {
+                if sim.answers(spec.band(), gradient) {
                     return Ok((Point::Cached(sim), None));
                 }
             }
@@ -104,10 +107,10 @@ impl Inner {
                     match sim {
                         // The same bits a simulation of our own would give (workers are
                         // deterministic); served like a cache hit.
-                        Some(sim) if sim.energy(spec.band()).is_some() => {
+                        Some(sim) if sim.answers(spec.band(), gradient) => {
                             return Ok((Point::Cached(sim), None))
                         }
-                        // It lacked our band: simulate with ours.
+                        // It lacked our band, or the gradient we need: simulate with ours.
                         Some(_) => break None,
                         // It failed or was cancelled: look again (cache, or lead).
                         None => continue,
@@ -120,6 +123,7 @@ impl Inner {
             densities: densities.to_vec(),
             bands: spec.bands.clone(),
             spectrum: false,
+            gradient,
         };
         match self.pool.evaluate(job_id, &request).await {
             Ok(Outcome::Simulated { response, worker }) => {
@@ -130,6 +134,12 @@ impl Inner {
                         .copied()
                         .zip(response.band_energy.iter().copied())
                         .collect(),
+                    // Checked by the pool: one row per band when asked for.
+                    gradients: match response.band_gradient {
+                        Some(rows) => spec.bands.iter().copied().zip(rows).collect(),
+                        None => Vec::new(),
+                    },
+                    smooth: response.smooth,
                     time_step: response.time_step,
                     steps: response.steps,
                     elapsed_s: response.elapsed_s,

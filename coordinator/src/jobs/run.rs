@@ -1,6 +1,7 @@
-//! One running job: its searches (the screen, Powell searches), their shared state
-//! ([`Run`]), the replay of stored rows by search ([`Replays`]) and the objective a Powell
-//! search calls ([`Objective`]).
+//! One running job: its searches (the screen, Powell and L-BFGS-B searches), their shared
+//! state ([`Run`]), the replay of stored rows by search ([`Replays`]) and the objectives a
+//! Powell search ([`Objective`], over `X`) and an L-BFGS-B search ([`GradObjective`], over
+//! the densities, with the gradient) call.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -14,10 +15,11 @@ use super::point::Point;
 use super::{check_baseline, lock, stopped, Inner, Progress, Stop, SCREEN_WINDOW};
 use crate::bits;
 use crate::error::{Error, Result};
+use crate::lbfgsb::{try_minimize_lbfgsb, LbfgsbResult, TryGradObjective, TryLbfgsbError};
 use crate::metrics::Served;
 use crate::powell::{try_minimize_powell, PowellResult, TryObjective, TryPowellError};
 use crate::search::screen::{self, Screen};
-use crate::search::Method;
+use crate::search::{Local, Method};
 use crate::spec::JobSpec;
 use crate::store::{NewEvaluation, Replayed};
 
@@ -29,7 +31,7 @@ pub(super) struct Replays {
 
 impl Replays {
     /// Groups rows (in `seq` order) by `(phase, start)`, each group in `step` order; a
-    /// Powell search's steps must run from 0 without gaps (it asks one point at a time).
+    /// local search's steps must run from 0 without gaps (it asks one point at a time).
     pub(super) fn new(rows: Vec<Replayed>) -> Result<Replays> {
         let total = rows.len();
         let mut by_search: HashMap<(Phase, u64), Vec<Replayed>> = HashMap::new();
@@ -54,7 +56,7 @@ impl Replays {
         self.total
     }
 
-    /// The rows of one Powell search, in step order.
+    /// The rows of one local search, in step order.
     pub(super) fn take(&mut self, phase: Phase, start: u64) -> Vec<Replayed> {
         self.by_search.remove(&(phase, start)).unwrap_or_default()
     }
@@ -68,16 +70,83 @@ impl Replays {
     }
 }
 
-/// How one Powell search of a multi-start or global job ended.
+/// How one local search ended, in SciPy's fields, whichever search it was: a Powell
+/// search's `direc`, or an L-BFGS-B search's `jac` and `njev`.
+pub(super) struct LocalResult {
+    /// The final unknowns (an L-BFGS-B search's densities mapped back to `X`).
+    pub(super) x: Vec<f64>,
+    /// The final densities, as evaluated.
+    pub(super) densities: Vec<f64>,
+    pub(super) fun: f64,
+    pub(super) nfev: u64,
+    pub(super) nit: u64,
+    pub(super) status: i32,
+    pub(super) message: String,
+    pub(super) direc: Option<Vec<Vec<f64>>>,
+    pub(super) jac: Option<Vec<f64>>,
+    pub(super) njev: Option<u64>,
+}
+
+impl LocalResult {
+    fn of_powell(r: PowellResult, spec: &JobSpec) -> LocalResult {
+        LocalResult {
+            densities: spec.map.densities(&r.x),
+            x: r.x,
+            fun: r.fun,
+            nfev: r.nfev as u64,
+            nit: r.nit as u64,
+            status: r.status.code(),
+            message: r.message,
+            direc: Some(r.direc),
+            jac: None,
+            njev: None,
+        }
+    }
+
+    fn of_lbfgsb(r: LbfgsbResult, spec: &JobSpec) -> LocalResult {
+        LocalResult {
+            x: spec.map.unknowns(&r.x),
+            densities: r.x,
+            fun: r.fun,
+            nfev: r.nfev,
+            nit: r.nit,
+            // SciPy's codes are 0, 1 and 2.
+            status: i32::try_from(r.status.code()).unwrap_or(i32::MAX),
+            message: r.message,
+            direc: None,
+            jac: Some(r.jac),
+            njev: Some(r.njev),
+        }
+    }
+
+    /// The job's result when this search is the job's only one.
+    pub(super) fn into_result(self) -> JobResult {
+        JobResult {
+            x: self.x,
+            densities: self.densities,
+            fun: self.fun,
+            nfev: self.nfev,
+            nit: self.nit,
+            status: self.status,
+            message: self.message,
+            direc: self.direc,
+            jac: self.jac,
+            njev: self.njev,
+            phases: None,
+        }
+    }
+}
+
+/// How one local search of a multi-start or global job ended.
 pub(super) struct StartOutcome {
     phase: Phase,
     start: u64,
     x0: Vec<f64>,
-    result: Result<PowellResult>,
+    result: Result<LocalResult>,
 }
 
-/// Whether a Powell search's error ends only that search (the job goes on with the others)
-/// rather than the job: its evaluations could not be made, or Powell itself gave up.
+/// Whether a local search's error ends only that search (the job goes on with the others)
+/// rather than the job: its evaluations could not be made, or the search itself gave up.
 fn ends_only_the_search(e: &Error) -> bool {
     matches!(
         e,
@@ -106,8 +175,61 @@ impl Run {
         let _ = self.inner.progress.send(ev);
     }
 
+    /// One local search from `x0` (in `X`), replaying `replay` first.
+    pub(super) async fn local(
+        self: &Arc<Self>,
+        local: Local,
+        phase: Phase,
+        start: u64,
+        x0: Vec<f64>,
+        replay: Vec<Replayed>,
+    ) -> Result<LocalResult> {
+        match local {
+            Local::Powell => Ok(LocalResult::of_powell(
+                self.powell(phase, start, x0, replay).await?,
+                &self.spec,
+            )),
+            Local::Lbfgsb => Ok(LocalResult::of_lbfgsb(
+                self.lbfgsb(phase, start, x0, replay).await?,
+                &self.spec,
+            )),
+        }
+    }
+
+    /// One L-BFGS-B search from `d(x0)` over the densities, within `density_range`, on a
+    /// blocking thread, replaying `replay` first.
+    async fn lbfgsb(
+        self: &Arc<Self>,
+        phase: Phase,
+        start: u64,
+        x0: Vec<f64>,
+        replay: Vec<Replayed>,
+    ) -> Result<LbfgsbResult> {
+        let mut objective = GradObjective {
+            run: Arc::clone(self),
+            handle: Handle::current(),
+            phase,
+            start,
+            replay,
+            step: 0,
+        };
+        let d0 = self.spec.map.densities(&x0);
+        let bounds = self.spec.bounds.clone();
+        let options = self.spec.lbfgsb.clone();
+        let result = tokio::task::spawn_blocking(move || {
+            try_minimize_lbfgsb(&mut objective, &d0, &bounds, &options)
+        })
+        .await
+        .map_err(|e| Error::Internal(format!("search thread: {e}")))?;
+        match result {
+            Ok(r) => Ok(r),
+            Err(TryLbfgsbError::Objective { error, .. }) => Err(error),
+            Err(e) => Err(Error::Search(e.to_string())),
+        }
+    }
+
     /// One Powell search from `x0` on a blocking thread, replaying `replay` first.
-    pub(super) async fn powell(
+    async fn powell(
         self: &Arc<Self>,
         phase: Phase,
         start: u64,
@@ -134,10 +256,11 @@ impl Run {
         }
     }
 
-    /// Powell searches from every point at once (`start` = the point's index). An error
+    /// Local searches from every point at once (`start` = the point's index). An error
     /// that ends only its search is kept in its outcome; any other ends the job.
     pub(super) async fn starts(
         self: &Arc<Self>,
+        local: Local,
         phase: Phase,
         points: Vec<Vec<f64>>,
         replay: &mut Replays,
@@ -154,7 +277,7 @@ impl Run {
             let rows = replay.take(phase, start);
             let run = Arc::clone(self);
             set.spawn(async move {
-                let result = run.powell(phase, start, x0.clone(), rows).await;
+                let result = run.local(local, phase, start, x0.clone(), rows).await;
                 run.set_progress(|p| {
                     p.starts_running -= 1;
                     p.starts_done += 1;
@@ -247,8 +370,9 @@ impl Run {
                     };
                     let run = Arc::clone(self);
                     set.spawn(async move {
-                        let v = run.evaluate(Phase::Screen, 0, step, &x).await;
-                        (layout, v)
+                        let d = run.spec.map.densities(&x);
+                        let v = run.evaluate(Phase::Screen, 0, step, &x, &d, false).await;
+                        (layout, v.map(|(value, _)| value))
                     });
                 }
                 let Some(done) = set.join_next().await else {
@@ -265,8 +389,10 @@ impl Run {
     /// The result of a multi-start or global job: the best point evaluated (SPEC 7; ties
     /// go to the earlier search and step, never to timing), the SciPy fields of the
     /// best-ending search, every search's summary, and `nfev` = every evaluation of the job.
+    /// An L-BFGS-B job's `jac` is the gradient stored for the best point.
     pub(super) async fn conclude(
         &self,
+        local: Local,
         screen: Option<ScreenSummary>,
         outcomes: Vec<StartOutcome>,
     ) -> Result<JobResult> {
@@ -279,9 +405,9 @@ impl Run {
                     x0: o.x0.clone(),
                     x: r.x.clone(),
                     fun: r.fun.is_finite().then_some(r.fun),
-                    nfev: r.nfev as u64,
-                    nit: r.nit as u64,
-                    status: r.status.code(),
+                    nfev: r.nfev,
+                    nit: r.nit,
+                    status: r.status,
                     message: r.message.clone(),
                 },
                 Err(e) => StartSummary {
@@ -311,14 +437,15 @@ impl Run {
                     ToString::to_string,
                 );
             return Err(Error::Search(format!(
-                "none of the {} Powell searches found a finite value; first failure: {why}",
-                outcomes.len()
+                "none of the {} {} searches found a finite value; first failure: {why}",
+                outcomes.len(),
+                local.name()
             )));
         };
         let rows = self.inner.store.replay(&self.job_id).await?;
         let rank = |p: Phase| match p {
             Phase::Screen => 0,
-            Phase::Polish | Phase::Powell => 1,
+            Phase::Polish | Phase::Powell | Phase::Lbfgsb => 1,
         };
         let best = rows.iter().filter(|r| !r.value.is_nan()).min_by(|a, b| {
             a.value
@@ -327,18 +454,39 @@ impl Run {
                 .then(a.start.cmp(&b.start))
                 .then(a.step.cmp(&b.step))
         });
-        let (x, fun) = match best {
-            Some(r) if r.value <= won.fun => (r.x.clone(), r.value),
-            _ => (won.x.clone(), won.fun),
+        let (x, densities, fun, jac) = match best {
+            Some(r) if r.value <= won.fun => {
+                // A screened layout has no gradient of its own; the polish that started
+                // on it evaluated the same densities with one.
+                let jac = won.jac.as_ref().and_then(|_| {
+                    rows.iter()
+                        .filter(|o| bits::same_bits(&o.densities, &r.densities))
+                        .find_map(|o| o.gradient.clone())
+                });
+                (r.x.clone(), r.densities.clone(), r.value, jac)
+            }
+            _ => (
+                won.x.clone(),
+                won.densities.clone(),
+                won.fun,
+                won.jac.clone(),
+            ),
         };
         Ok(JobResult {
             x,
+            densities,
             fun,
             nfev: rows.len() as u64,
-            nit: won.nit as u64,
-            status: won.status.code(),
+            nit: won.nit,
+            status: won.status,
             message: won.message.clone(),
             direc: won.direc.clone(),
+            jac,
+            njev: won.njev.map(|_| {
+                rows.iter()
+                    .filter(|r| r.phase != Phase::Screen && r.gradient.is_some())
+                    .count() as u64
+            }),
             phases: Some(Phases {
                 screen,
                 starts: summaries,
@@ -346,13 +494,23 @@ impl Run {
         })
     }
 
-    /// A new evaluation of `x` for search `(phase, start)` at `step`: looked up or
-    /// simulated (module docs, steps 2 to 4), stored, then returned.
-    async fn evaluate(&self, phase: Phase, start: u64, step: u64, x: &[f64]) -> Result<f64> {
+    /// A new evaluation of the point `x` (whose densities are `densities`) for search
+    /// `(phase, start)` at `step`: looked up or simulated (module docs, steps 2 to 4), with
+    /// the gradient when `gradient`, stored, then returned: the value and its gradient in
+    /// the densities (`None` when none was computed).
+    async fn evaluate(
+        &self,
+        phase: Phase,
+        start: u64,
+        step: u64,
+        x: &[f64],
+        densities: &[f64],
+        gradient: bool,
+    ) -> Result<(f64, Option<Vec<f64>>)> {
         let started = Instant::now();
         let mut stop = self.stop.clone();
-        let (value, seq, served, elapsed) = tokio::select! {
-            r = self.evaluate_new(phase, start, step, x) => r?,
+        let (value, grad, seq, served, elapsed) = tokio::select! {
+            r = self.evaluate_new(phase, start, step, x, densities, gradient) => r?,
             e = stopped(&mut stop) => return Err(e),
         };
         self.emit(Progress {
@@ -364,7 +522,7 @@ impl Run {
             wall: started.elapsed(),
             worker_elapsed: elapsed,
         });
-        Ok(value)
+        Ok((value, grad))
     }
 
     async fn evaluate_new(
@@ -373,11 +531,13 @@ impl Run {
         start: u64,
         step: u64,
         x: &[f64],
-    ) -> Result<(f64, u64, Served, f64)> {
+        densities: &[f64],
+        gradient: bool,
+    ) -> Result<(f64, Option<Vec<f64>>, u64, Served, f64)> {
         let spec = &self.spec;
-        let densities = spec.map.densities(x);
-        // A single search's steps are its rows' seq: name them as before.
-        let what = if spec.method == Method::Powell {
+        let densities = densities.to_vec();
+        // A single Powell search's steps are its rows' seq: name them as before.
+        let what = if spec.method == Method::Single(Local::Powell) {
             format!("seq {step}")
         } else {
             format!("{phase} search {start} step {step}")
@@ -392,6 +552,7 @@ impl Run {
             bands: Vec::new(),
             band_energy: f64::NAN,
             value: f64::NAN,
+            gradient: None,
             source: EvaluationSource::Worker,
             worker: None,
             elapsed_s: 0.0,
@@ -400,6 +561,8 @@ impl Run {
             failure: None,
         };
         let mut to_cache = None;
+        // `dL / dd` of the job's band, when the simulation has it.
+        let mut band_gradient: Option<Vec<f64>> = None;
         // Held until the row (and its simulation) is stored.
         let mut _flight = None;
         if densities.iter().any(|d| !d.is_finite()) {
@@ -407,19 +570,21 @@ impl Run {
         } else {
             let (point, flight) = self
                 .inner
-                .point(&self.job_id, spec, &densities, &what)
+                .point(&self.job_id, spec, &densities, gradient, &what)
                 .await?;
             _flight = flight;
             match point {
                 Point::Cached(sim) => {
                     row.source = EvaluationSource::Cache;
                     row.band_energy = sim.energy(spec.band()).unwrap_or(f64::NAN);
+                    band_gradient = sim.gradient(spec.band()).map(<[f64]>::to_vec);
                     row.bands = sim.bands;
                     row.time_step = Some(sim.time_step);
                     row.steps = Some(sim.steps);
                 }
                 Point::Simulated(sim) => {
                     row.band_energy = sim.energy(spec.band()).unwrap_or(f64::NAN);
+                    band_gradient = sim.gradient(spec.band()).map(<[f64]>::to_vec);
                     row.bands = sim.bands.clone();
                     row.worker = Some(sim.worker.clone());
                     row.elapsed_s = sim.elapsed_s;
@@ -438,8 +603,13 @@ impl Run {
         let baseline = match known {
             Some(b) => b,
             None => {
-                // Only reached for a single Powell search's step 0 at the homogeneous
-                // column (see `drive`).
+                // Only reached for a single search's step 0 at the homogeneous column (see
+                // `drive`).
+                if !bits::same_bits(&densities, &spec.homogeneous()) {
+                    return Err(Error::Internal(format!(
+                        "{what}: no baseline yet, and the point is not the homogeneous column"
+                    )));
+                }
                 if let Some(f) = &row.failure {
                     return Err(Error::Baseline(format!(
                         "the homogeneous column's simulation failed: {f}"
@@ -451,6 +621,8 @@ impl Run {
             }
         };
         row.value = row.band_energy / baseline;
+        // value = L / baseline with a constant baseline: its gradient is dL/dd / baseline.
+        row.gradient = band_gradient.map(|g| g.iter().map(|v| v / baseline).collect());
         let seq = self
             .inner
             .store
@@ -463,7 +635,13 @@ impl Run {
         if new_baseline.is_some() {
             *lock(&self.baseline) = new_baseline;
         }
-        Ok((row.value, seq, Served::from(row.source), row.elapsed_s))
+        Ok((
+            row.value,
+            row.gradient,
+            seq,
+            Served::from(row.source),
+            row.elapsed_s,
+        ))
     }
 }
 
@@ -511,10 +689,96 @@ impl TryObjective for Objective {
             return Ok(value);
         }
         let run = Arc::clone(&self.run);
-        let value = self
+        let densities = run.spec.map.densities(x);
+        let (value, _) = self
             .handle
-            .block_on(run.evaluate(self.phase, self.start, step, x))?;
+            .block_on(run.evaluate(self.phase, self.start, step, x, &densities, false))?;
         self.step += 1;
         Ok(value)
+    }
+}
+
+/// The objective of one L-BFGS-B search (runs on the search's blocking thread): its points
+/// are densities, its answers the value and `d value / d densities`. Stored rows first
+/// (their densities checked bit for bit, their stored gradient returned), then new
+/// evaluations, each asked with the gradient. A point whose simulation failed gives NaN
+/// and a NaN gradient, stored or new alike.
+struct GradObjective {
+    run: Arc<Run>,
+    handle: Handle,
+    phase: Phase,
+    start: u64,
+    replay: Vec<Replayed>,
+    step: u64,
+}
+
+impl GradObjective {
+    /// What the search is given with a value: its gradient, or NaN everywhere for a failed
+    /// simulation (a NaN value); `None` for a value without gradient, which a search that
+    /// needs one never stores.
+    fn gradient_of(&self, value: f64, gradient: Option<Vec<f64>>) -> Option<Vec<f64>> {
+        match gradient {
+            Some(g) => Some(g),
+            None if value.is_nan() => Some(vec![f64::NAN; self.run.spec.dimension]),
+            None => None,
+        }
+    }
+}
+
+impl TryGradObjective for GradObjective {
+    type Error = Error;
+
+    fn try_evaluate(&mut self, d: &[f64]) -> Result<(f64, Vec<f64>)> {
+        if let Some(e) = self.run.stop.borrow().error() {
+            return Err(e);
+        }
+        let step = self.step;
+        if let Some(r) = usize::try_from(step).ok().and_then(|i| self.replay.get(i)) {
+            if !bits::same_bits(&r.densities, d) {
+                return Err(Error::ReplayDiverged {
+                    seq: r.seq,
+                    detail: format!(
+                        "{} search {} step {step}: stored densities = {:?}, the search asked \
+                         for densities = {d:?}",
+                        self.phase, self.start, r.densities
+                    ),
+                });
+            }
+            let (value, seq) = (r.value, r.seq);
+            let Some(gradient) = self.gradient_of(value, r.gradient.clone()) else {
+                return Err(Error::ReplayDiverged {
+                    seq,
+                    detail: format!(
+                        "{} search {} step {step}: a stored value ({value}) without the \
+                         gradient an L-BFGS-B search was given",
+                        self.phase, self.start
+                    ),
+                });
+            };
+            self.run.emit(Progress {
+                job_id: self.run.job_id.clone(),
+                seq,
+                phase: self.phase,
+                value,
+                served: Served::Replay,
+                wall: Duration::ZERO,
+                worker_elapsed: 0.0,
+            });
+            self.step += 1;
+            return Ok((value, gradient));
+        }
+        let run = Arc::clone(&self.run);
+        let x = run.spec.map.unknowns(d);
+        let (value, gradient) = self
+            .handle
+            .block_on(run.evaluate(self.phase, self.start, step, &x, d, true))?;
+        let gradient = self.gradient_of(value, gradient).ok_or_else(|| {
+            Error::Internal(format!(
+                "{} search {} step {step}: the evaluation came without its gradient",
+                self.phase, self.start
+            ))
+        })?;
+        self.step += 1;
+        Ok((value, gradient))
     }
 }

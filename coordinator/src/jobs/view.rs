@@ -4,6 +4,7 @@
 
 use super::Jobs;
 use crate::error::Result;
+use crate::spec::DensityMap;
 use crate::store::{EvaluationSummary, JobFilter, JobRecord, Store};
 
 /// The stored view of `job` (no progress: see [`Jobs::view`]).
@@ -31,10 +32,21 @@ pub fn view_of(job: &JobRecord, summary: EvaluationSummary) -> proto::Job {
         nit,
         baseline: job.baseline,
         best: summary.best,
-        result: job.result.clone(),
+        result: job.result.clone().map(|r| with_densities(job, r)),
         error: job.error.clone(),
         progress: None,
     }
+}
+
+/// A result stored before results kept their densities gets `d(x)` over the job's
+/// `density_range` (what a Powell search evaluated at `x`).
+fn with_densities(job: &JobRecord, mut r: proto::JobResult) -> proto::JobResult {
+    if r.densities.is_empty() && !r.x.is_empty() {
+        if let Ok(request) = serde_json::from_str::<proto::JobRequest>(&job.spec) {
+            r.densities = DensityMap::new(request.experiment.density_range).densities(&r.x);
+        }
+    }
+    r
 }
 
 impl Jobs {

@@ -114,6 +114,8 @@ type Reply = Result<Outcome, DispatchError>;
 struct Task {
     body: Bytes,
     bands: usize,
+    /// With a gradient request: the crystal layers each `band_gradient` row must have.
+    gradient: Option<usize>,
     fingerprint: String,
     attempts: u32,
     tried: Vec<String>,
@@ -323,6 +325,7 @@ impl Pool {
                 Task {
                     body,
                     bands: request.bands.len(),
+                    gradient: request.gradient.then_some(request.densities.len()),
                     fingerprint: request.experiment.fingerprint(),
                     attempts: 0,
                     tried: Vec::new(),
@@ -561,7 +564,9 @@ fn choose(st: &State, tried: &[String]) -> Option<usize> {
     best.map(|(i, _)| i)
 }
 
-/// Parses and checks a 200 reply: one finite energy per band, the expected fingerprint.
+/// Parses and checks a 200 reply: one finite energy per band, the expected fingerprint,
+/// and with a gradient request one finite gradient entry per band and crystal layer (a
+/// worker that leaves it out is not speaking our protocol).
 fn check_reply(bytes: &[u8], task: &Task) -> Result<proto::EvaluationResponse, String> {
     let r: proto::EvaluationResponse =
         serde_json::from_slice(bytes).map_err(|e| format!("not an evaluation response: {e}"))?;
@@ -580,6 +585,33 @@ fn check_reply(bytes: &[u8], task: &Task) -> Result<proto::EvaluationResponse, S
             "fingerprint {} differs from ours {} (another protocol version?)",
             r.fingerprint, task.fingerprint
         ));
+    }
+    if let Some(layers) = task.gradient {
+        let rows = r
+            .band_gradient
+            .as_ref()
+            .ok_or("no band_gradient for a gradient request")?;
+        if rows.len() != task.bands {
+            return Err(format!(
+                "{} band_gradient rows for {} bands",
+                rows.len(),
+                task.bands
+            ));
+        }
+        for (b, row) in rows.iter().enumerate() {
+            if row.len() != layers {
+                return Err(format!(
+                    "band_gradient[{b}] has {} entries for {layers} crystal layers",
+                    row.len()
+                ));
+            }
+            if let Some(i) = row.iter().position(|v| !v.is_finite()) {
+                return Err(format!("band_gradient[{b}][{i}] is not finite"));
+            }
+        }
+        if r.smooth.is_none() {
+            return Err("no smooth for a gradient request".to_owned());
+        }
     }
     Ok(r)
 }

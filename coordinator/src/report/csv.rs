@@ -7,8 +7,10 @@ use std::fmt::Write as _;
 use crate::spec::{same_band, stripes};
 
 /// The columns: `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},
-/// created_at,phase,start,step`, and with `stripes` `L_Gamma_1..L_Gamma_5` after them (each
-/// row's band energy of SPEC's five stripes, empty for a failed simulation).
+/// created_at,phase,start,step`, with `stripes` `L_Gamma_1..L_Gamma_5` after them (each
+/// row's band energy of SPEC's five stripes, empty for a failed simulation), and last
+/// `g0..g{n-1}`, the row's `gradient` (`d value / d d_i`; empty when none was computed).
+/// New columns go last, so a reader that picks columns by position keeps its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Columns {
     /// `n`, the number of unknowns (and of crystal densities).
@@ -32,6 +34,9 @@ impl Columns {
             for k in 1..=5 {
                 let _ = write!(out, ",L_Gamma_{k}");
             }
+        }
+        for i in 0..self.dimension {
+            let _ = write!(out, ",g{i}");
         }
         out.push('\n');
         out
@@ -71,6 +76,14 @@ impl Columns {
                 }
             }
         }
+        match &r.gradient {
+            Some(g) => {
+                for v in g {
+                    let _ = write!(out, ",{v:?}");
+                }
+            }
+            None => out.push_str(&",".repeat(self.dimension)),
+        }
         out.push('\n');
     }
 }
@@ -86,6 +99,7 @@ mod tests {
             densities: vec![1.5, f64::NAN],
             band_energy: 1.25e-9,
             value: f64::INFINITY,
+            gradient: None,
             source: proto::EvaluationSource::Cache,
             worker: None,
             elapsed_s: 0.0,
@@ -106,7 +120,7 @@ mod tests {
         assert_eq!(
             header,
             "seq,source,worker,elapsed_s,band_energy,value,x0,x1,d0,d1,created_at,phase,start,\
-             step,L_Gamma_1,L_Gamma_2,L_Gamma_3,L_Gamma_4,L_Gamma_5\n"
+             step,L_Gamma_1,L_Gamma_2,L_Gamma_3,L_Gamma_4,L_Gamma_5,g0,g1\n"
         );
         let s = stripes();
         let bands = vec![(s[1], Some(2.0e-10 / 3.0)), (s[0], None)];
@@ -131,6 +145,20 @@ mod tests {
             cells[15].parse::<f64>().map(f64::to_bits),
             Ok((2.0e-10f64 / 3.0).to_bits())
         );
-        assert_eq!(&cells[16..], &["", "", ""]);
+        assert_eq!(&cells[16..19], &["", "", ""]);
+        // No gradient: empty cells.
+        assert_eq!(&cells[19..], &["", ""]);
+        // A gradient: exact, -0.0 included.
+        let mut with = row();
+        with.gradient = Some(vec![-1.0 / 3.0, -0.0]);
+        let mut line = String::new();
+        c.write_row(&mut line, &with, &bands);
+        let cells: Vec<&str> = line.trim_end().split(',').collect();
+        assert_eq!(cells.len(), header.trim_end().split(',').count());
+        assert_eq!(
+            cells[19].parse::<f64>().map(f64::to_bits),
+            Ok((-1.0f64 / 3.0).to_bits())
+        );
+        assert_eq!(cells[20], "-0.0");
     }
 }

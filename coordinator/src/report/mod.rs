@@ -6,9 +6,10 @@
 //! - This file: the folder `coordinator run` writes for a finished job ([`write`]):
 //!   - `result.json`: the job as `GET /v1/jobs/{id}` shows it (result included);
 //!   - `evaluations.csv`: every evaluation, header
-//!     `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},created_at,phase,start,step`
+//!     `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},created_at,phase,start,step,g0..g{n-1}`
 //!     (floats written shortest-round-trip, so they parse back to the stored bits; a
-//!     non-finite value is written as `NaN`/`inf`);
+//!     non-finite value is written as `NaN`/`inf`; `g_i` is the row's gradient, empty
+//!     when none was computed);
 //!   - `job-NAME.png`: the density profile and the objective trace, as the campaign report
 //!     draws a job (Figs. 4/5 A, B);
 //!   - `spectrum.png`: the forward spectrum of the best point found (`best.densities`),
@@ -188,6 +189,7 @@ pub async fn best_spectrum(
         densities: densities.to_vec(),
         bands: Vec::new(),
         spectrum: true,
+        gradient: false,
     };
     let tenant = format!("report {job_id}");
     let answer = tokio::time::timeout(SPECTRUM_WAIT, pool.evaluate(&tenant, &request)).await;

@@ -2,7 +2,8 @@
 
 use super::*;
 
-/// A stored evaluation as a replay needs it: the point asked for and the value given.
+/// A stored evaluation as a replay needs it: the point asked for and what the search was
+/// given (the value, and the gradient of a search that asks for one).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Replayed {
     /// Position in the job's rows.
@@ -15,8 +16,12 @@ pub struct Replayed {
     pub step: u64,
     /// The unknowns, exact.
     pub x: Vec<f64>,
+    /// The densities, exact (what an L-BFGS-B search asks for).
+    pub densities: Vec<f64>,
     /// The value the search was given, exact (NaN included).
     pub value: f64,
+    /// `d value / d densities`, exact, when one was computed.
+    pub gradient: Option<Vec<f64>>,
 }
 
 /// A new evaluation row.
@@ -40,6 +45,9 @@ pub struct NewEvaluation {
     pub band_energy: f64,
     /// The normalised value given to the search.
     pub value: f64,
+    /// `d value / d densities` (the job band's `band_gradient` row over the baseline);
+    /// `None` when none was computed.
+    pub gradient: Option<Vec<f64>>,
     /// Worker or cache.
     pub source: EvaluationSource,
     /// The worker's URL for a worker evaluation.
@@ -71,7 +79,7 @@ impl Store {
     /// The job's stored evaluations in order, for a replay.
     pub async fn replay(&self, job_id: &str) -> Result<Vec<Replayed>> {
         let rows = sqlx::query(
-            "SELECT seq, phase, start, step, x, value_bits FROM evaluations
+            "SELECT seq, phase, start, step, x, densities, value_bits, gradient FROM evaluations
              WHERE job_id = ? ORDER BY seq",
         )
         .bind(job_id)
@@ -92,7 +100,12 @@ impl Store {
                 start: u64_of(r.try_get("start")?, "evaluations.start")?,
                 step: u64_of(r.try_get("step")?, "evaluations.step")?,
                 x: bits::decode(&r.try_get::<Vec<u8>, _>("x")?, "evaluations.x")?,
+                densities: bits::decode(
+                    &r.try_get::<Vec<u8>, _>("densities")?,
+                    "evaluations.densities",
+                )?,
                 value: bits::decode_one(&r.try_get::<Vec<u8>, _>("value_bits")?, "value_bits")?,
+                gradient: gradient_of(r)?,
             });
         }
         Ok(out)
@@ -209,9 +222,10 @@ impl Store {
         }
         sqlx::query(
             "INSERT INTO evaluations (job_id, seq, phase, start, step, x, x_json, densities,
-                 densities_json, band_energy, band_energies, value_bits, value, source, worker,
-                 elapsed_s, time_step, steps, failure, created_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                 densities_json, band_energy, band_energies, value_bits, value, gradient,
+                 gradient_json, source, worker, elapsed_s, time_step, steps, failure,
+                 created_at)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&e.job_id)
         .bind(seq)
@@ -226,6 +240,8 @@ impl Store {
         .bind((!e.bands.is_empty()).then(|| bands_json(&e.bands)))
         .bind(bits::encode(&[e.value]))
         .bind(bits::readable(e.value))
+        .bind(e.gradient.as_deref().map(bits::encode))
+        .bind(e.gradient.as_deref().map(json_floats))
         .bind(source_name(e.source))
         .bind(&e.worker)
         .bind(e.elapsed_s)
@@ -284,8 +300,8 @@ impl Store {
             None => -1,
         };
         Ok(sqlx::query(
-            "SELECT seq, x, densities, band_energy, band_energies, value_bits, source, worker,
-                 elapsed_s, created_at, phase, start, step
+            "SELECT seq, x, densities, band_energy, band_energies, value_bits, gradient, source,
+                 worker, elapsed_s, created_at, phase, start, step
              FROM evaluations WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?",
         )
         .bind(job_id)
@@ -340,6 +356,7 @@ fn row_of(r: &SqliteRow) -> Result<EvaluationRow> {
             &r.try_get::<Vec<u8>, _>("value_bits")?,
             "evaluations.value_bits",
         )?,
+        gradient: gradient_of(r)?,
         source: source_of(&r.try_get::<String, _>("source")?)?,
         worker: r.try_get("worker")?,
         elapsed_s: r.try_get("elapsed_s")?,
@@ -348,6 +365,13 @@ fn row_of(r: &SqliteRow) -> Result<EvaluationRow> {
         start: u64_of(r.try_get("start")?, "evaluations.start")?,
         step: u64_of(r.try_get("step")?, "evaluations.step")?,
     })
+}
+
+/// A row's stored gradient, exact; `None` when none was computed.
+fn gradient_of(r: &SqliteRow) -> Result<Option<Vec<f64>>> {
+    r.try_get::<Option<Vec<u8>>, _>("gradient")?
+        .map(|b| bits::decode(&b, "evaluations.gradient"))
+        .transpose()
 }
 
 /// The readable `band_energies` JSON back as bands and energies (`null`: not finite).

@@ -94,15 +94,28 @@ impl Store {
                     .try_get::<Option<Vec<u8>>, _>("result_fun")?
                     .ok_or_else(|| corrupt("jobs.result_fun", "missing"))?;
                 let n = x.len();
-                let direc_flat = bits::decode(
-                    &row.try_get::<Option<Vec<u8>>, _>("result_direc")?
-                        .unwrap_or_default(),
-                    "jobs.result_direc",
-                )?;
-                if direc_flat.len() != n * n {
-                    return Err(corrupt("jobs.result_direc", "not n x n"));
+                let blob = |column: &str| -> Result<Option<Vec<f64>>> {
+                    row.try_get::<Option<Vec<u8>>, _>(column)?
+                        .map(|b| bits::decode(&b, column))
+                        .transpose()
+                };
+                // A Powell result has its direction set; an L-BFGS-B one its jac instead.
+                let jac = blob("result_jac")?;
+                let direc = match blob("result_direc")? {
+                    Some(flat) if flat.len() == n * n => {
+                        Some(flat.chunks(n.max(1)).map(<[f64]>::to_vec).collect())
+                    }
+                    Some(_) => return Err(corrupt("jobs.result_direc", "not n x n")),
+                    None if jac.is_some() => None,
+                    None => return Err(corrupt("jobs.result_direc", "missing")),
+                };
+                if jac.as_ref().is_some_and(|j| j.len() != n) {
+                    return Err(corrupt("jobs.result_jac", "not one entry per unknown"));
                 }
                 Some(JobResult {
+                    // Stored before densities were: the caller maps `x` (see
+                    // `crate::jobs::view`).
+                    densities: blob("result_densities")?.unwrap_or_default(),
                     fun: bits::decode_one(&fun, "jobs.result_fun")?,
                     nfev: u64_of(
                         row.try_get::<Option<i64>, _>("result_nfev")?.unwrap_or(0),
@@ -119,7 +132,12 @@ impl Store {
                     message: row
                         .try_get::<Option<String>, _>("result_message")?
                         .unwrap_or_default(),
-                    direc: direc_flat.chunks(n.max(1)).map(<[f64]>::to_vec).collect(),
+                    direc,
+                    jac,
+                    njev: row
+                        .try_get::<Option<i64>, _>("result_njev")?
+                        .map(|v| u64_of(v, "jobs.result_njev"))
+                        .transpose()?,
                     phases: row
                         .try_get::<Option<String>, _>("result_phases")?
                         .map(|p| serde_json::from_str(&p))
@@ -268,19 +286,19 @@ impl Store {
         }
         let clear_result = matches!(to, JobStatus::Queued);
         sqlx::query(
-            "UPDATE jobs SET status = ?, error = ?, updated_at = ?,
-                result_x = CASE WHEN ? THEN NULL ELSE result_x END,
-                result_fun = CASE WHEN ? THEN NULL ELSE result_fun END,
-                result_direc = CASE WHEN ? THEN NULL ELSE result_direc END,
-                result_phases = CASE WHEN ? THEN NULL ELSE result_phases END
-             WHERE id = ?",
+            "UPDATE jobs SET status = ?1, error = ?2, updated_at = ?3,
+                result_x = CASE WHEN ?4 THEN NULL ELSE result_x END,
+                result_fun = CASE WHEN ?4 THEN NULL ELSE result_fun END,
+                result_direc = CASE WHEN ?4 THEN NULL ELSE result_direc END,
+                result_phases = CASE WHEN ?4 THEN NULL ELSE result_phases END,
+                result_densities = CASE WHEN ?4 THEN NULL ELSE result_densities END,
+                result_jac = CASE WHEN ?4 THEN NULL ELSE result_jac END,
+                result_njev = CASE WHEN ?4 THEN NULL ELSE result_njev END
+             WHERE id = ?5",
         )
         .bind(to.as_str())
         .bind(error)
         .bind(proto::timestamp::now())
-        .bind(clear_result)
-        .bind(clear_result)
-        .bind(clear_result)
         .bind(clear_result)
         .bind(id)
         .execute(&mut *tx)
@@ -293,7 +311,10 @@ impl Store {
     /// Records a finished search (status `succeeded`) if the job is still `running`.
     pub async fn finish(&self, id: &str, r: &JobResult) -> Result<bool> {
         let _w = self.write.lock().await;
-        let direc: Vec<f64> = r.direc.iter().flatten().copied().collect();
+        let direc: Option<Vec<f64>> = r
+            .direc
+            .as_ref()
+            .map(|d| d.iter().flatten().copied().collect());
         let phases = r
             .phases
             .as_ref()
@@ -303,7 +324,8 @@ impl Store {
         let done = sqlx::query(
             "UPDATE jobs SET status = 'succeeded', updated_at = ?, error = NULL,
                 result_x = ?, result_fun = ?, result_nfev = ?, result_nit = ?,
-                result_status = ?, result_message = ?, result_direc = ?, result_phases = ?
+                result_status = ?, result_message = ?, result_direc = ?, result_phases = ?,
+                result_densities = ?, result_jac = ?, result_njev = ?
              WHERE id = ? AND status = 'running'",
         )
         .bind(proto::timestamp::now())
@@ -313,8 +335,11 @@ impl Store {
         .bind(i64_of(r.nit, "nit")?)
         .bind(i64::from(r.status))
         .bind(&r.message)
-        .bind(bits::encode(&direc))
+        .bind(direc.as_deref().map(bits::encode))
         .bind(phases)
+        .bind(bits::encode(&r.densities))
+        .bind(r.jac.as_deref().map(bits::encode))
+        .bind(r.njev.map(|n| i64_of(n, "njev")).transpose()?)
         .bind(id)
         .execute(&self.pool)
         .await?;

@@ -178,6 +178,7 @@ mod tests {
             bands: Vec::new(),
             band_energy: value,
             value,
+            gradient: None,
             source: EvaluationSource::Worker,
             worker: Some("http://w".into()),
             elapsed_s: 0.01,
@@ -220,12 +221,15 @@ mod tests {
             .expect("t"));
         let result = JobResult {
             x: vec![std::f64::consts::PI, 0.0],
+            densities: vec![1.6, 0.4],
             fun: 0.25,
             nfev: 7,
             nit: 2,
             status: 0,
             message: "ok".into(),
-            direc: vec![vec![1.0, 0.0], vec![0.0, -0.0]],
+            direc: Some(vec![vec![1.0, 0.0], vec![0.0, -0.0]]),
+            jac: None,
+            njev: None,
             phases: Some(Phases {
                 screen: Some(ScreenSummary {
                     evaluations: 4,
@@ -252,12 +256,42 @@ mod tests {
         let r = back.result.expect("result");
         assert_eq!(r, result);
         assert!(
-            crate::bits::same_bits(&r.direc[1], &[0.0, -0.0]),
+            crate::bits::same_bits(&r.direc.as_ref().expect("direc")[1], &[0.0, -0.0]),
             "-0.0 survives"
         );
         // Finishing twice does nothing; resuming a succeeded job is not a transition here.
         assert!(!s.finish("j", &result).await.expect("again"));
         // Back to queued clears the result, phases included.
+        assert!(s
+            .transition("j", &[JobStatus::Succeeded], JobStatus::Queued, None)
+            .await
+            .expect("t"));
+        assert_eq!(s.existing_job("j").await.expect("job").result, None);
+
+        // An L-BFGS-B result: jac and njev instead of direc, exact.
+        assert!(s
+            .transition("j", &[JobStatus::Queued], JobStatus::Running, None)
+            .await
+            .expect("t"));
+        let lbfgsb = JobResult {
+            direc: None,
+            jac: Some(vec![-0.0, 1.0 / 3.0]),
+            njev: Some(7),
+            phases: None,
+            ..result
+        };
+        assert!(s.finish("j", &lbfgsb).await.expect("finish"));
+        let r = s
+            .existing_job("j")
+            .await
+            .expect("job")
+            .result
+            .expect("result");
+        assert_eq!(r, lbfgsb);
+        assert!(crate::bits::same_bits(
+            r.jac.as_deref().expect("jac"),
+            &[-0.0, 1.0 / 3.0]
+        ));
         assert!(s
             .transition("j", &[JobStatus::Succeeded], JobStatus::Queued, None)
             .await
@@ -310,6 +344,8 @@ mod tests {
         let bands = crate::spec::stripes();
         let sim = |k: usize, e: f64| Simulation {
             bands: vec![(bands[k], e)],
+            gradients: Vec::new(),
+            smooth: None,
             time_step: 1e-7,
             steps: 3,
             elapsed_s: 0.01,
@@ -341,6 +377,94 @@ mod tests {
         assert!(s.simulation("fp", &near).await.expect("get").is_none());
     }
 
+    /// A cached simulation without gradient answers only searches that need none; the
+    /// richer answer, stored over it, answers both and keeps what was there.
+    #[tokio::test]
+    async fn the_cache_answers_a_gradient_only_from_an_entry_with_one() {
+        let (_d, s) = store().await;
+        s.insert_job("j", "j", "{}", "fp").await.expect("insert");
+        let bands = crate::spec::stripes();
+        let plain = Simulation {
+            bands: vec![(bands[0], 2.0), (bands[1], 3.0)],
+            gradients: Vec::new(),
+            smooth: None,
+            time_step: 1e-7,
+            steps: 3,
+            elapsed_s: 0.01,
+            worker: "http://w".into(),
+        };
+        let mut r = row("j", Phase::Powell, 0, 0, 1.0);
+        s.record(&r, Some(("fp", &plain)), None)
+            .await
+            .expect("record");
+        let cached = s
+            .simulation("fp", &r.densities)
+            .await
+            .expect("get")
+            .expect("cached");
+        assert!(cached.answers(&bands[0], false));
+        assert!(!cached.answers(&bands[0], true), "no gradient to give");
+
+        let rich = Simulation {
+            gradients: vec![
+                (bands[0], vec![-1.5e-9, -0.0]),
+                (bands[1], vec![2.0e-9, 1.0 / 3.0]),
+            ],
+            smooth: Some(false),
+            worker: "http://v".into(),
+            ..plain.clone()
+        };
+        r.step = 1;
+        r.gradient = Some(vec![-0.75, -0.0]);
+        s.record(&r, Some(("fp", &rich)), None)
+            .await
+            .expect("record");
+        let cached = s
+            .simulation("fp", &r.densities)
+            .await
+            .expect("get")
+            .expect("cached");
+        for b in &bands[..2] {
+            assert!(cached.answers(b, false) && cached.answers(b, true));
+        }
+        assert!(!cached.answers(&bands[2], false));
+        assert_eq!(cached.smooth, Some(false));
+        assert!(crate::bits::same_bits(
+            cached.gradient(&bands[0]).expect("gradient"),
+            &[-1.5e-9, -0.0]
+        ));
+        assert!(crate::bits::same_bits(
+            cached.gradient(&bands[1]).expect("gradient"),
+            &[2.0e-9, 1.0 / 3.0]
+        ));
+        // The entry keeps the worker that made it.
+        assert_eq!(cached.worker, "http://w");
+        // A later answer without gradient takes nothing away.
+        r.step = 2;
+        r.gradient = None;
+        s.record(&r, Some(("fp", &plain)), None)
+            .await
+            .expect("record");
+        let cached = s
+            .simulation("fp", &r.densities)
+            .await
+            .expect("get")
+            .expect("cached");
+        assert!(cached.answers(&bands[1], true));
+
+        // Each row keeps its own gradient, exact, or none.
+        let replay = s.replay("j").await.expect("replay");
+        assert_eq!(replay[0].gradient, None);
+        assert!(crate::bits::same_bits(
+            replay[1].gradient.as_deref().expect("gradient"),
+            &[-0.75, -0.0]
+        ));
+        assert!(crate::bits::same_bits(&replay[1].densities, &r.densities));
+        let page = s.evaluations("j", None, 10).await.expect("page");
+        assert_eq!(page[1].gradient, Some(vec![-0.75, -0.0]));
+        assert_eq!(page[2].gradient, None);
+    }
+
     #[tokio::test]
     async fn a_spectrum_is_kept_once_by_exact_bits() {
         let (_d, s) = store().await;
@@ -355,6 +479,8 @@ mod tests {
             equilibrium_overlap: 2.567e-7,
             fingerprint: "fp".into(),
             elapsed_s: 0.1,
+            band_gradient: None,
+            smooth: None,
             spectrum: Some(proto::SpectrumGrid {
                 mu: vec![0.0, 0.5],
                 omega: vec![0.0, 0.1, 0.2],

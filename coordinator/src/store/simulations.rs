@@ -3,11 +3,17 @@
 
 use super::*;
 
-/// One simulated density vector of one experiment: its band energies.
+/// One simulated density vector of one experiment: its band energies, and their gradients
+/// in the densities where a worker was asked for them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Simulation {
     /// Every band asked for so far with its `L`.
     pub bands: Vec<(proto::Band, f64)>,
+    /// `dL_b / dd_i` of every band a worker returned a gradient for (`band_gradient`),
+    /// one entry per crystal layer; empty when no worker was asked for one.
+    pub gradients: Vec<(proto::Band, Vec<f64>)>,
+    /// The worker's `smooth`, given with the gradients; `None` without them.
+    pub smooth: Option<bool>,
     /// The worker's time step, s.
     pub time_step: f64,
     /// Its step count.
@@ -27,13 +33,75 @@ impl Simulation {
             .map(|(_, e)| *e)
     }
 
-    /// Adds the bands of `other` this one lacks.
+    /// `dL / dd_i` for `band` (matched bit for bit), if a worker returned it.
+    pub fn gradient(&self, band: &proto::Band) -> Option<&[f64]> {
+        self.gradients
+            .iter()
+            .find(|(b, _)| same_band(b, band))
+            .map(|(_, g)| g.as_slice())
+    }
+
+    /// Whether this simulation answers an evaluation of `band`: it has the band's energy,
+    /// and its gradient too when `gradient` (a search that needs one is never answered by
+    /// a simulation without it; one with it answers both kinds).
+    pub fn answers(&self, band: &proto::Band, gradient: bool) -> bool {
+        self.energy(band).is_some() && (!gradient || self.gradient(band).is_some())
+    }
+
+    /// Adds the bands and gradients of `other` this one lacks (both come from the same
+    /// deterministic simulation, so what they share is the same bits).
     fn merge(&mut self, other: &Simulation) {
         for (b, e) in &other.bands {
             if self.energy(b).is_none() {
                 self.bands.push((*b, *e));
             }
         }
+        for (b, g) in &other.gradients {
+            if self.gradient(b).is_none() {
+                self.gradients.push((*b, g.clone()));
+            }
+        }
+        if self.smooth.is_none() {
+            self.smooth = other.smooth;
+        }
+    }
+
+    /// The gradients as stored: per band its four edges, then its entries; `None` when
+    /// there are none.
+    fn gradients_blob(&self) -> Option<Vec<u8>> {
+        if self.gradients.is_empty() {
+            return None;
+        }
+        let flat: Vec<f64> = self
+            .gradients
+            .iter()
+            .flat_map(|(b, g)| band_values(b).into_iter().chain(g.iter().copied()))
+            .collect();
+        Some(bits::encode(&flat))
+    }
+
+    /// The gradients of a blob written by [`Simulation::gradients_blob`], `layers` entries
+    /// per band (the length of the densities).
+    fn gradients_from_blob(blob: &[u8], layers: usize) -> Result<Vec<(proto::Band, Vec<f64>)>> {
+        let flat = bits::decode(blob, "simulations.gradients")?;
+        let per = 4 + layers;
+        if !flat.chunks_exact(per).remainder().is_empty() {
+            return Err(Error::Corrupt(format!(
+                "simulations.gradients: not a whole number of bands of {layers} layers"
+            )));
+        }
+        Ok(flat
+            .chunks_exact(per)
+            .map(|c| {
+                (
+                    proto::Band {
+                        omega: [c[0], c[1]],
+                        mu_over_pi: [c[2], c[3]],
+                    },
+                    c[4..].to_vec(),
+                )
+            })
+            .collect())
     }
 
     fn bands_blob(&self) -> Vec<u8> {
@@ -70,6 +138,22 @@ impl Simulation {
     }
 }
 
+/// Readable JSON of band gradients: `[{"band": {...}, "gradient": [...]}, ...]`; `None`
+/// when there are none.
+fn gradients_json(gradients: &[(proto::Band, Vec<f64>)]) -> Option<String> {
+    if gradients.is_empty() {
+        return None;
+    }
+    let v: Vec<serde_json::Value> = gradients
+        .iter()
+        .map(|(b, g)| {
+            let g: Vec<Option<f64>> = g.iter().map(|&v| bits::readable(v)).collect();
+            serde_json::json!({"band": b, "gradient": g})
+        })
+        .collect();
+    Some(serde_json::Value::Array(v).to_string())
+}
+
 /// Readable JSON of band energies: `[{"band": {...}, "energy": L}, ...]`.
 pub fn bands_json(bands: &[(proto::Band, f64)]) -> String {
     let v: Vec<serde_json::Value> = bands
@@ -91,15 +175,19 @@ impl Store {
         let key = bits::encode(densities);
         // Common case: a new point.
         let inserted = sqlx::query(
-            "INSERT INTO simulations (fingerprint, densities, bands, bands_json, time_step,
-                 steps, elapsed_s, worker, created_at, updated_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
+            "INSERT INTO simulations (fingerprint, densities, bands, bands_json, gradients,
+                 gradients_json, smooth, time_step, steps, elapsed_s, worker, created_at,
+                 updated_at)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
              ON CONFLICT (fingerprint, densities) DO NOTHING",
         )
         .bind(fingerprint)
         .bind(&key)
         .bind(sim.bands_blob())
         .bind(bands_json(&sim.bands))
+        .bind(sim.gradients_blob())
+        .bind(gradients_json(&sim.gradients))
+        .bind(sim.smooth)
         .bind(sim.time_step)
         .bind(i64_of(sim.steps, "steps")?)
         .bind(sim.elapsed_s)
@@ -111,24 +199,36 @@ impl Store {
         if inserted.rows_affected() == 1 {
             return Ok(());
         }
-        // The point was simulated before for other bands: add the new ones.
-        let r =
-            sqlx::query("SELECT bands FROM simulations WHERE fingerprint = ? AND densities = ?")
-                .bind(fingerprint)
-                .bind(&key)
-                .fetch_one(&mut **tx)
-                .await?;
+        // The point was simulated before for other bands, or without gradients: add the
+        // new ones.
+        let r = sqlx::query(
+            "SELECT bands, gradients, smooth FROM simulations
+             WHERE fingerprint = ? AND densities = ?",
+        )
+        .bind(fingerprint)
+        .bind(&key)
+        .fetch_one(&mut **tx)
+        .await?;
         let mut merged = Simulation {
             bands: Simulation::bands_from_blob(&r.try_get::<Vec<u8>, _>("bands")?)?,
+            gradients: match r.try_get::<Option<Vec<u8>>, _>("gradients")? {
+                Some(blob) => Simulation::gradients_from_blob(&blob, densities.len())?,
+                None => Vec::new(),
+            },
+            smooth: r.try_get("smooth")?,
             ..sim.clone()
         };
         merged.merge(sim);
         sqlx::query(
-            "UPDATE simulations SET bands = ?, bands_json = ?, updated_at = ?
+            "UPDATE simulations SET bands = ?, bands_json = ?, gradients = ?,
+                 gradients_json = ?, smooth = ?, updated_at = ?
              WHERE fingerprint = ? AND densities = ?",
         )
         .bind(merged.bands_blob())
         .bind(bands_json(&merged.bands))
+        .bind(merged.gradients_blob())
+        .bind(gradients_json(&merged.gradients))
+        .bind(merged.smooth)
         .bind(now)
         .bind(fingerprint)
         .bind(&key)
@@ -209,8 +309,8 @@ impl Store {
             return Ok(None);
         }
         let r = sqlx::query(
-            "SELECT bands, time_step, steps, elapsed_s, worker FROM simulations
-             WHERE fingerprint = ? AND densities = ?",
+            "SELECT bands, gradients, smooth, time_step, steps, elapsed_s, worker
+             FROM simulations WHERE fingerprint = ? AND densities = ?",
         )
         .bind(fingerprint)
         .bind(bits::encode(densities))
@@ -220,6 +320,11 @@ impl Store {
             None => Ok(None),
             Some(r) => Ok(Some(Simulation {
                 bands: Simulation::bands_from_blob(&r.try_get::<Vec<u8>, _>("bands")?)?,
+                gradients: match r.try_get::<Option<Vec<u8>>, _>("gradients")? {
+                    Some(blob) => Simulation::gradients_from_blob(&blob, densities.len())?,
+                    None => Vec::new(),
+                },
+                smooth: r.try_get("smooth")?,
                 time_step: r.try_get("time_step")?,
                 steps: u64_of(r.try_get("steps")?, "simulations.steps")?,
                 elapsed_s: r.try_get("elapsed_s")?,

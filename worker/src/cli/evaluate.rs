@@ -13,7 +13,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use physics::dem::Recording;
-use physics::evaluation::{evaluate, PreparedExperiment};
+use physics::evaluation::PreparedExperiment;
 use physics::experiment::Direction;
 use physics::Error;
 use plot::{spectrum_png, PlotInfo};
@@ -83,7 +83,7 @@ fn evaluate_request(args: &Args) -> Result<String, Failure> {
 
     let start = Instant::now();
     let prep = PreparedExperiment::new(&input.experiment)?;
-    let ev = evaluate(&prep, &input.densities, &input.bands)?;
+    let ev = wire::evaluate_input(&prep, &input, &physics::Cancel::new())?;
     let elapsed_s = start.elapsed().as_secs_f64();
 
     if let Some(png) = &args.spectrum_png {

@@ -271,15 +271,8 @@ fn compute(
     // The plan's exact counts against the caps (the bound checked before was larger).
     Cost::of_prepared(&prep).check(exp, &state.config().caps())?;
     metrics.simulation();
-    let ev = evaluation::evaluate_cancellable(&prep, &input.densities, &input.bands, cancel)?;
-    if let Some((i, e)) = ev
-        .band_energy
-        .iter()
-        .enumerate()
-        .find(|(_, e)| !e.is_finite())
-    {
-        return Err(Error::Simulation(format!("band_energy[{i}] is {e}")).into());
-    }
+    let ev = wire::evaluate_input(&prep, input, cancel)?;
+    wire::check_finite(&ev, input)?;
     Ok(wire::response(
         input,
         &prep,
