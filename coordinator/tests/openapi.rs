@@ -362,16 +362,21 @@ fn phases(screen_too: bool) -> proto::Phases {
     }
 }
 
-fn result(with_phases: bool) -> proto::JobResult {
+/// A result with every optional part (a Powell search's `direc`, an L-BFGS-B search's
+/// `jac` and `njev`, the phases) set, as no real one is, or none.
+fn result(full: bool) -> proto::JobResult {
     proto::JobResult {
         x: vec![0.5, 1.5],
+        densities: vec![0.9, 1.1],
         fun: 0.25,
         nfev: 80,
         nit: 2,
         status: 0,
         message: "Optimization terminated successfully.".into(),
-        direc: vec![vec![1.0, 0.0], vec![0.0, 1.0]],
-        phases: with_phases.then(|| phases(true)),
+        direc: full.then(|| vec![vec![1.0, 0.0], vec![0.0, 1.0]]),
+        jac: full.then(|| vec![-0.5, 0.25]),
+        njev: full.then_some(80),
+        phases: full.then(|| phases(true)),
     }
 }
 
@@ -423,6 +428,7 @@ fn row(source: proto::EvaluationSource, value: f64) -> proto::EvaluationRow {
         densities: vec![0.9, 1.1],
         band_energy: value * 1e-9,
         value,
+        gradient: (source == proto::EvaluationSource::Worker).then(|| vec![-0.5, 0.25]),
         source,
         worker: (source == proto::EvaluationSource::Worker).then(|| "http://127.0.0.1:7001".into()),
         elapsed_s: 0.08,
@@ -496,6 +502,13 @@ fn options() -> proto::OptimizerOptions {
         screen_budget: Some(1),
         polish: Some(1),
         seed: Some(1),
+        xtol: Some(1e-4),
+        ftol: Some(1e-4),
+        polish_method: Some(proto::PolishMethod::Lbfgsb),
+        maxcor: Some(10),
+        gtol: Some(1e-5),
+        maxls: Some(20),
+        maxfun: Some(100),
         ..proto::OptimizerOptions::default()
     }
 }
@@ -581,6 +594,14 @@ fn views_have_the_wire_fields() {
     let mut absent = to_json(result(true));
     absent["phases"] = Value::Null;
     assert!(check(&doc, schema(&doc, "JobResult"), &absent, "JobResult").is_err());
+    for k in ["direc", "jac", "njev"] {
+        let mut absent = to_json(result(true));
+        absent[k] = Value::Null;
+        assert!(
+            check(&doc, schema(&doc, "JobResult"), &absent, "JobResult").is_err(),
+            "{k}: absent, never null"
+        );
+    }
     let mut stray = to_json(job(true));
     stray["status"] = json!("Running");
     assert!(check(&doc, schema(&doc, "Job"), &stray, "Job").is_err());
@@ -735,14 +756,23 @@ fn enums_are_the_wire_names() {
     enum_is(
         &doc,
         "OptimizerMethod",
-        variants!(OptimizerMethod: Powell, Global),
+        variants!(OptimizerMethod: Powell, Global, Lbfgsb),
+    );
+    enum_is(
+        &doc,
+        "PolishMethod",
+        variants!(PolishMethod: Powell, Lbfgsb),
     );
     enum_is(
         &doc,
         "JobStatus",
         variants!(JobStatus: Queued, Running, Succeeded, Failed, Cancelled),
     );
-    enum_is(&doc, "Phase", variants!(Phase: Powell, Screen, Polish));
+    enum_is(
+        &doc,
+        "Phase",
+        variants!(Phase: Powell, Screen, Polish, Lbfgsb),
+    );
     enum_is(
         &doc,
         "EvaluationSource",
@@ -759,7 +789,7 @@ fn enums_are_the_wire_names() {
         variants!(FixedStatus: Pending, Done, Failed),
     );
     assert_eq!(proto::JobStatus::ALL.len(), 5);
-    assert_eq!(proto::Phase::ALL.len(), 3);
+    assert_eq!(proto::Phase::ALL.len(), 4);
     assert_eq!(proto::FixedStatus::ALL.len(), 3);
     // A campaign's `figure` is a string in proto, one of the coordinator's figures.
     let figures = [

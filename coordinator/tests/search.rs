@@ -367,6 +367,7 @@ async fn concurrent_rows_are_committed_together_and_numbered_without_gaps() {
         bands: Vec::new(),
         band_energy: 1.0,
         value: step as f64,
+        gradient: None,
         source: proto::EvaluationSource::Worker,
         worker: None,
         elapsed_s: 0.0,
@@ -530,5 +531,278 @@ async fn a_multi_start_job_whose_every_search_fails_ends_failed_with_the_reason(
         error.contains("none of the 3 Powell searches") && error.contains("refused"),
         "{error}"
     );
+    t.stop().await;
+}
+
+// ---------------------------------------------------------------------------------------
+// L-BFGS-B: over the densities, with the gradient every evaluation carries.
+
+/// [`bowl`] with its gradient in the densities, every band alike.
+fn smooth_bowl(d: &[f64]) -> Answer {
+    let t = [1.2, 1.2, 1.2, 1.0];
+    let g = d.iter().zip(t).map(|(d, t)| 2e-9 * (d - t)).collect();
+    Answer::Smooth(bowl(d), g)
+}
+
+/// Every row's identity and what its search was given, exactly: the densities asked for,
+/// the value and the gradient (without `seq`, the commit order).
+fn given(rows: &[Value]) -> BTreeSet<(String, u64, u64, String, String, String, String)> {
+    rows.iter()
+        .map(|r| {
+            (
+                r["phase"].as_str().unwrap_or("?").to_owned(),
+                r["start"].as_u64().unwrap_or(u64::MAX),
+                r["step"].as_u64().unwrap_or(u64::MAX),
+                r["x"].to_string(),
+                r["densities"].to_string(),
+                r["value"].to_string(),
+                r["gradient"].to_string(),
+            )
+        })
+        .collect()
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    serde_json::from_value(v.clone()).expect("numbers")
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// A real worker: the search runs over the densities within `density_range`, every row
+/// carries `d value / d densities`, which is the worker's `band_gradient` row of the job's
+/// band over the baseline, bit for bit; the result has `jac` (the gradient at its point)
+/// and `njev` instead of `direc`, and `x` is its densities mapped back.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_lbfgsb_job_searches_the_densities_with_the_workers_gradient() {
+    let w = support::worker().await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let spec = json!({"name": "lbfgsb", "experiment": column4(), "band": stripe(2),
+                      "optimizer": {"method": "lbfgsb", "maxfun": 6}});
+    let id = t.api.create_job(&spec).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let stored = t.app.store().existing_job(&id).await.expect("job");
+    let stored: Value = serde_json::from_str(&stored.spec).expect("spec");
+    let o = &stored["optimizer"];
+    assert_eq!(
+        (o["maxcor"].clone(), o["gtol"].clone(), o["maxls"].clone()),
+        (json!(10), json!(1e-5), json!(20)),
+        "SciPy's defaults, stored: {o}"
+    );
+    let r = &done["result"];
+    assert!(r.get("direc").is_none(), "{r}");
+    assert!(
+        r["status"].as_i64().is_some_and(|s| (0..=2).contains(&s)),
+        "{r}"
+    );
+    let rows = t.api.evaluations(&id).await;
+    assert_eq!(r["nfev"].as_u64(), Some(rows.len() as u64));
+    assert_eq!(r["njev"], r["nfev"]);
+    assert!(rows.len() >= 2 && rows.len() <= 6, "{}", rows.len());
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!(row["phase"], "lbfgsb", "{row}");
+        assert_eq!(
+            (row["start"].as_u64(), row["step"].as_u64()),
+            (Some(0), Some(i as u64))
+        );
+        let g = floats(&row["gradient"]);
+        assert_eq!(g.len(), 4, "{row}");
+        assert!(g.iter().all(|v| v.is_finite()), "{row}");
+        let d = floats(&row["densities"]);
+        assert!(d.iter().all(|v| (0.4..=1.6).contains(v)), "{row}");
+        // x is the densities' X: d(x) gives them back.
+        let x = floats(&row["x"]);
+        for (xi, di) in x.iter().zip(&d) {
+            assert!((1.0 - 0.6 * xi.cos() - di).abs() < 1e-12, "{row}");
+        }
+    }
+    // It starts on the homogeneous column, which is the baseline.
+    assert_eq!(floats(&rows[0]["densities"]), vec![1.0; 4]);
+    assert_eq!(rows[0]["value"], json!(1.0));
+    assert!(floats(&rows[0]["gradient"]).iter().any(|g| *g != 0.0));
+    // The result is one of its points, with that point's gradient.
+    let at = rows
+        .iter()
+        .find(|row| row["densities"] == r["densities"])
+        .expect("the result's densities were evaluated");
+    assert_eq!(bits(&floats(&r["jac"])), bits(&floats(&at["gradient"])));
+    assert_eq!(r["fun"], at["value"]);
+    assert_eq!(r["x"], at["x"]);
+
+    // The stored gradient is the worker's, over the baseline: asked again directly, with
+    // the bands the coordinator asks (the job's first, then the other stripes).
+    let last = rows.last().expect("rows");
+    let mut bands = vec![stripe(2)];
+    bands.extend([1, 3, 4, 5].map(stripe));
+    let (s, answer) = support::Api::new(&w.url)
+        .post(
+            "/v1/evaluate",
+            &json!({"experiment": column4(), "densities": last["densities"], "bands": bands,
+                    "gradient": true}),
+        )
+        .await;
+    assert_eq!(s, 200, "{answer}");
+    let baseline = done["baseline"].as_f64().expect("baseline");
+    let band_gradient = floats(&answer["band_gradient"][0]);
+    let want: Vec<f64> = band_gradient.iter().map(|g| g / baseline).collect();
+    assert_eq!(bits(&floats(&last["gradient"])), bits(&want));
+    let energy = answer["band_energy"][0].as_f64().expect("energy");
+    assert_eq!(
+        last["value"].as_f64().map(f64::to_bits),
+        Some((energy / baseline).to_bits())
+    );
+
+    // The CSV carries it too, exactly.
+    let csv = t
+        .api
+        .get_text(&format!("/v1/jobs/{id}/evaluations.csv"))
+        .await;
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let g0 = header.iter().position(|c| *c == "g0").expect("g0");
+    assert_eq!(&header[g0..], &["g0", "g1", "g2", "g3"]);
+    let first: Vec<&str> = lines.next().expect("row").split(',').collect();
+    let cells: Vec<f64> = first[g0..]
+        .iter()
+        .map(|c| c.parse().expect("number"))
+        .collect();
+    assert_eq!(bits(&cells), bits(&floats(&rows[0]["gradient"])));
+    t.stop().await;
+    w.stop().await;
+}
+
+/// Cancel a multi-start L-BFGS-B job in the middle, then resume: the same rows (values and
+/// gradients) and result as an uninterrupted run, bit for bit, no stored point asked of
+/// the worker again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancelled_lbfgsb_search_resumes_bit_identically() {
+    let spec = json!({"name": "lbfgsb-cancel", "experiment": column4(), "band": stripe(2),
+                      "optimizer": {"method": "lbfgsb", "starts": 2, "seed": 7, "maxfun": 12,
+                                    "ftol": 0.0, "gtol": 0.0}});
+    let reference = {
+        let w = stand_in(Duration::ZERO, smooth_bowl).await;
+        run(std::slice::from_ref(&w.url), &spec).await
+    };
+    assert_eq!(reference.0["status"], "succeeded", "{}", reference.0);
+    let total = reference.1.len() as u64;
+    assert!(total >= 12, "long enough to interrupt: {total}");
+    let starts = reference.0["result"]["phases"]["starts"]
+        .as_array()
+        .expect("starts")
+        .clone();
+    assert_eq!(starts.len(), 2);
+    assert!(starts.iter().all(|s| s["phase"] == "lbfgsb"), "{starts:?}");
+    assert!(reference.1.iter().all(|r| r["gradient"].is_array()));
+
+    let w = stand_in(Duration::from_millis(5), smooth_bowl).await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let id = t.api.create_job(&spec).await;
+    t.api.wait_evaluations(&id, total / 2, LONG).await;
+    let (s, v) = t
+        .api
+        .post(&format!("/v1/jobs/{id}/cancel"), &json!({}))
+        .await;
+    assert_eq!(s, 200, "{v}");
+    let at_cancel = t.api.evaluations(&id).await;
+    assert!((at_cancel.len() as u64) < total, "cancelled before the end");
+    let (s, v) = t
+        .api
+        .post(&format!("/v1/jobs/{id}/resume"), &json!({}))
+        .await;
+    assert_eq!(s, 200, "{v}");
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(
+        result_bits(&done["result"]),
+        result_bits(&reference.0["result"])
+    );
+    assert_eq!(done["result"], reference.0["result"]);
+    assert_eq!(given(&t.api.evaluations(&id).await), given(&reference.1));
+    // Points stored before the cancel were replayed, not asked again.
+    let seen = w.seen.lock().expect("lock").clone();
+    for r in &at_cancel {
+        let d = floats(&r["densities"]);
+        assert_eq!(seen.get(&format!("{d:?}")), Some(&1), "{d:?} asked again");
+    }
+    t.stop().await;
+}
+
+/// A global job polished by L-BFGS-B: the screen asks for no gradient; each polish starts
+/// on a screened layout, whose cached simulation has none, so that point is asked again
+/// with the gradient, once; the richer answer then serves a later search that needs it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_global_job_polishes_with_lbfgsb_and_the_cache_keeps_the_richer_answer() {
+    let w = stand_in(Duration::ZERO, smooth_bowl).await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let spec = json!({"name": "global-lbfgsb", "experiment": column4(), "band": stripe(2),
+                      "optimizer": {"method": "global", "polish": 2,
+                                    "polish_method": "lbfgsb", "maxfun": 10}});
+    let id = t.api.create_job(&spec).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let r = &done["result"];
+    assert!(r.get("direc").is_none() && r["jac"].is_array(), "{r}");
+    let phases = &r["phases"];
+    assert_eq!(phases["screen"]["evaluations"], 16);
+    let starts = phases["starts"].as_array().expect("starts");
+    assert_eq!(starts.len(), 2);
+    let rows = t.api.evaluations(&id).await;
+    for row in &rows {
+        match row["phase"].as_str() {
+            Some("screen") => assert!(row["gradient"].is_null(), "{row}"),
+            Some("polish") => assert_eq!(floats(&row["gradient"]).len(), 4, "{row}"),
+            other => panic!("phase {other:?}"),
+        }
+    }
+    // The best point is the bowl's minimum, inside the box, and its jac is its gradient.
+    let best = rows
+        .iter()
+        .filter_map(|row| row["value"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(r["fun"].as_f64(), Some(best));
+    let at = rows
+        .iter()
+        .find(|row| row["densities"] == r["densities"] && row["gradient"].is_array())
+        .expect("the result's point, with its gradient");
+    assert_eq!(r["jac"], at["gradient"]);
+    // Each polish's first point is its layout: simulated for the screen without gradient,
+    // then once more with it; nothing else twice.
+    for s in starts {
+        assert_eq!(s["phase"], "polish");
+        let layout: Vec<f64> = floats(&s["x0"])
+            .iter()
+            .map(|x| 1.0 - 0.6 * x.cos())
+            .collect();
+        let key = format!("{layout:?}");
+        assert_eq!(w.seen.lock().expect("lock").get(&key), Some(&2), "{key}");
+        assert_eq!(w.seen_gradient.lock().expect("lock").get(&key), Some(&1));
+    }
+    let twice = w
+        .seen
+        .lock()
+        .expect("lock")
+        .values()
+        .filter(|n| **n > 1)
+        .count();
+    assert_eq!(twice, 2);
+    let requests = w.requests();
+
+    // A search from the best layout that needs the gradient is served from the cache now.
+    let from = starts[0]["x0"].clone();
+    let again = json!({"name": "from-cache", "experiment": column4(), "band": stripe(2),
+                       "optimizer": {"method": "lbfgsb", "x0": from, "maxfun": 1}});
+    let id = t.api.create_job(&again).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let first = &t.api.evaluations(&id).await[0];
+    assert_eq!(first["source"], "cache", "{first}");
+    let polish_first = rows
+        .iter()
+        .find(|row| row["phase"] == "polish" && row["start"] == 0 && row["step"] == 0)
+        .expect("polish 0 step 0");
+    assert_eq!(first["gradient"], polish_first["gradient"]);
+    assert_eq!(w.requests(), requests, "nothing simulated again");
     t.stop().await;
 }

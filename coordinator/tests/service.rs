@@ -157,6 +157,73 @@ async fn bad_input_gets_4xx_and_stores_nothing() {
             "invalid_request",
             "optimizer.xtol",
         ),
+        // L-BFGS-B's options, each checked and named; the other method's refused.
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "lbfgsb", "maxcor": 0}}"#,
+            400,
+            "invalid_request",
+            "optimizer.maxcor",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "lbfgsb", "gtol": -1e-5}}"#,
+            400,
+            "invalid_request",
+            "optimizer.gtol",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "lbfgsb", "ftol": -1}}"#,
+            400,
+            "invalid_request",
+            "optimizer.ftol",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "lbfgsb", "maxls": 0}}"#,
+            400,
+            "invalid_request",
+            "optimizer.maxls",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "lbfgsb", "maxfun": 0}}"#,
+            400,
+            "invalid_request",
+            "optimizer.maxfun",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "lbfgsb", "maxiter": 0}}"#,
+            400,
+            "invalid_request",
+            "optimizer.maxiter",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "lbfgsb", "maxfev": 9}}"#,
+            400,
+            "invalid_request",
+            "optimizer.maxfev",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "lbfgsb", "maxcor": -1}}"#,
+            400,
+            "invalid_request",
+            "maxcor",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"maxcor": 5}}"#,
+            400,
+            "invalid_request",
+            "optimizer.maxcor",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"polish_method": "lbfgsb"}}"#,
+            400,
+            "invalid_request",
+            "optimizer.polish_method",
+        ),
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "optimizer": {"method": "global", "polish_method": "bfgs"}}"#,
+            400,
+            "invalid_request",
+            "polish_method",
+        ),
     ];
     for (body, status, code, needle) in cases {
         let (s, v) = t.api.post_raw("/v1/jobs", body).await;
@@ -739,7 +806,8 @@ ftol = 1e-9
     let nfev = printed["result"]["nfev"].as_u64().expect("nfev") as usize;
     assert_eq!(csv.lines().count(), nfev + 1);
     assert!(csv.starts_with(
-        "seq,source,worker,elapsed_s,band_energy,value,x0,x1,d0,d1,created_at,phase,start,step\n"
+        "seq,source,worker,elapsed_s,band_energy,value,x0,x1,d0,d1,created_at,phase,start,step,\
+         g0,g1\n"
     ));
     let png = std::fs::read(report.join("spectrum.png")).expect("spectrum.png");
     assert_eq!(&png[..4], b"\x89PNG");

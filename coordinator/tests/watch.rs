@@ -186,7 +186,9 @@ async fn csv_best_and_spectrum_read_the_stored_rows() {
             "L_Gamma_2",
             "L_Gamma_3",
             "L_Gamma_4",
-            "L_Gamma_5"
+            "L_Gamma_5",
+            "g0",
+            "g1"
         ]
     );
     let body: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
@@ -205,9 +207,12 @@ async fn csv_best_and_spectrum_read_the_stored_rows() {
         );
         // The job's band is stripe 4: its column equals band_energy, bit for bit.
         assert_eq!(cells[17], cells[4], "{cells:?}");
-        assert!(cells[14..]
+        assert!(cells[14..19]
             .iter()
             .all(|c| c.parse::<f64>().is_ok_and(|v| v >= 0.0)));
+        // A Powell search asks for no gradient: its cells are empty, as its rows' null.
+        assert_eq!(r["gradient"], Value::Null, "{r}");
+        assert_eq!(&cells[19..], &["", ""]);
     }
 
     // Best: the lowest value, its densities, its stripes, and Θ against the homogeneous

@@ -278,8 +278,9 @@ pub struct JobResult {
     /// `X = arccos(((dmax + dmin)/2 - d) / ((dmax - dmin)/2))`).
     pub x: Vec<f64>,
     /// The relative densities of the result, `d(X_f)` (of an L-BFGS-B search: the point
-    /// it ended on, exactly).
+    /// it ended on, exactly). Always written; read as empty from a server that predates it.
     #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
     pub densities: Vec<f64>,
     /// `delta = L^(X_f)`; `null` when the search ended on NaN (status 3: JSON has no NaN).
     #[cfg_attr(feature = "openapi", schema(nullable))]

@@ -448,7 +448,8 @@ where
     }
 }
 
-/// The result's floats as bits, to compare two results exactly.
+/// The result's floats as bits, to compare two results exactly: `x`, `fun`, a Powell
+/// result's `direc` (an L-BFGS-B result's `jac` instead), `nfev`, `nit`, `status`.
 pub fn result_bits(v: &Value) -> (Vec<u64>, u64, Vec<u64>, u64, u64, i64) {
     let floats = |a: &Value| -> Vec<u64> {
         a.as_array()
@@ -457,12 +458,15 @@ pub fn result_bits(v: &Value) -> (Vec<u64>, u64, Vec<u64>, u64, u64, i64) {
             .map(|x| x.as_f64().expect("f64").to_bits())
             .collect()
     };
-    let direc: Vec<u64> = v["direc"]
-        .as_array()
-        .expect("direc")
-        .iter()
-        .flat_map(floats)
-        .collect();
+    let direc: Vec<u64> = match v.get("direc") {
+        Some(d) => d
+            .as_array()
+            .expect("direc")
+            .iter()
+            .flat_map(floats)
+            .collect(),
+        None => floats(v.get("jac").expect("direc or jac")),
+    };
     (
         floats(&v["x"]),
         v["fun"].as_f64().expect("fun").to_bits(),

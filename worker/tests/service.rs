@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use physics::evaluation::{evaluate, PreparedExperiment};
+use physics::evaluation::{evaluate, evaluate_with_gradient_cancellable, PreparedExperiment};
 use serde_json::{json, Value};
 use tokio::sync::oneshot;
 use worker::service::{self, ServiceConfig};
@@ -182,6 +182,70 @@ async fn http_result_is_bit_identical_to_the_library() {
         assert!(r.spectrum.is_none());
         server.stop().await;
     }
+}
+
+/// `"gradient": true` answers `band_gradient` (one row per band, one entry per crystal
+/// layer) and `smooth`, the library's bits; every other field is the bits of the same
+/// request without it, whose answer has neither key. The worker keeps prepared columns and
+/// plans, never answers: whichever request came first, each gets what it asked for.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gradient_request_answers_band_gradient_and_the_same_values() {
+    let mut asked = tiny();
+    asked["gradient"] = json!(true);
+    let library = tokio::task::spawn_blocking({
+        let request = asked.clone();
+        move || {
+            let wire: proto::EvaluationRequest = serde_json::from_value(request).expect("request");
+            let input = EvaluationInput::try_from(&wire).expect("valid");
+            let prep = PreparedExperiment::new(&input.experiment).expect("prepare");
+            evaluate_with_gradient_cancellable(
+                &prep,
+                &input.densities,
+                &input.bands,
+                &physics::Cancel::new(),
+            )
+            .expect("evaluate")
+        }
+    })
+    .await
+    .expect("join");
+    let want = library.gradient.expect("gradient");
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+
+    let server = spawn(ServiceConfig::default()).await;
+    // Without, with, without again: the cached column and plan serve all three.
+    let (status, plain) = server.evaluate(&tiny()).await;
+    assert_eq!(status, 200, "{plain}");
+    assert!(plain.get("band_gradient").is_none() && plain.get("smooth").is_none());
+    let (status, body) = server.evaluate(&asked).await;
+    assert_eq!(status, 200, "{body}");
+    let (status, again) = server.evaluate(&tiny()).await;
+    assert_eq!(status, 200, "{again}");
+    assert!(again.get("band_gradient").is_none(), "{again}");
+    let text = server.metrics().await;
+    assert_eq!(metric(&text, "worker_column_cache_hits_total"), 2.0);
+    assert_eq!(metric(&text, "worker_simulations_total"), 3.0);
+
+    let r: proto::EvaluationResponse = serde_json::from_value(body.clone()).expect("response");
+    let rows = r.band_gradient.as_ref().expect("band_gradient");
+    assert_eq!(rows.len(), 2, "one row per band");
+    assert!(rows.iter().all(|row| row.len() == 2), "one entry per layer");
+    assert!(rows.iter().flatten().all(|g| g.is_finite()));
+    assert!(rows.iter().flatten().any(|g| *g != 0.0), "{rows:?}");
+    for (got, want) in rows.iter().zip(&want.band_gradient) {
+        assert_eq!(bits(got), bits(want));
+    }
+    assert_eq!(r.smooth, Some(want.smooth));
+    assert_eq!(bits(&r.band_energy), bits(&library.band_energy));
+    // The rest is the answer without gradient, bit for bit.
+    let p: proto::EvaluationResponse = serde_json::from_value(plain).expect("response");
+    assert_eq!(bits(&r.band_energy), bits(&p.band_energy));
+    let mut stripped = r.clone();
+    stripped.band_gradient = None;
+    stripped.smooth = None;
+    stripped.elapsed_s = p.elapsed_s;
+    assert_eq!(stripped, p);
+    server.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -564,6 +628,37 @@ async fn the_openapi_document_tells_the_truth() {
         (band["minItems"].clone(), band["maxItems"].clone()),
         (json!(2), json!(2))
     );
+    assert_eq!(
+        request["properties"]["gradient"]["type"],
+        json!("boolean"),
+        "{request}"
+    );
+    // Asked for everything, an answer carries every documented field; without the
+    // gradient, all but band_gradient and smooth, which are not required.
+    let mut everything = tiny();
+    everything["gradient"] = json!(true);
+    everything["spectrum"] = json!(true);
+    let r = server
+        .post("/v1/evaluate")
+        .bearer_auth("s3cret")
+        .json(&everything)
+        .send()
+        .await
+        .expect("send");
+    assert_eq!(r.status().as_u16(), 200);
+    let answer: Value = r.json().await.expect("json");
+    let response = &schemas["EvaluationResponse"];
+    assert_eq!(keys(&response["properties"]), keys(&answer));
+    let required: std::collections::BTreeSet<String> = response["required"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|v| v.as_str().map(str::to_owned))
+        .collect();
+    assert!(
+        !required.contains("band_gradient") && !required.contains("smooth"),
+        "{response}"
+    );
     let r = server
         .post("/v1/evaluate")
         .bearer_auth("s3cret")
@@ -572,11 +667,11 @@ async fn the_openapi_document_tells_the_truth() {
         .await
         .expect("send");
     assert_eq!(r.status().as_u16(), 200);
-    let answer: Value = r.json().await.expect("json");
-    assert_eq!(
-        keys(&schemas["EvaluationResponse"]["properties"]),
-        keys(&answer)
-    );
+    let plain: Value = r.json().await.expect("json");
+    let mut documented = keys(&response["properties"]);
+    documented.remove("band_gradient");
+    documented.remove("smooth");
+    assert_eq!(documented, keys(&plain));
     let r = server
         .get("/v1/info")
         .bearer_auth("s3cret")

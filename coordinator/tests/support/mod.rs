@@ -207,8 +207,11 @@ pub fn file(dir: &tempfile::TempDir, name: &str) -> PathBuf {
 
 /// What a [`StandIn`] worker answers for a density vector.
 pub enum Answer {
-    /// 200 with this band energy for every band.
+    /// 200 with this band energy for every band (and, to a gradient request, a zero
+    /// gradient).
     Energy(f64),
+    /// 200 with this band energy and this gradient in the densities for every band.
+    Smooth(f64, Vec<f64>),
     /// 500 `simulation_failed`.
     Unstable,
     /// 422: the request refused.
@@ -216,11 +219,12 @@ pub enum Answer {
 }
 
 /// A stand-in worker: `/healthz`, and `/v1/evaluate` answered by a function of the
-/// densities after a delay. It counts requests per density vector and the most it had in
-/// flight at once.
+/// densities after a delay. It counts requests per density vector (and those asking for
+/// the gradient) and the most it had in flight at once.
 pub struct StandIn {
     pub url: String,
     pub seen: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<String, u64>>>,
+    pub seen_gradient: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<String, u64>>>,
     pub max_in_flight: std::sync::Arc<std::sync::atomic::AtomicU64>,
 }
 
@@ -251,6 +255,8 @@ pub async fn stand_in(
     use std::sync::atomic::{AtomicU64, Ordering};
     use std::sync::{Arc, Mutex};
     let seen: Arc<Mutex<std::collections::HashMap<String, u64>>> = Arc::default();
+    let seen_gradient: Arc<Mutex<std::collections::HashMap<String, u64>>> = Arc::default();
+    let gradients = Arc::clone(&seen_gradient);
     let max_in_flight = Arc::new(AtomicU64::new(0));
     let in_flight = Arc::new(AtomicU64::new(0));
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
@@ -265,6 +271,7 @@ pub async fn stand_in(
             "/v1/evaluate",
             axum::routing::post(
                 move |axum::Json(req): axum::Json<proto::EvaluationRequest>| {
+                    let gradients = Arc::clone(&gradients);
                     let (counter, max, now, answer) = (
                         Arc::clone(&counter),
                         Arc::clone(&max),
@@ -277,13 +284,27 @@ pub async fn stand_in(
                             .expect("lock")
                             .entry(format!("{:?}", req.densities))
                             .or_default() += 1;
+                        if req.gradient {
+                            *gradients
+                                .lock()
+                                .expect("lock")
+                                .entry(format!("{:?}", req.densities))
+                                .or_default() += 1;
+                        }
                         let n = now.fetch_add(1, Ordering::SeqCst) + 1;
                         max.fetch_max(n, Ordering::SeqCst);
                         tokio::time::sleep(delay).await;
                         now.fetch_sub(1, Ordering::SeqCst);
-                        match answer(&req.densities) {
-                            Answer::Energy(l) => {
+                        let reply = match answer(&req.densities) {
+                            Answer::Energy(l) => Answer::Smooth(l, vec![0.0; req.densities.len()]),
+                            other => other,
+                        };
+                        match reply {
+                            Answer::Smooth(l, g) => {
+                                let asked = req.gradient;
                                 let r = proto::EvaluationResponse {
+                                    band_gradient: asked.then(|| vec![g; req.bands.len()]),
+                                    smooth: asked.then_some(true),
                                     band_energy: vec![l; req.bands.len()],
                                     group_velocity: None,
                                     time_step: 1e-7,
@@ -298,6 +319,7 @@ pub async fn stand_in(
                                 };
                                 axum::Json(serde_json::to_value(r).expect("json")).into_response()
                             }
+                            Answer::Energy(_) => unreachable!("answered above"),
                             Answer::Unstable => (
                                 StatusCode::INTERNAL_SERVER_ERROR,
                                 axum::Json(json!({"error": {"code": "simulation_failed",
@@ -321,6 +343,7 @@ pub async fn stand_in(
     StandIn {
         url,
         seen,
+        seen_gradient,
         max_in_flight,
     }
 }
