@@ -361,8 +361,9 @@ class Client:
 
         Columns, as the server writes them: ``seq, source, worker, elapsed_s,
         band_energy, value, x0..x{n-1}, d0..d{n-1}, created_at, phase, start, step,
-        L_Gamma_1..L_Gamma_5`` (the band energies of SPEC's five stripes; NaN where not
-        stored). ``created_at`` is parsed as UTC datetimes; a non-finite ``value`` is NaN
+        L_Gamma_1..L_Gamma_5, g0..g{n-1}`` (the band energies of SPEC's five stripes; NaN
+        where not stored; then the row's ``gradient``, d value / d d_i, NaN where none was
+        computed). ``created_at`` is parsed as UTC datetimes; a non-finite ``value`` is NaN
         or inf (JSON's ``null``), a cache hit's ``worker`` NaN.
 
         Needs pandas (``pip install 'pco-client[pandas]'``); the rest of the client does

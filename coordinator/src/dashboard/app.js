@@ -90,7 +90,8 @@
   }
 
   // The search method: the view's own `method` when the coordinator sends one, else
-  // what its progress and result show (a screen means "global").
+  // what its progress and result show (a screen means "global"; an L-BFGS-B phase, or a
+  // result with `jac`, "lbfgsb").
   function methodOf(job) {
     if (job.method) return job.method;
     const p = job.progress;
@@ -99,7 +100,9 @@
       return 'global';
     }
     const starts = (p && p.starts_total) || (phases && phases.starts && phases.starts.length) || 1;
-    return starts > 1 ? `powell ×${starts}` : 'powell';
+    const lbfgsb = (p && p.phase === 'lbfgsb') || (job.result && job.result.jac);
+    const local = lbfgsb ? 'lbfgsb' : 'powell';
+    return starts > 1 ? `${local} ×${starts}` : local;
   }
 
   function phaseOf(job) {

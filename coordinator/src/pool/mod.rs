@@ -157,7 +157,8 @@ pub struct Pool {
 }
 
 enum Attempt {
-    Done(Outcome),
+    /// Boxed: an answer (band gradients and all) is far larger than the other variants.
+    Done(Box<Outcome>),
     Retry(String),
     Fatal { status: u16, message: String },
 }
@@ -459,10 +460,10 @@ impl Inner {
         };
         if status.is_success() {
             return match check_reply(&bytes, task) {
-                Ok(response) => Attempt::Done(Outcome::Simulated {
+                Ok(response) => Attempt::Done(Box::new(Outcome::Simulated {
                     response,
                     worker: url.to_owned(),
-                }),
+                })),
                 Err(why) => Attempt::Retry(format!("{url}: malformed reply: {why}")),
             };
         }
@@ -473,10 +474,10 @@ impl Inner {
         };
         let code = body.as_ref().map(|b| b.error.code.as_str());
         if status.as_u16() == 500 && code == Some(proto::codes::SIMULATION_FAILED) {
-            return Attempt::Done(Outcome::Unstable {
+            return Attempt::Done(Box::new(Outcome::Unstable {
                 message,
                 worker: url.to_owned(),
-            });
+            }));
         }
         // The worker's deadline: the same evaluation would run as long anywhere else, so
         // it is not tried again (and the worker, which stopped it as asked, stays healthy).
@@ -500,7 +501,7 @@ impl Inner {
                     m.in_flight = m.in_flight.saturating_sub(1);
                     m.evaluations += 1;
                 }
-                Some(Ok(outcome))
+                Some(Ok(*outcome))
             }
             Attempt::Fatal { status, message } => {
                 if let Some(m) = member {

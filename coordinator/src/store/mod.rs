@@ -522,6 +522,109 @@ mod tests {
             .is_err());
     }
 
+    /// A database the previous release left (migrations 0001-0004, with a finished Powell
+    /// job, its row and its cached simulation) opens with every row as it was and no
+    /// gradient anywhere; the rebuilt table takes L-BFGS-B rows.
+    #[tokio::test]
+    async fn rows_stored_before_gradients_keep_their_bits_and_no_gradient() {
+        let dir = tempfile::tempdir().expect("dir");
+        let path = dir.path().join("old.db");
+        let options = SqliteConnectOptions::new()
+            .filename(&path)
+            .create_if_missing(true)
+            .foreign_keys(true);
+        let pool = SqlitePool::connect_with(options).await.expect("pool");
+        let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("../migrations");
+        let mut before = sqlx::migrate::Migrator::new(folder.as_path())
+            .await
+            .expect("migrations");
+        let old: Vec<_> = before
+            .migrations
+            .iter()
+            .filter(|m| m.version < 5)
+            .cloned()
+            .collect();
+        assert_eq!(old.len(), 4);
+        before.migrations = old.into();
+        before.run(&pool).await.expect("0001-0004");
+        let x = [std::f64::consts::FRAC_PI_2, -0.0];
+        let d = [1.0, 0.4];
+        sqlx::query(
+            "INSERT INTO jobs (id, name, spec, fingerprint, status, created_at, updated_at,
+                 result_x, result_fun, result_nfev, result_nit, result_status,
+                 result_message, result_direc)
+             VALUES ('j', 'j', '{}', 'fp', 'succeeded', 't', 't', ?, ?, 1, 0, 0, 'ok', ?)",
+        )
+        .bind(bits::encode(&x))
+        .bind(bits::encode(&[0.5]))
+        .bind(bits::encode(&[1.0, 0.0, 0.0, 1.0]))
+        .execute(&pool)
+        .await
+        .expect("job");
+        sqlx::query(
+            "INSERT INTO evaluations (job_id, seq, x, x_json, densities, densities_json,
+                 band_energy, value_bits, value, source, worker, elapsed_s, created_at, phase,
+                 start, step)
+             VALUES ('j', 0, ?, '[]', ?, '[]', 2e-9, ?, 0.5, 'worker', 'http://w', 0.1, 't',
+                 'polish', 1, 3)",
+        )
+        .bind(bits::encode(&x))
+        .bind(bits::encode(&d))
+        .bind(bits::encode(&[0.5]))
+        .execute(&pool)
+        .await
+        .expect("row");
+        let sim = Simulation {
+            bands: vec![(crate::spec::stripes()[0], 2e-9)],
+            gradients: Vec::new(),
+            smooth: None,
+            time_step: 1e-7,
+            steps: 3,
+            elapsed_s: 0.1,
+            worker: "http://w".into(),
+        };
+        sqlx::query(
+            "INSERT INTO simulations (fingerprint, densities, bands, bands_json, time_step,
+                 steps, elapsed_s, worker, created_at, updated_at)
+             VALUES ('fp', ?, ?, '[]', 1e-7, 3, 0.1, 'http://w', 't', 't')",
+        )
+        .bind(bits::encode(&d))
+        .bind(sim.bands_blob())
+        .execute(&pool)
+        .await
+        .expect("simulation");
+        pool.close().await;
+
+        let s = Store::open(&path, false).await.expect("open and migrate");
+        let replay = s.replay("j").await.expect("replay");
+        assert_eq!(replay.len(), 1);
+        let r = &replay[0];
+        assert!(bits::same_bits(&r.x, &x) && bits::same_bits(&r.densities, &d));
+        assert_eq!(
+            (r.phase, r.start, r.step, r.value),
+            (Phase::Polish, 1, 3, 0.5)
+        );
+        assert_eq!(r.gradient, None);
+        assert_eq!(
+            s.evaluations("j", None, 10).await.expect("page")[0].gradient,
+            None
+        );
+        assert_eq!(s.simulation("fp", &d).await.expect("get"), Some(sim));
+        let job = s.existing_job("j").await.expect("job");
+        let result = job.result.expect("result");
+        assert_eq!(result.direc, Some(vec![vec![1.0, 0.0], vec![0.0, 1.0]]));
+        assert_eq!((result.jac, result.njev), (None, None));
+        assert!(result.densities.is_empty(), "mapped from x by the view");
+        // The rebuilt table keeps its rules, and takes the new phase.
+        s.record(&row("j", Phase::Lbfgsb, 0, 0, 1.0), None, None)
+            .await
+            .expect("an lbfgsb row");
+        assert!(s
+            .record(&row("j", Phase::Polish, 1, 3, 1.0), None, None)
+            .await
+            .is_err());
+    }
+
     #[tokio::test]
     async fn registered_workers_unseen_for_long_are_forgotten_static_ones_never() {
         let (_d, s) = store().await;

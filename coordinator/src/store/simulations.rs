@@ -104,7 +104,7 @@ impl Simulation {
             .collect())
     }
 
-    fn bands_blob(&self) -> Vec<u8> {
+    pub(super) fn bands_blob(&self) -> Vec<u8> {
         let flat: Vec<f64> = self
             .bands
             .iter()
