@@ -164,7 +164,11 @@ pub fn try_minimize_lbfgsb<O: TryGradObjective + ?Sized>(
     opts: &LbfgsbOptions,
 ) -> Result<LbfgsbResult, TryLbfgsbError<O::Error>> {
     opts.validate()?;
-    if bounds.len() != x0.len() || bounds.iter().any(|(lo, hi)| lo.is_nan() || hi.is_nan() || lo > hi) {
+    if bounds.len() != x0.len()
+        || bounds
+            .iter()
+            .any(|(lo, hi)| lo.is_nan() || hi.is_nan() || lo > hi)
+    {
         return Err(LbfgsbError::Bounds("one [lo, hi] per unknown".into()).into());
     }
     let mut nfev = 0u64;

@@ -160,7 +160,10 @@ enum Attempt {
     /// Boxed: an answer (band gradients and all) is far larger than the other variants.
     Done(Box<Outcome>),
     Retry(String),
-    Fatal { status: u16, message: String },
+    Fatal {
+        status: u16,
+        message: String,
+    },
 }
 
 /// Normalises a worker base URL: `http[s]://host:port` with a path prefix allowed, no trailing
