@@ -48,6 +48,15 @@ fn every_example_campaign_parses() {
     let quick = std::fs::read_to_string(examples().join("quick.toml")).expect("quick");
     assert!(!campaign::is_campaign(&quick));
     let _: proto::JobRequest = toml::from_str(&quick).expect("quick.toml is a job");
+    // So is its L-BFGS-B twin, and a valid one.
+    let text = std::fs::read_to_string(examples().join("quick-lbfgsb.toml")).expect("lbfgsb");
+    assert!(!campaign::is_campaign(&text));
+    let request: proto::JobRequest = toml::from_str(&text).expect("quick-lbfgsb.toml is a job");
+    let spec = coordinator::spec::JobSpec::new(request).expect("valid");
+    assert_eq!(
+        spec.method,
+        coordinator::search::Method::Single(coordinator::search::Local::Lbfgsb)
+    );
 }
 
 const TINY: &str = r#"

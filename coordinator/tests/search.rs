@@ -673,32 +673,44 @@ async fn an_lbfgsb_job_searches_the_densities_with_the_workers_gradient() {
     w.stop().await;
 }
 
-/// Cancel a multi-start L-BFGS-B job in the middle, then resume: the same rows (values and
-/// gradients) and result as an uninterrupted run, bit for bit, no stored point asked of
-/// the worker again.
+/// Cancel an L-BFGS-B job in the middle, then resume: the same rows (values and gradients)
+/// and result as an uninterrupted run, bit for bit, no stored point asked of the worker
+/// again. A single search (whose first point is the baseline) and a multi-start one
+/// (whose baseline, measured first with the gradient, serves start 0's first point).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_cancelled_lbfgsb_search_resumes_bit_identically() {
-    let spec = json!({"name": "lbfgsb-cancel", "experiment": column4(), "band": stripe(2),
-                      "optimizer": {"method": "lbfgsb", "starts": 2, "seed": 7, "maxfun": 12,
-                                    "ftol": 0.0, "gtol": 0.0}});
+    let options = json!({"method": "lbfgsb", "maxfun": 12, "ftol": 0.0, "gtol": 0.0});
+    let mut multi = options.clone();
+    multi["starts"] = json!(2);
+    multi["seed"] = json!(7);
+    for (name, optimizer, searches) in [("single", options, 1), ("multi", multi, 2)] {
+        let spec = json!({"name": name, "experiment": column4(), "band": stripe(2),
+                          "optimizer": optimizer});
+        cancel_and_resume(&spec, searches).await;
+    }
+}
+
+async fn cancel_and_resume(spec: &Value, searches: usize) {
     let reference = {
         let w = stand_in(Duration::ZERO, smooth_bowl).await;
-        run(std::slice::from_ref(&w.url), &spec).await
+        run(std::slice::from_ref(&w.url), spec).await
     };
     assert_eq!(reference.0["status"], "succeeded", "{}", reference.0);
     let total = reference.1.len() as u64;
-    assert!(total >= 12, "long enough to interrupt: {total}");
-    let starts = reference.0["result"]["phases"]["starts"]
-        .as_array()
-        .expect("starts")
-        .clone();
-    assert_eq!(starts.len(), 2);
-    assert!(starts.iter().all(|s| s["phase"] == "lbfgsb"), "{starts:?}");
+    assert!(total >= 6, "long enough to interrupt: {total}");
+    if searches > 1 {
+        let starts = reference.0["result"]["phases"]["starts"]
+            .as_array()
+            .expect("starts")
+            .clone();
+        assert_eq!(starts.len(), searches);
+        assert!(starts.iter().all(|s| s["phase"] == "lbfgsb"), "{starts:?}");
+    }
     assert!(reference.1.iter().all(|r| r["gradient"].is_array()));
 
     let w = stand_in(Duration::from_millis(5), smooth_bowl).await;
     let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
-    let id = t.api.create_job(&spec).await;
+    let id = t.api.create_job(spec).await;
     t.api.wait_evaluations(&id, total / 2, LONG).await;
     let (s, v) = t
         .api
