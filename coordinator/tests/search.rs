@@ -544,6 +544,26 @@ fn smooth_bowl(d: &[f64]) -> Answer {
     Answer::Smooth(bowl(d), g)
 }
 
+/// A smooth objective L-BFGS-B takes many steps over (quartic terms and a coupling of
+/// neighbours; its minimum `t` inside the box), with its gradient, every band alike.
+fn quartic(d: &[f64]) -> Answer {
+    let t = [1.2, 0.7, 1.3, 1.0];
+    let e: Vec<f64> = d.iter().zip(t).map(|(d, t)| d - t).collect();
+    let mut l = 1.0;
+    let mut g = vec![0.0; d.len()];
+    for i in 0..e.len() {
+        l += e[i].powi(4);
+        g[i] += 4.0 * e[i].powi(3);
+        if i + 1 < e.len() {
+            let c = e[i] - e[i + 1];
+            l += 3.0 * c * c;
+            g[i] += 6.0 * c;
+            g[i + 1] -= 6.0 * c;
+        }
+    }
+    Answer::Smooth(1e-9 * l, g.iter().map(|v| 1e-9 * v).collect())
+}
+
 /// Every row's identity and what its search was given, exactly: the densities asked for,
 /// the value and the gradient (without `seq`, the commit order).
 fn given(rows: &[Value]) -> BTreeSet<(String, u64, u64, String, String, String, String)> {
@@ -600,7 +620,8 @@ async fn an_lbfgsb_job_searches_the_densities_with_the_workers_gradient() {
     let rows = t.api.evaluations(&id).await;
     assert_eq!(r["nfev"].as_u64(), Some(rows.len() as u64));
     assert_eq!(r["njev"], r["nfev"]);
-    assert!(rows.len() >= 2 && rows.len() <= 6, "{}", rows.len());
+    // maxfun is checked between iterations, as SciPy does: one line search may pass it.
+    assert!(rows.len() >= 2 && rows.len() <= 6 + 20, "{}", rows.len());
     for (i, row) in rows.iter().enumerate() {
         assert_eq!(row["phase"], "lbfgsb", "{row}");
         assert_eq!(
@@ -692,7 +713,7 @@ async fn a_cancelled_lbfgsb_search_resumes_bit_identically() {
 
 async fn cancel_and_resume(spec: &Value, searches: usize) {
     let reference = {
-        let w = stand_in(Duration::ZERO, smooth_bowl).await;
+        let w = stand_in(Duration::ZERO, quartic).await;
         run(std::slice::from_ref(&w.url), spec).await
     };
     assert_eq!(reference.0["status"], "succeeded", "{}", reference.0);
@@ -708,7 +729,7 @@ async fn cancel_and_resume(spec: &Value, searches: usize) {
     }
     assert!(reference.1.iter().all(|r| r["gradient"].is_array()));
 
-    let w = stand_in(Duration::from_millis(5), smooth_bowl).await;
+    let w = stand_in(Duration::from_millis(5), quartic).await;
     let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
     let id = t.api.create_job(spec).await;
     t.api.wait_evaluations(&id, total / 2, LONG).await;
@@ -817,4 +838,33 @@ async fn a_global_job_polishes_with_lbfgsb_and_the_cache_keeps_the_richer_answer
     assert_eq!(first["gradient"], polish_first["gradient"]);
     assert_eq!(w.requests(), requests, "nothing simulated again");
     t.stop().await;
+}
+
+/// Unstable simulations give L-BFGS-B NaN values and NaN gradients, as SciPy would see
+/// them; its line search then fails and it stops abnormally on its last iterate. The job's
+/// `fun` is the value at that point (delta), beside its densities and `jac`, and every
+/// failed row is stored without a gradient.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_lbfgsb_search_through_unstable_points_ends_on_its_last_good_one() {
+    let w = stand_in(Duration::ZERO, |d| {
+        if d.iter().all(|&v| v == 1.0) {
+            smooth_bowl(d)
+        } else {
+            Answer::Unstable
+        }
+    })
+    .await;
+    let spec = json!({"name": "unstable", "experiment": column4(), "band": stripe(2),
+                      "optimizer": {"method": "lbfgsb", "maxfun": 30}});
+    let (done, rows) = run(std::slice::from_ref(&w.url), &spec).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let r = &done["result"];
+    assert_eq!(r["status"], 2, "{r}");
+    assert_eq!(r["densities"], json!([1.0, 1.0, 1.0, 1.0]), "{r}");
+    assert_eq!(r["fun"], json!(1.0), "{r}");
+    assert_eq!(r["jac"], rows[0]["gradient"], "{r}");
+    assert!(rows.len() > 1);
+    for row in &rows[1..] {
+        assert!(row["value"].is_null() && row["gradient"].is_null(), "{row}");
+    }
 }

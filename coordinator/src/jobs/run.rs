@@ -198,6 +198,11 @@ impl Run {
 
     /// One L-BFGS-B search from `d(x0)` over the densities, within `density_range`, on a
     /// blocking thread, replaying `replay` first.
+    ///
+    /// Its `fun` is the value at its `x`, `delta` (SPEC section 7), like every other
+    /// search's: after an abnormal stop SciPy reports the restored `x` and `jac` with the
+    /// last trial point's value, which the job would otherwise show beside the wrong
+    /// densities. The status and message still say how it stopped.
     async fn lbfgsb(
         self: &Arc<Self>,
         phase: Phase,
@@ -212,17 +217,29 @@ impl Run {
             start,
             replay,
             step: 0,
+            given: Vec::new(),
         };
         let d0 = self.spec.map.densities(&x0);
         let bounds = self.spec.bounds.clone();
         let options = self.spec.lbfgsb.clone();
-        let result = tokio::task::spawn_blocking(move || {
-            try_minimize_lbfgsb(&mut objective, &d0, &bounds, &options)
+        let (result, objective) = tokio::task::spawn_blocking(move || {
+            let r = try_minimize_lbfgsb(&mut objective, &d0, &bounds, &options);
+            (r, objective)
         })
         .await
         .map_err(|e| Error::Internal(format!("search thread: {e}")))?;
         match result {
-            Ok(r) => Ok(r),
+            Ok(mut r) => {
+                if let Some((_, value)) = objective
+                    .given
+                    .iter()
+                    .rev()
+                    .find(|(d, _)| bits::same_bits(d, &r.x))
+                {
+                    r.fun = *value;
+                }
+                Ok(r)
+            }
             Err(TryLbfgsbError::Objective { error, .. }) => Err(error),
             Err(e) => Err(Error::Search(e.to_string())),
         }
@@ -710,6 +727,8 @@ struct GradObjective {
     start: u64,
     replay: Vec<Replayed>,
     step: u64,
+    /// Every point answered and its value, in order (for the result's `fun`).
+    given: Vec<(Vec<f64>, f64)>,
 }
 
 impl GradObjective {
@@ -765,6 +784,7 @@ impl TryGradObjective for GradObjective {
                 worker_elapsed: 0.0,
             });
             self.step += 1;
+            self.given.push((d.to_vec(), value));
             return Ok((value, gradient));
         }
         let run = Arc::clone(&self.run);
@@ -779,6 +799,7 @@ impl TryGradObjective for GradObjective {
             ))
         })?;
         self.step += 1;
+        self.given.push((d.to_vec(), value));
         Ok((value, gradient))
     }
 }
