@@ -33,7 +33,10 @@ def test_the_frame_has_one_row_per_evaluation_with_the_jsons_values(client, done
     assert list(df.columns) == (
         ["seq", "source", "worker", "elapsed_s", "band_energy", "value",
          "x0", "x1", "d0", "d1", "created_at", "phase", "start", "step"]
-        + [f"L_Gamma_{i}" for i in range(1, 6)])
+        + [f"L_Gamma_{i}" for i in range(1, 6)] + ["g0", "g1"])
+    # A Powell job computes no gradient: NaN in the frame, null in the JSON.
+    assert all(r["gradient"] is None for r in rows)
+    assert df["g0"].isna().all() and df["g1"].isna().all()
     assert str(df["created_at"].dtype).startswith("datetime64")
     assert list(df["created_at"]) == list(pd.to_datetime([r["created_at"] for r in rows], utc=True))
     # Gamma_2 is the job's band (conftest.BAND): its stripe column is the band energy.
