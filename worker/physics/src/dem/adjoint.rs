@@ -59,8 +59,8 @@ use super::assembly::{chunk, Assembly};
 use super::column::{Column, Role};
 use super::contact::HertzMindlin;
 use super::kernel::{Kin, MomentBlock, LANES};
-use super::prepare::PreparedColumn;
 use super::pulse::{pulse_assembly, run, Plan};
+use super::prepare::PreparedColumn;
 use super::recording::Recording;
 use crate::cancel::{Cancel, CHECK_EVERY};
 use crate::error::{Error, Result};
@@ -333,10 +333,7 @@ impl Tape {
             }
             Ok(())
         })?;
-        let rows = adjoints
-            .iter()
-            .map(|adj| self.layer_gradient(adj))
-            .collect();
+        let rows = adjoints.iter().map(|adj| self.layer_gradient(adj)).collect();
         Ok(Gradient {
             band_gradient: rows,
             smooth: smooth.load(Ordering::Relaxed),
@@ -548,11 +545,7 @@ fn cap_bar(x: V3, mag2: f64, cap: f64, bar: V3) -> (V3, f64) {
 /// lane): given the bars of its outputs, the bars of its inputs (the spheres' part as a
 /// [`ContactBar`], the stored state's as `[shear, normal, moment]`), and whether the step
 /// was differentiable (no cap reached, no contact opened or closed).
-fn contact_vjp(
-    law: &HertzMindlin,
-    c: &ContactInput,
-    out: &OutputBar,
-) -> (ContactBar, [V3; 3], bool) {
+fn contact_vjp(law: &HertzMindlin, c: &ContactInput, out: &OutputBar) -> (ContactBar, [V3; 3], bool) {
     let zero = V3::zeros();
     let d = c.kj.disp - c.ki.disp;
     let br = c.branch;
@@ -717,10 +710,7 @@ mod tests {
             &mut b,
             rolling.then_some(&mut mb),
             &mut out,
-            &StepInput {
-                kin: &kin,
-                dt: 7e-8,
-            },
+            &StepInput { kin: &kin, dt: 7e-8 },
         );
         let mut s = 0.0;
         for a in 0..3 {
@@ -841,8 +831,7 @@ mod tests {
                     let d2 = (f(h / 2.0) - f(-h / 2.0)) / h;
                     let numeric = (4.0 * d2 - d1) / 3.0;
                     let err = (numeric - analytic[k]).abs();
-                    let tol =
-                        1e-5 * analytic[k].abs().max(numeric.abs()) + 1e-9 * (f(0.0).abs() / scale);
+                    let tol = 1e-5 * analytic[k].abs().max(numeric.abs()) + 1e-9 * (f(0.0).abs() / scale);
                     assert!(
                         err <= tol,
                         "rolling {rolling} capped {capped} input {k}: analytic {} numeric {numeric}",
