@@ -290,6 +290,9 @@ fn resolve_method(
             if opt.polish.is_some() {
                 return Err(only_global("polish"));
             }
+            if opt.screen_flips.is_some() {
+                return Err(only_global("screen_flips"));
+            }
             let Some(starts) = &opt.starts else {
                 if opt.seed.is_some() {
                     return Err(bad(
@@ -391,12 +394,23 @@ fn resolve_method(
                     format!("must be between 1 and {MAX_STARTS}, got {polish}"),
                 ));
             }
+            let flips = match opt.screen_flips {
+                None => None,
+                Some(f) if (1..=screen::MAX_LAYERS as u64).contains(&f) => Some(f as usize),
+                Some(f) => {
+                    return Err(bad(
+                        "screen_flips",
+                        format!("must be between 1 and {}, got {f}", screen::MAX_LAYERS),
+                    ))
+                }
+            };
             let seed = *opt.seed.get_or_insert(0);
             Ok(Method::Global {
                 budget,
                 polish: polish as usize,
                 seed,
                 local,
+                flips,
             })
         }
     }
@@ -679,6 +693,21 @@ mod tests {
                 false,
             ),
             (
+                job(json!({"method": "global", "screen_flips": 0})),
+                "optimizer.screen_flips",
+                false,
+            ),
+            (
+                job(json!({"method": "global", "screen_flips": 65})),
+                "optimizer.screen_flips",
+                false,
+            ),
+            (
+                job(json!({"screen_flips": 8})),
+                "optimizer.screen_flips",
+                false,
+            ),
+            (
                 job(json!({"method": "global", "screen_budget": 1u64 << 40})),
                 "optimizer.screen_budget",
                 false,
@@ -734,6 +763,7 @@ mod tests {
                 polish: DEFAULT_POLISH as usize,
                 seed: 0,
                 local: Local::Powell,
+                flips: None,
             }
         );
         let o = &global.request.optimizer;
@@ -855,6 +885,7 @@ mod tests {
                 polish: 2,
                 seed: 0,
                 local: Local::Lbfgsb,
+                flips: None,
             }
         );
         assert_eq!(

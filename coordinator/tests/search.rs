@@ -868,3 +868,99 @@ async fn an_lbfgsb_search_through_unstable_points_ends_on_its_last_good_one() {
         assert!(row["value"].is_null() && row["gradient"].is_null(), "{row}");
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// The ranked screen: bit flips ranked by the gradient (`screen_flips`).
+
+/// Ten crystal layers: 1024 layouts, more than the budgets below, so the screen is seeded.
+fn column10() -> Value {
+    json!({"column": {"k": 2, "n": 16, "buffer": 1, "crystal": 10, "detector": 3}})
+}
+
+/// A separable objective with both signs of slope (its minimum a mixed layout) and a
+/// coupling term, with its gradient.
+fn tilted(d: &[f64]) -> Answer {
+    let w: Vec<f64> = (0..d.len())
+        .map(|i| {
+            if i % 3 == 1 {
+                -1.0
+            } else {
+                0.4 + 0.1 * i as f64
+            }
+        })
+        .collect();
+    let mut l = 10.0;
+    let mut g = vec![0.0; d.len()];
+    for i in 0..d.len() {
+        l += w[i] * d[i];
+        g[i] += w[i];
+        if i + 1 < d.len() {
+            l += 0.05 * d[i] * d[i + 1];
+            g[i] += 0.05 * d[i + 1];
+            g[i + 1] += 0.05 * d[i];
+        }
+    }
+    Answer::Smooth(1e-9 * l, g.iter().map(|v| 1e-9 * v).collect())
+}
+
+/// A global job whose screen ranks flips: gradients are asked at walkers' layouts only (a
+/// screen row has one exactly when the walker stood there), the descent reaches the
+/// separable minimum's layout within a budget far below 1024, and a cancelled run resumes
+/// to the same rows and result, gradients included.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_ranked_screen_asks_gradients_at_its_walkers_and_resumes_bit_identically() {
+    let spec = json!({"name": "ranked", "experiment": column10(), "band": stripe(2),
+                      "optimizer": {"method": "global", "screen_budget": 120,
+                                    "screen_flips": 2, "polish": 1,
+                                    "polish_method": "lbfgsb", "maxfun": 6}});
+    let reference = {
+        let w = stand_in(Duration::ZERO, tilted).await;
+        run(std::slice::from_ref(&w.url), &spec).await
+    };
+    assert_eq!(reference.0["status"], "succeeded", "{}", reference.0);
+    let screen: Vec<&Value> = reference
+        .1
+        .iter()
+        .filter(|r| r["phase"] == "screen")
+        .collect();
+    assert_eq!(screen.len(), 120);
+    let with = screen.iter().filter(|r| r["gradient"].is_array()).count();
+    assert!(
+        with > 0 && with < 60,
+        "{with} of 120 screen rows with a gradient"
+    );
+    // The minimum layout: dense (X = pi) exactly where the slope is negative.
+    let target: Vec<f64> = (0..10)
+        .map(|i| {
+            if i % 3 == 1 {
+                std::f64::consts::PI
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    assert!(
+        screen.iter().any(|r| floats(&r["x"]) == target),
+        "the ranked descent did not reach the minimum's layout"
+    );
+
+    let w = stand_in(Duration::from_millis(5), tilted).await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let id = t.api.create_job(&spec).await;
+    t.api.wait_evaluations(&id, 50, LONG).await;
+    let (s, v) = t
+        .api
+        .post(&format!("/v1/jobs/{id}/cancel"), &json!({}))
+        .await;
+    assert_eq!(s, 200, "{v}");
+    let (s, v) = t
+        .api
+        .post(&format!("/v1/jobs/{id}/resume"), &json!({}))
+        .await;
+    assert_eq!(s, 200, "{v}");
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["result"], reference.0["result"]);
+    assert_eq!(given(&t.api.evaluations(&id).await), given(&reference.1));
+    t.stop().await;
+}

@@ -134,6 +134,11 @@ pub struct OptimizerOptions {
     /// `"global"` only: Powell polishes from the best distinct layouts (default 4).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub polish: Option<u64>,
+    /// `"global"` only: the seeded screen ranks each walker's bit flips by the gradient at
+    /// its layout (their first-order change) and asks this many a round (1 to 64); omitted:
+    /// the plain descent, every neighbour a round.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub screen_flips: Option<u64>,
     /// Seed of the seeded screen (`"global"`) and of seeded starts (default 0).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
@@ -174,6 +179,7 @@ struct OptimizerOptionsDe {
     starts: Option<Starts>,
     screen_budget: Option<u64>,
     polish: Option<u64>,
+    screen_flips: Option<u64>,
     seed: Option<u64>,
     polish_method: Option<PolishMethod>,
     maxcor: Option<u64>,
@@ -197,6 +203,7 @@ impl Default for OptimizerOptions {
             starts: None,
             screen_budget: None,
             polish: None,
+            screen_flips: None,
             seed: None,
             polish_method: None,
             maxcor: None,

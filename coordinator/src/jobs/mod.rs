@@ -460,8 +460,11 @@ impl Inner {
                 polish,
                 seed,
                 local,
+                flips,
             } => {
-                let screen = run.screen(*budget, *seed, replay.take_screen()).await?;
+                let screen = run
+                    .screen(*budget, *seed, *flips, replay.take_screen())
+                    .await?;
                 let best = screen.best(*polish);
                 if best.is_empty() {
                     return Err(Error::Search(format!(

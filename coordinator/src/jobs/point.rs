@@ -118,25 +118,32 @@ impl Inner {
                 }
             }
         };
+        // With the gradient, the job's band alone: each band's gradient is one more reverse
+        // pass (about 2.4 values, BENCHMARKS.md), and a search needs only its own. The
+        // other bands of a point come with its value-only evaluations (the cache merges).
+        let bands = if gradient {
+            vec![*spec.band()]
+        } else {
+            spec.bands.clone()
+        };
         let request = proto::EvaluationRequest {
             experiment: spec.request.experiment.clone(),
             densities: densities.to_vec(),
-            bands: spec.bands.clone(),
+            bands: bands.clone(),
             spectrum: false,
             gradient,
         };
         match self.pool.evaluate(job_id, &request).await {
             Ok(Outcome::Simulated { response, worker }) => {
                 let sim = Simulation {
-                    bands: spec
-                        .bands
+                    bands: bands
                         .iter()
                         .copied()
                         .zip(response.band_energy.iter().copied())
                         .collect(),
                     // Checked by the pool: one row per band when asked for.
                     gradients: match response.band_gradient {
-                        Some(rows) => spec.bands.iter().copied().zip(rows).collect(),
+                        Some(rows) => bands.iter().copied().zip(rows).collect(),
                         None => Vec::new(),
                     },
                     smooth: response.smooth,

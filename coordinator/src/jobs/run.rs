@@ -325,14 +325,19 @@ impl Run {
 
     /// The screen of binary layouts: each batch goes to the pool at once, its values come
     /// back in any order, and the next batch is chosen from them.
+    /// With `flips`, the ranked screen: the layouts it names are asked with the gradient.
     pub(super) async fn screen(
         self: &Arc<Self>,
         budget: u64,
         seed: u64,
+        flips: Option<usize>,
         replay: HashMap<u64, Replayed>,
     ) -> Result<Screen> {
         let nc = self.spec.dimension;
-        let mut screen = Screen::new(nc, budget, seed);
+        let mut screen = match flips {
+            Some(f) => Screen::ranked(nc, budget, seed, f),
+            None => Screen::new(nc, budget, seed),
+        };
         self.set_progress(|p| {
             p.phase = Phase::Screen;
             p.screen_total = screen.total();
@@ -350,8 +355,9 @@ impl Run {
             let mut fresh = Vec::new();
             for (step, layout) in batch {
                 let x = screen::layout_x(layout, nc);
+                let want = screen.wants_gradient(layout);
                 let Some(r) = replay.get(&step) else {
-                    fresh.push((step, layout, x));
+                    fresh.push((step, layout, x, want));
                     continue;
                 };
                 if !bits::same_bits(&r.x, &x) {
@@ -373,7 +379,11 @@ impl Run {
                     wall: Duration::ZERO,
                     worker_elapsed: 0.0,
                 });
-                screen.record(layout, r.value);
+                screen.record_with_gradient(
+                    layout,
+                    r.value,
+                    want.then(|| r.gradient.clone()).flatten(),
+                );
                 self.set_progress(|p| p.screen_done += 1);
             }
             // Dropping the set (an error, a stop) aborts the evaluations still out; the
@@ -382,22 +392,23 @@ impl Run {
             let mut fresh = fresh.into_iter();
             loop {
                 while set.len() < window {
-                    let Some((step, layout, x)) = fresh.next() else {
+                    let Some((step, layout, x, want)) = fresh.next() else {
                         break;
                     };
                     let run = Arc::clone(self);
                     set.spawn(async move {
                         let d = run.spec.map.densities(&x);
-                        let v = run.evaluate(Phase::Screen, 0, step, &x, &d, false).await;
-                        (layout, v.map(|(value, _)| value))
+                        let v = run.evaluate(Phase::Screen, 0, step, &x, &d, want).await;
+                        (layout, v)
                     });
                 }
                 let Some(done) = set.join_next().await else {
                     break;
                 };
-                let (layout, value) =
+                let (layout, answer) =
                     done.map_err(|e| Error::Internal(format!("screen task: {e}")))?;
-                screen.record(layout, value?);
+                let (value, gradient) = answer?;
+                screen.record_with_gradient(layout, value, gradient);
                 self.set_progress(|p| p.screen_done += 1);
             }
         }

@@ -501,8 +501,11 @@ fn band_deltas(
     if bands.is_empty() {
         return;
     }
-    let _ = writeln!(md, "## Fixed entries on the searches' bands
-");
+    let _ = writeln!(
+        md,
+        "## Fixed entries on the searches' bands
+"
+    );
     let _ = writeln!(
         md,
         "`delta = L(entry, band) / L(reference, band)` from the stored forward spectra, the \

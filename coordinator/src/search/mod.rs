@@ -67,6 +67,9 @@ pub enum Method {
         seed: u64,
         /// The polishes' local search (`polish_method`).
         local: Local,
+        /// Flips a ranked screen asks per walker and round (`screen_flips`); `None`: the
+        /// plain descent.
+        flips: Option<usize>,
     },
 }
 

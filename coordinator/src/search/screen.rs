@@ -210,13 +210,29 @@ impl Screen {
                     .into_iter()
                     .map(|at| Walker { at, retired: false })
                     .collect();
-            } else if self.is_ranked() {
-                self.advance_ranked();
-            } else {
+            } else if !self.is_ranked() {
                 self.advance();
             }
             if self.is_ranked() {
-                self.round_ranked()
+                // A walker may stand where nothing is left to ask (it moved onto a layout
+                // whose neighbours are all evaluated): advance again until a round asks
+                // something, the budget is spent or every walker retired. Each advance
+                // restarts such a walker, so this ends.
+                let mut round = Vec::new();
+                for _ in 0..=DRAWS * RANKED_WALKERS {
+                    if self.started {
+                        self.advance_ranked();
+                    }
+                    round = self.round_ranked();
+                    if !round.is_empty()
+                        || self.left() == 0
+                        || self.walkers.iter().all(|w| w.retired)
+                        || !self.started
+                    {
+                        break;
+                    }
+                }
+                round
             } else {
                 self.round()
             }
@@ -530,7 +546,10 @@ mod tests {
             if batch.is_empty() {
                 return asked;
             }
-            let wants: Vec<bool> = batch.iter().map(|&(_, l)| screen.wants_gradient(l)).collect();
+            let wants: Vec<bool> = batch
+                .iter()
+                .map(|&(_, l)| screen.wants_gradient(l))
+                .collect();
             for (&(_, l), &w) in batch.iter().zip(&wants).rev() {
                 screen.record_with_gradient(l, f(l), w.then(|| grad(l)));
             }
@@ -550,7 +569,11 @@ mod tests {
     #[test]
     fn ranked_descent_reaches_the_minimum_with_a_few_flips_a_move() {
         let w = weights();
-        let f = |l: u64| (0..64).map(|i| if l >> i & 1 == 1 { w[i] } else { 0.0 }).sum::<f64>();
+        let f = |l: u64| {
+            (0..64)
+                .map(|i| if l >> i & 1 == 1 { w[i] } else { 0.0 })
+                .sum::<f64>()
+        };
         let target: u64 = (0..64).filter(|&i| w[i] < 0.0).fold(0, |m, i| m | 1 << i);
         let mut s = Screen::ranked(64, 2000, 1, 4);
         assert!(s.is_ranked());
@@ -558,12 +581,24 @@ mod tests {
         assert_eq!(s.best(1)[0].0, target, "the separable minimum");
         // About 32 moves from a random layout: ranked, `flips` (4) plus the gradient at each
         // layout moved to, for each of the two walkers; the plain descent asks 64 a move.
-        let first_hit = asked.iter().position(|&(l, _)| l == target).expect("reached");
-        assert!(first_hit < 2 * 40 * 5, "ranked reached it after {first_hit} asks");
+        let first_hit = asked
+            .iter()
+            .position(|&(l, _)| l == target)
+            .expect("reached");
+        assert!(
+            first_hit < 2 * 40 * 5,
+            "ranked reached it after {first_hit} asks"
+        );
         let mut plain = Screen::new(64, 20_000, 1);
         let plain_asked = run(&mut plain, f);
-        let plain_hit = plain_asked.iter().position(|&l| l == target).expect("plain reached");
-        assert!(plain_hit > 5 * first_hit, "plain {plain_hit} asks, ranked {first_hit}");
+        let plain_hit = plain_asked
+            .iter()
+            .position(|&l| l == target)
+            .expect("plain reached");
+        assert!(
+            plain_hit > 5 * first_hit,
+            "plain {plain_hit} asks, ranked {first_hit}"
+        );
         // Gradients were asked at walker layouts only, each once.
         let with: Vec<u64> = asked.iter().filter(|a| a.1).map(|a| a.0).collect();
         let mut unique = with.clone();
@@ -576,10 +611,16 @@ mod tests {
     fn ranked_screen_is_reproducible_and_within_budget() {
         let w = weights();
         let f = |l: u64| {
-            (0..64).map(|i| if l >> i & 1 == 1 { w[i] } else { 0.0 }).sum::<f64>()
+            (0..64)
+                .map(|i| if l >> i & 1 == 1 { w[i] } else { 0.0 })
+                .sum::<f64>()
                 + ((l.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 60) as f64) * 0.05
         };
-        let g = |l: u64| (0..64).map(|i| w[i] + ((l >> i & 1) as f64) * 0.01).collect();
+        let g = |l: u64| {
+            (0..64)
+                .map(|i| w[i] + ((l >> i & 1) as f64) * 0.01)
+                .collect()
+        };
         let mut a = Screen::ranked(64, 300, 5, 8);
         let asked = run_ranked(&mut a, f, g);
         assert_eq!(asked.len(), 300);

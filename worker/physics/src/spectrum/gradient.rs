@@ -91,7 +91,9 @@ mod tests {
         let mut s = seed;
         let velocity = (0..layers * samples)
             .map(|_| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
             })
             .collect();
@@ -145,8 +147,7 @@ mod tests {
                             let numeric = (eu[b] - ed[b]) / (2.0 * h);
                             let analytic = seeds[b][idx];
                             // Round-off of L (~1e-16 L) over 2h.
-                            let tol = 1e-9 * base[b].abs().max(1e-300) / h
-                                + 1e-7 * analytic.abs();
+                            let tol = 1e-9 * base[b].abs().max(1e-300) / h + 1e-7 * analytic.abs();
                             assert!(
                                 (numeric - analytic).abs() <= tol,
                                 "{window:?} {taper:?} {direction:?} band {b} idx {idx}: \

@@ -70,7 +70,11 @@ fn cap_bar(x: V3, mag2: f64, cap: f64, bar: V3) -> (V3, f64) {
 /// [`ContactBar`], the stored state's as `[shear, normal, moment]`), and whether the step
 /// was differentiable (no cap reached, no contact opened or closed).
 #[inline(never)]
-pub(super) fn contact_vjp(law: &HertzMindlin, c: &ContactInput, out: &OutputBar) -> (ContactBar, [V3; 3], bool) {
+pub(super) fn contact_vjp(
+    law: &HertzMindlin,
+    c: &ContactInput,
+    out: &OutputBar,
+) -> (ContactBar, [V3; 3], bool) {
     let zero = V3::zeros();
     let d = c.kj.disp - c.ki.disp;
     let br = c.branch;
@@ -354,7 +358,10 @@ pub(super) fn block_vjp(
             let along_bar = dot(s2, bar_shear);
             let capped = sub(scale(bar_shear, k), scale(s2, k * along_bar / mag2));
             bar_fn += over.select(f64x4::splat(law.friction) * along_bar / r, zero);
-            (select(over, scale(s2, k), s2), select(over, capped, bar_shear))
+            (
+                select(over, scale(s2, k), s2),
+                select(over, capped, bar_shear),
+            )
         } else {
             (s2, bar_shear)
         };
@@ -473,7 +480,10 @@ mod tests {
             &mut b,
             rolling.then_some(&mut mb),
             &mut out,
-            &StepInput { kin: &kin, dt: 7e-8 },
+            &StepInput {
+                kin: &kin,
+                dt: 7e-8,
+            },
         );
         let mut s = 0.0;
         for a in 0..3 {
@@ -594,7 +604,8 @@ mod tests {
                     let d2 = (f(h / 2.0) - f(-h / 2.0)) / h;
                     let numeric = (4.0 * d2 - d1) / 3.0;
                     let err = (numeric - analytic[k]).abs();
-                    let tol = 1e-5 * analytic[k].abs().max(numeric.abs()) + 1e-9 * (f(0.0).abs() / scale);
+                    let tol =
+                        1e-5 * analytic[k].abs().max(numeric.abs()) + 1e-9 * (f(0.0).abs() / scale);
                     assert!(
                         err <= tol,
                         "rolling {rolling} capped {capped} input {k}: analytic {} numeric {numeric}",
@@ -644,7 +655,11 @@ mod tests {
                     b.j[l] = (l + 4) as u32;
                     let dir = rng.v3(1.0).normalize();
                     // Lane 3 of every other case apart; lane 1 fresh; lane 2 capped.
-                    let len = if l == 3 && case % 2 == 0 { 2.0e-3 + 1e-7 } else { 2.0e-3 - 2.5e-7 };
+                    let len = if l == 3 && case % 2 == 0 {
+                        2.0e-3 + 1e-7
+                    } else {
+                        2.0e-3 - 2.5e-7
+                    };
                     b.length[l] = len;
                     let sh = rng.v3(if l == 2 { 10.0 } else { 1e-3 });
                     let mo = rng.v3(if l == 2 { 1e-2 } else { 1e-7 });
@@ -721,7 +736,11 @@ mod tests {
                         (col(&out[3]), r.wr, "wr"),
                         (col(&state[0]), st[0], "shear"),
                         (col(&state[1]), st[1], "normal"),
-                        (col(&state[2]), if rolling { st[2] } else { V3::zeros() }, "moment"),
+                        (
+                            col(&state[2]),
+                            if rolling { st[2] } else { V3::zeros() },
+                            "moment",
+                        ),
                     ];
                     for (lane, reference, what) in pairs {
                         let size = reference.amax().max(lane.amax());

@@ -62,8 +62,8 @@ use contact::{block_vjp, BlockBar, SphereAdjoint};
 use super::assembly::{chunk, Assembly};
 use super::column::{Column, Role};
 use super::kernel::{Kin, MomentBlock, LANES};
-use super::pulse::{pulse_assembly, run, Plan};
 use super::prepare::PreparedColumn;
+use super::pulse::{pulse_assembly, run, Plan};
 use super::recording::Recording;
 use crate::cancel::{Cancel, CHECK_EVERY};
 use crate::error::{Error, Result};
@@ -302,7 +302,7 @@ impl Tape {
                 this.checkpoints[seg].restore(&mut this.asm);
                 states.resize_with(last - first + 1, Snapshot::default);
                 for (i, g) in (first..last).enumerate() {
-                    if (g - first) % CHECK_EVERY == 0 {
+                    if (g - first).is_multiple_of(CHECK_EVERY) {
                         cancel.check(|| {
                             format!("gradient stopped re-running step {g} of {}", this.steps)
                         })?;
@@ -312,7 +312,7 @@ impl Tape {
                 }
                 states[last - first].take_record(&this.asm);
                 for g in (first..last).rev() {
-                    if (g - first) % CHECK_EVERY == 0 {
+                    if (g - first).is_multiple_of(CHECK_EVERY) {
                         cancel.check(|| {
                             format!("gradient stopped at step {g} of {} going back", this.steps)
                         })?;
@@ -328,7 +328,10 @@ impl Tape {
             }
             Ok(())
         })?;
-        let rows = adjoints.iter().map(|adj| self.layer_gradient(adj)).collect();
+        let rows = adjoints
+            .iter()
+            .map(|adj| self.layer_gradient(adj))
+            .collect();
         Ok(Gradient {
             band_gradient: rows,
             smooth: smooth.load(Ordering::Relaxed),
@@ -358,7 +361,14 @@ impl Tape {
         let half = 0.5 * asm.dt;
         for (p, s) in adj.spheres.iter_mut().enumerate() {
             self.seed_sphere(g, p, seed, s);
-            kick_back(s, asm.role[p], asm.inv_mass[p] * half, asm.inv_inertia[p] * half, &post.force[p], &post.torque[p]);
+            kick_back(
+                s,
+                asm.role[p],
+                asm.inv_mass[p] * half,
+                asm.inv_inertia[p] * half,
+                &post.force[p],
+                &post.torque[p],
+            );
         }
     }
 
@@ -366,7 +376,7 @@ impl Tape {
     #[inline(always)]
     fn seed_sphere(&self, g: usize, p: usize, seed: &[f64], s: &mut SphereAdjoint) {
         let done = g + 1;
-        if done % self.steps_per_sample == 0 {
+        if done.is_multiple_of(self.steps_per_sample) {
             let l = done / self.steps_per_sample;
             let k = self.asm.layer[p] as usize;
             s.v[self.axis] += seed[k * self.samples + l] / self.layer_count[k] as f64;
@@ -428,7 +438,11 @@ impl Tape {
                     let p = k * per + o;
                     let role = asm.role[p];
                     if role != Role::Free {
-                        *s = SphereAdjoint { ga: s.ga, gb: s.gb, ..SphereAdjoint::default() };
+                        *s = SphereAdjoint {
+                            ga: s.ga,
+                            gb: s.gb,
+                            ..SphereAdjoint::default()
+                        };
                         continue;
                     }
                     let (b0, m, e) = (start[p] as usize, mid[p] as usize, start[p + 1] as usize);
