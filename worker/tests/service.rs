@@ -1356,3 +1356,26 @@ fn serve_prints_its_address_serves_and_exits_0_on_sigterm() {
     };
     assert_eq!(status.code(), Some(0));
 }
+
+/// The gradient's work is charged before any work: an evaluation within `max_work` as a
+/// value but not with its reverse passes gets 413 naming the cap; the value still runs.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gradient_over_the_work_cap_gets_413_where_the_value_fits() {
+    let value = physics::cost::Cost::estimate(&physics::Experiment::default())
+        .expect("estimate")
+        .work;
+    let server = spawn(ServiceConfig {
+        max_work: (value * 1.5) as u64,
+        ..ServiceConfig::default()
+    })
+    .await;
+    let (status, body) = server.evaluate(&slow()).await;
+    assert_eq!(status, 200, "{body}");
+    let mut with = slow();
+    with["gradient"] = json!(true);
+    let (status, body) = server.evaluate(&with).await;
+    assert_eq!(status, 413, "{body}");
+    assert_eq!(code(&body), "too_large", "{body}");
+    assert!(message(&body).contains("(max_work)"), "{body}");
+    server.stop().await;
+}

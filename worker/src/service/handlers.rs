@@ -152,8 +152,14 @@ async fn run_evaluation(
     let ApiJson(request) = body?;
     let input = EvaluationInput::try_from(&request)?;
     tracing::Span::current().record("fingerprint", input.fingerprint.as_str());
-    // The cost before any work, against the caps: microseconds, no slot needed.
-    let cost = cost::check(&input.experiment, &state.config().caps())?;
+    // The cost before any work, against the caps: microseconds, no slot needed. With the
+    // gradient, its re-run and reverse passes (one per band) count too.
+    let caps = state.config().caps();
+    let cost = if input.gradient {
+        cost::check_gradient(&input.experiment, &caps, input.bands.len())?
+    } else {
+        cost::check(&input.experiment, &caps)?
+    };
     tracing::debug!(
         work = cost.work,
         steps = cost.steps,
