@@ -500,6 +500,7 @@ fn options() -> proto::OptimizerOptions {
         direc: Some(vec![vec![1.0, 0.0], vec![0.0, 1.0]]),
         starts: Some(proto::Starts::Count(2)),
         screen_budget: Some(1),
+        screen_flips: Some(8),
         polish: Some(1),
         seed: Some(1),
         xtol: Some(1e-4),
