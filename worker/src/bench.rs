@@ -118,15 +118,20 @@ fn measure(exp: &Experiment, threads: usize, repetitions: usize) -> Result<Bench
     })
 }
 
-/// Runs `repetitions` default `wave` evaluations on `threads` threads, on each lateral cell.
-pub fn run(threads: usize, repetitions: usize, wave: Wave) -> Result<BenchComparison> {
+/// A pool of `threads` (at least 1) rayon threads.
+fn thread_pool(threads: usize) -> Result<rayon::ThreadPool> {
     if threads == 0 {
         return Err(Error::invalid("threads", "must be at least 1"));
     }
-    let pool = rayon::ThreadPoolBuilder::new()
+    rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|e| Error::Simulation(format!("thread pool: {e}")))?;
+        .map_err(|e| Error::Simulation(format!("thread pool: {e}")))
+}
+
+/// Runs `repetitions` default `wave` evaluations on `threads` threads, on each lateral cell.
+pub fn run(threads: usize, repetitions: usize, wave: Wave) -> Result<BenchComparison> {
+    let pool = thread_pool(threads)?;
     pool.install(|| {
         let exp = |lateral| Experiment {
             wave,
@@ -278,13 +283,7 @@ fn measure_gradient(
 
 /// The gradient's cost over the value's on the default and on the meander-scale column.
 pub fn run_gradient(threads: usize, repetitions: usize) -> Result<Vec<GradientReport>> {
-    if threads == 0 {
-        return Err(Error::invalid("threads", "must be at least 1"));
-    }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Simulation(format!("thread pool: {e}")))?;
+    let pool = thread_pool(threads)?;
     pool.install(|| {
         Ok(vec![
             measure_gradient("default", &Experiment::default(), threads, repetitions)?,

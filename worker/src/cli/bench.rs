@@ -58,6 +58,17 @@ fn line(r: &BenchReport) -> String {
     )
 }
 
+/// Prints `r` as one line of JSON.
+fn print_json(r: &impl serde::Serialize) -> ExitCode {
+    match serde_json::to_string(r) {
+        Ok(s) => {
+            println!("{s}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => super::fail(&e.to_string()),
+    }
+}
+
 fn gradient_line(r: &GradientReport) -> String {
     let mb = |b: Option<u64>| b.map_or("n/a".to_string(), |b| format!("{:.1} MB", b as f64 / 1e6));
     format!(
@@ -87,13 +98,7 @@ fn run_gradient(args: &Args) -> ExitCode {
         Err(e) => return super::fail(&e.to_string()),
     };
     if args.json {
-        return match serde_json::to_string(&r) {
-            Ok(s) => {
-                println!("{s}");
-                ExitCode::SUCCESS
-            }
-            Err(e) => super::fail(&e.to_string()),
-        };
+        return print_json(&r);
     }
     println!("exact gradient over value (band Omega [0.47, 0.79), mu/pi [0, 1))");
     for g in &r {
@@ -112,13 +117,7 @@ pub fn run(args: Args) -> ExitCode {
         Err(e) => return super::fail(&e.to_string()),
     };
     if args.json {
-        return match serde_json::to_string(&r) {
-            Ok(s) => {
-                println!("{s}");
-                ExitCode::SUCCESS
-            }
-            Err(e) => super::fail(&e.to_string()),
-        };
+        return print_json(&r);
     }
     println!("{} wave, default column", r.wave);
     println!("{}", line(&r.reduced));

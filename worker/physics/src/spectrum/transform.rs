@@ -12,7 +12,7 @@
 use std::cell::RefCell;
 
 use rustfft::num_complex::Complex;
-use rustfft::FftPlannerScalar;
+use rustfft::{FftDirection, FftPlannerScalar};
 
 thread_local! {
     static PLANNER: RefCell<FftPlannerScalar<f64>> = RefCell::new(FftPlannerScalar::new());
@@ -21,47 +21,30 @@ thread_local! {
 /// `V[p][q]`, row-major `[p][q]`, of the real row-major `n_z x n_t` array `v`.
 /// Callers guarantee `n_z, n_t >= 1` and `v.len() == n_z * n_t`.
 pub(super) fn dft2(v: &[f64], n_z: usize, n_t: usize) -> Vec<Complex<f64>> {
-    debug_assert!(n_z >= 1 && n_t >= 1 && v.len() == n_z * n_t);
-    let (fft_t, fft_z) = PLANNER.with(|p| {
-        let mut p = p.borrow_mut();
-        (p.plan_fft_forward(n_t), p.plan_fft_forward(n_z))
-    });
-    let zero = Complex::new(0.0, 0.0);
-    let mut scratch = vec![
-        zero;
-        fft_t
-            .get_inplace_scratch_len()
-            .max(fft_z.get_inplace_scratch_len())
-    ];
-
-    // Along l (time), every layer: rows[k][q] = sum_l v[k][l] exp(-2 pi i q l / n_t).
-    let mut rows: Vec<Complex<f64>> = v.iter().map(|&x| Complex::new(x, 0.0)).collect();
-    fft_t.process_with_scratch(&mut rows, &mut scratch);
-
-    // Along k (space), every frequency q, on the transpose cols[q][k].
-    let mut cols = vec![zero; n_z * n_t];
-    for k in 0..n_z {
-        for q in 0..n_t {
-            cols[q * n_z + k] = rows[k * n_t + q];
-        }
-    }
-    fft_z.process_with_scratch(&mut cols, &mut scratch);
-    for q in 0..n_t {
-        for p in 0..n_z {
-            rows[p * n_t + q] = cols[q * n_z + p];
-        }
-    }
-    rows
+    let rows: Vec<Complex<f64>> = v.iter().map(|&x| Complex::new(x, 0.0)).collect();
+    transform2(rows, n_z, n_t, FftDirection::Forward)
 }
 
 /// `sum_p sum_q X[p][q] exp(+2 pi i (p k / n_z + q l / n_t))`, row-major `[k][l]`: the
 /// unnormalised inverse of [`dft2`] (the transpose of the DFT's matrix, conjugated), which
 /// the band energy's adjoint applies (`gradient.rs`). Same planner, same layout.
 pub(super) fn idft2(x: &[Complex<f64>], n_z: usize, n_t: usize) -> Vec<Complex<f64>> {
-    debug_assert!(n_z >= 1 && n_t >= 1 && x.len() == n_z * n_t);
+    transform2(x.to_vec(), n_z, n_t, FftDirection::Inverse)
+}
+
+/// The 2D transform of the row-major `n_z x n_t` array `rows` in `direction`
+/// (unnormalised): along the second axis for every row, then along the first for every
+/// column, on the transpose.
+fn transform2(
+    mut rows: Vec<Complex<f64>>,
+    n_z: usize,
+    n_t: usize,
+    direction: FftDirection,
+) -> Vec<Complex<f64>> {
+    debug_assert!(n_z >= 1 && n_t >= 1 && rows.len() == n_z * n_t);
     let (fft_t, fft_z) = PLANNER.with(|p| {
         let mut p = p.borrow_mut();
-        (p.plan_fft_inverse(n_t), p.plan_fft_inverse(n_z))
+        (p.plan_fft(n_t, direction), p.plan_fft(n_z, direction))
     });
     let zero = Complex::new(0.0, 0.0);
     let mut scratch = vec![
@@ -70,8 +53,11 @@ pub(super) fn idft2(x: &[Complex<f64>], n_z: usize, n_t: usize) -> Vec<Complex<f
             .get_inplace_scratch_len()
             .max(fft_z.get_inplace_scratch_len())
     ];
-    let mut rows = x.to_vec();
+
+    // Along l (time), every layer: rows[k][q] = sum_l v[k][l] exp(-+2 pi i q l / n_t).
     fft_t.process_with_scratch(&mut rows, &mut scratch);
+
+    // Along k (space), every frequency q, on the transpose cols[q][k].
     let mut cols = vec![zero; n_z * n_t];
     for k in 0..n_z {
         for q in 0..n_t {
