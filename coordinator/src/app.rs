@@ -99,7 +99,9 @@ impl App {
         for w in &config.workers {
             let url =
                 normalise_url(w).map_err(|e| Error::InvalidRequest(format!("--worker: {e}")))?;
-            store.upsert_worker(&url, config.static_slots, true).await?;
+            store
+                .upsert_worker(&url, config.static_slots, true, proto::Trust::Trusted)
+                .await?;
             pool.add(&url, config.static_slots, true);
         }
         // Registered workers seen recently get the benefit of the doubt: they are in the
@@ -122,6 +124,7 @@ impl App {
         for w in store.workers().await? {
             if !w.is_static && w.last_seen >= recent && !config.workers.contains(&w.url) {
                 pool.add(&w.url, w.slots, false);
+                pool.restore(&w);
             }
         }
         pool.health_check().await;
@@ -152,7 +155,35 @@ impl App {
         };
         app.inner.jobs.resume_all().await?;
         app.inner.fixed.resume_all().await?;
+        // A quarantine (a worker's value not reproduced) undoes what the worker produced.
+        let mut quarantines = app.inner.pool.quarantines();
+        let mut stop = app.inner.stop_maintenance.subscribe();
+        let undoer = app.clone();
+        tokio::spawn(async move {
+            loop {
+                let url = tokio::select! {
+                    u = quarantines.recv() => match u {
+                        Ok(u) => u,
+                        Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => continue,
+                        Err(_) => return,
+                    },
+                    _ = stop.wait_for(|s| *s) => return,
+                };
+                if let Err(e) = undoer.undo_worker(&url).await {
+                    tracing::error!(worker = %url, error = %e, "cannot undo a quarantined worker's results");
+                }
+            }
+        });
         Ok(app)
+    }
+
+    /// Undoes everything worker `url` produced ([`Jobs::undo_worker`]) and evaluates again
+    /// the campaigns' fixed evaluations it had answered. Returns the simulations dropped
+    /// and the jobs touched.
+    pub async fn undo_worker(&self, url: &str) -> Result<(u64, Vec<String>)> {
+        let done = self.inner.jobs.undo_worker(url).await?;
+        self.inner.fixed.resume_all().await?;
+        Ok(done)
     }
 
     /// The configuration.

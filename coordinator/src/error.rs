@@ -63,6 +63,10 @@ pub enum Error {
     /// The coordinator is stopping; the job stays `running` and resumes at the next start.
     #[error("the coordinator is shutting down")]
     ShuttingDown,
+    /// A worker's results are being undone (quarantine or purge): the search stops without
+    /// changing its job's status and is started again once the job's rows are rolled back.
+    #[error("stopped while a worker's results are undone; resumes by itself")]
+    Undoing,
     /// An evaluation failed on every attempt (transport errors, 5xx, timeouts, malformed
     /// replies).
     #[error("evaluation {what} failed after {attempts} attempts; last: {cause}")]
@@ -129,6 +133,7 @@ impl Error {
             | Error::Corrupt(_)
             | Error::Internal(_)
             | Error::Cancelled
+            | Error::Undoing
             | Error::EvaluationFailed { .. }
             | Error::WorkerRejected { .. }
             | Error::ReplayDiverged { .. }

@@ -448,6 +448,10 @@ fn worker_view() -> proto::WorkerView {
         last_seen: proto::timestamp::now(),
         evaluations: 10,
         failures: 1,
+        trust: proto::Trust::Quarantined,
+        verified: 4,
+        mismatches: 1,
+        quarantine_reason: Some("band_energy[0] differs".into()),
     }
 }
 

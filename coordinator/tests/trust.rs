@@ -117,9 +117,15 @@ async fn registration_takes_its_own_token_and_grants_nothing_else() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_removed_worker_takes_its_cache_entries_with_it() {
     let w = support::worker().await;
-    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    // Registered workers trusted: after the purge the worker comes back by registering,
+    // and with no second worker nothing could check it (tests/tests/forgery.rs does).
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |c| {
+        c.pool.trust_registered = true;
+    })
+    .await;
     let first = t.api.create_job(&job("before", 6)).await;
-    assert_eq!(t.api.wait_done(&first, LONG).await["status"], "succeeded");
+    let before = t.api.wait_done(&first, LONG).await;
+    assert_eq!(before["status"], "succeeded");
     let sims = support::simulations(&w.url).await;
     // The same job again is served from the cache: nothing simulated.
     let again = t.api.create_job(&job("cached", 6)).await;
@@ -149,11 +155,18 @@ async fn a_removed_worker_takes_its_cache_entries_with_it() {
             .is_some_and(|n| n > 0),
         "{removed}"
     );
+    // Both jobs are named: the first simulated on it, the second was served from its cache
+    // entries. Every row of theirs used one, so both are rolled back to their start, to
+    // resume by themselves once a worker is there.
     let jobs = removed["jobs"].as_array().expect("jobs");
     assert!(jobs.contains(&json!(first)), "{removed}");
-    // The jobs keep their rows, naming the worker.
-    let rows = t.api.evaluations(&first).await;
-    assert!(rows.iter().any(|r| r["worker"] == json!(w.url)));
+    assert!(jobs.contains(&json!(again)), "{removed}");
+    for id in [&first, &again] {
+        assert!(t.api.evaluations(id).await.is_empty(), "{id}");
+        let j = t.api.job(id).await;
+        assert!(j["status"] == "queued" || j["status"] == "running", "{j}");
+        assert!(j["result"].is_null(), "{j}");
+    }
     let (_, ws) = t.api.get("/v1/workers").await;
     assert_eq!(ws, json!([]));
     // Unknown worker; bad query.
@@ -181,6 +194,12 @@ async fn a_removed_worker_takes_its_cache_entries_with_it() {
     let third = t.api.create_job(&job("after", 6)).await;
     assert_eq!(t.api.wait_done(&third, LONG).await["status"], "succeeded");
     assert!(support::simulations(&w.url).await > sims);
+    // The rolled-back jobs ended as they had.
+    for id in [&first, &again] {
+        let done = t.api.wait_done(id, LONG).await;
+        assert_eq!(done["status"], "succeeded", "{done}");
+        assert_eq!(done["result"], before["result"], "{id}");
+    }
     t.stop().await;
     w.stop().await;
 }

@@ -62,4 +62,4 @@ pub use job::{
     JobRequest, JobResult, JobStatus, ListQuery, OptimizerMethod, OptimizerOptions, Phase, Phases,
     PolishMethod, ScreenSummary, StartSummary, Starts,
 };
-pub use workers::{WorkerInfo, WorkerRegistration, WorkerRemoval, WorkerView};
+pub use workers::{Trust, WorkerInfo, WorkerRegistration, WorkerRemoval, WorkerView};

@@ -47,6 +47,53 @@ pub struct WorkerView {
     pub evaluations: u64,
     /// Evaluations that failed on it (transport errors and 5xx answers).
     pub failures: u64,
+    /// Whose word its values are taken on: `trusted` (named by the operator), `untrusted`
+    /// (registered: its values are checked by re-evaluation), `quarantined` (a check found
+    /// a value that differs from another worker's; it gets no more work).
+    pub trust: Trust,
+    /// Its values that a re-evaluation on another worker reproduced bit for bit.
+    pub verified: u64,
+    /// Its values that a re-evaluation did not reproduce.
+    pub mismatches: u64,
+    /// Why it was quarantined (the first mismatch), when it was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quarantine_reason: Option<String>,
+}
+
+/// A worker's trust level (API.md `GET /v1/workers`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "lowercase")]
+pub enum Trust {
+    /// Named by the operator (`--worker`, local workers): its values are taken as they are.
+    Trusted,
+    /// Registered: a value becomes a baseline, a best point or another job's cache answer
+    /// only once another worker reproduced it.
+    Untrusted,
+    /// Caught with a value another worker did not reproduce: no more work, and everything
+    /// it produced is undone.
+    Quarantined,
+}
+
+impl Trust {
+    /// The wire name, also the form the store keeps.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Trust::Trusted => "trusted",
+            Trust::Untrusted => "untrusted",
+            Trust::Quarantined => "quarantined",
+        }
+    }
+
+    /// The trust level of a wire name.
+    pub fn parse(s: &str) -> Option<Trust> {
+        match s {
+            "trusted" => Some(Trust::Trusted),
+            "untrusted" => Some(Trust::Untrusted),
+            "quarantined" => Some(Trust::Quarantined),
+            _ => None,
+        }
+    }
 }
 
 /// Response of the worker's `GET /v1/info`.
@@ -69,7 +116,9 @@ pub struct WorkerRemoval {
     pub url: String,
     /// Cached simulations dropped with it (`?purge=true`; else 0).
     pub purged_simulations: u64,
-    /// Jobs with rows from this worker (their rows stay and name it).
+    /// Without `purge`: the jobs with rows from this worker (their rows stay and name it).
+    /// With `purge`: every job the undo touched (rows invalidated, gone back to the last
+    /// point before its first invalid row, resumed).
     pub jobs: Vec<String>,
 }
 
@@ -114,8 +163,13 @@ mod tests {
             last_seen: "2024-05-01T12:00:00Z".into(),
             evaluations: 10,
             failures: 0,
+            trust: Trust::Quarantined,
+            verified: 3,
+            mismatches: 1,
+            quarantine_reason: Some("band_energy[0] differs".into()),
         };
         let s = serde_json::to_string(&w).expect("serialize");
+        assert!(s.contains(r#""trust":"quarantined""#), "{s}");
         assert_eq!(serde_json::from_str::<WorkerView>(&s).expect("parse"), w);
         let i = WorkerInfo {
             version: "0.1.0".into(),

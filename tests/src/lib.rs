@@ -303,6 +303,10 @@ impl Api {
         .await
     }
 
+    pub async fn delete(&self, path: &str) -> (u16, Value) {
+        Self::finish(self.auth(self.client.delete(format!("{}{path}", self.url)))).await
+    }
+
     /// POST of a raw body as `application/json`.
     pub async fn post_raw(&self, path: &str, body: impl Into<reqwest::Body>) -> (u16, Value) {
         self.post_body(path, Some("application/json"), body).await
@@ -743,4 +747,166 @@ pub fn post_expect_continue(
         status,
         serde_json::from_str(&text).unwrap_or(Value::String(text)),
     )
+}
+
+/// When a [`Forger`] lies.
+#[derive(Clone, Copy, Debug)]
+pub enum Lie {
+    /// On every evaluation.
+    Always,
+    /// On its `n`-th evaluation, and every `n` after (1-based: `EveryNth(50)` lies on the
+    /// 50th, 100th, ...).
+    EveryNth(u64),
+    /// On every evaluation but the first `n`.
+    After(u64),
+}
+
+/// A worker an attacker with only the registration credential would run: it forwards every
+/// request to a real worker (so it carries the right fingerprint and answers health and
+/// info checks) and, when it lies, multiplies every band energy and gradient entry of the
+/// real answer by `factor`.
+pub struct Forger {
+    pub url: String,
+    evaluations: Arc<AtomicU64>,
+    lies: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Forger {
+    pub fn start(real: &str, lie: Lie, factor: f64) -> Forger {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let url = format!("http://{}", listener.local_addr().unwrap());
+        let evaluations = Arc::new(AtomicU64::new(0));
+        let lies = Arc::new(AtomicU64::new(0));
+        let stop = Arc::new(AtomicBool::new(false));
+        let real = real.trim_start_matches("http://").to_owned();
+        let (n, l, s) = (evaluations.clone(), lies.clone(), stop.clone());
+        std::thread::spawn(move || {
+            for conn in listener.incoming() {
+                if s.load(Ordering::Relaxed) {
+                    break;
+                }
+                let Ok(conn) = conn else { continue };
+                let (n, l, real) = (n.clone(), l.clone(), real.clone());
+                std::thread::spawn(move || forge(conn, &real, lie, factor, &n, &l));
+            }
+        });
+        Forger {
+            url,
+            evaluations,
+            lies,
+            stop,
+        }
+    }
+
+    /// `POST /v1/evaluate` requests received.
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations.load(Ordering::Relaxed)
+    }
+
+    /// Answers it forged.
+    pub fn lies(&self) -> u64 {
+        self.lies.load(Ordering::Relaxed)
+    }
+}
+
+impl Drop for Forger {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let _ = TcpStream::connect(self.url.trim_start_matches("http://"));
+    }
+}
+
+/// Reads one HTTP/1.1 message head and body (by content-length) from `conn`.
+fn read_message(conn: &mut impl Read) -> Option<(String, Vec<u8>)> {
+    let mut head = Vec::new();
+    let mut byte = [0u8; 1];
+    while !head.ends_with(b"\r\n\r\n") {
+        match conn.read(&mut byte) {
+            Ok(1) => head.push(byte[0]),
+            _ => return None,
+        }
+    }
+    let head = String::from_utf8_lossy(&head).to_string();
+    let len: usize = head
+        .lines()
+        .find_map(|l| {
+            let (k, v) = l.split_once(':')?;
+            k.eq_ignore_ascii_case("content-length")
+                .then(|| v.trim().parse().ok())?
+        })
+        .unwrap_or(0);
+    let mut body = vec![0u8; len];
+    conn.read_exact(&mut body).ok()?;
+    Some((head, body))
+}
+
+fn forge(mut conn: TcpStream, real: &str, lie: Lie, factor: f64, n: &AtomicU64, l: &AtomicU64) {
+    let _ = conn.set_read_timeout(Some(Duration::from_secs(60)));
+    while let Some((head, body)) = read_message(&mut conn) {
+        let mut first = head.lines().next().unwrap_or("").split_whitespace();
+        let (method, path) = (
+            first.next().unwrap_or("GET").to_owned(),
+            first.next().unwrap_or("/").to_owned(),
+        );
+        let auth = head
+            .lines()
+            .find(|h| h.to_ascii_lowercase().starts_with("authorization:"))
+            .map(|h| format!("{h}\r\n"))
+            .unwrap_or_default();
+        // Forward to the real worker, one connection per request.
+        let Ok(mut up) = TcpStream::connect(real) else {
+            return;
+        };
+        let request = format!(
+            "{method} {path} HTTP/1.1\r\nhost: {real}\r\n{auth}content-type: application/json\r\n\
+             content-length: {}\r\nconnection: close\r\n\r\n",
+            body.len()
+        );
+        if up.write_all(request.as_bytes()).is_err() || up.write_all(&body).is_err() {
+            return;
+        }
+        let Some((up_head, mut up_body)) = read_message(&mut up) else {
+            return;
+        };
+        let status = up_head
+            .lines()
+            .next()
+            .and_then(|s| s.split_once(' ').map(|(_, r)| r.to_owned()))
+            .unwrap_or_else(|| "502 Bad Gateway".to_owned());
+        if path == "/v1/evaluate" && status.starts_with("200") {
+            let k = n.fetch_add(1, Ordering::Relaxed) + 1;
+            let lying = match lie {
+                Lie::Always => true,
+                Lie::EveryNth(m) => k.is_multiple_of(m),
+                Lie::After(m) => k > m,
+            };
+            if lying {
+                if let Ok(mut v) = serde_json::from_slice::<Value>(&up_body) {
+                    let scale = |a: &mut Value| {
+                        if let Some(xs) = a.as_array_mut() {
+                            for x in xs {
+                                if let Some(f) = x.as_f64() {
+                                    *x = json!(f * factor);
+                                }
+                            }
+                        }
+                    };
+                    scale(&mut v["band_energy"]);
+                    if let Some(rows) = v["band_gradient"].as_array_mut() {
+                        rows.iter_mut().for_each(scale);
+                    }
+                    up_body = serde_json::to_vec(&v).unwrap();
+                    l.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }
+        let reply = format!(
+            "HTTP/1.1 {status}\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n",
+            up_body.len()
+        );
+        if conn.write_all(reply.as_bytes()).is_err() || conn.write_all(&up_body).is_err() {
+            return;
+        }
+    }
 }

@@ -78,7 +78,15 @@ async fn with_every_worker_gone_the_job_waits_and_resumes_on_a_new_one() {
     let dir = tempfile::tempdir().unwrap();
     let c = coordinator(
         &dir.path().join("c.db"),
-        &["--worker-expiry", "1.5", "--eval-timeout", "5"],
+        // Registered workers taken as trusted: this test is about an empty pool, not about
+        // checking values (which needs a second worker: tests/tests/forgery.rs).
+        &[
+            "--worker-expiry",
+            "1.5",
+            "--eval-timeout",
+            "5",
+            "--trust-registered",
+        ],
         &[],
     );
     let register = ["--coordinator", c.url.as_str(), "--heartbeat-s", "0.3"];

@@ -39,8 +39,18 @@ pub(super) async fn register_worker(
             "url: {url} is a static worker (--worker); a registration does not change it"
         )));
     }
-    app.store().upsert_worker(&url, reg.slots, false).await?;
+    let initial = if app.config().pool.trust_registered {
+        proto::Trust::Trusted
+    } else {
+        proto::Trust::Untrusted
+    };
+    let stored = app
+        .store()
+        .upsert_worker(&url, reg.slots, false, initial)
+        .await?;
     app.pool().add(&url, reg.slots, false);
+    // A worker the store knows keeps its trust: a quarantined one stays quarantined.
+    app.pool().restore(&stored);
     app.pool()
         .views()
         .into_iter()
@@ -54,8 +64,10 @@ pub(super) async fn register_worker(
 #[serde(default, deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
 pub struct RemoveQuery {
-    /// Also drop every cached simulation (and stored spectrum) the worker produced, so no
-    /// later job is served from them; rows of jobs that used them stay and name it.
+    /// Also undo everything the worker produced: drop every cached simulation it
+    /// contributed to (and its spectra), send its fixed evaluations back to pending, and
+    /// roll every job that used any of them back to before its first such row, to resume
+    /// by itself.
     pub purge: bool,
 }
 
@@ -75,11 +87,20 @@ pub(super) async fn remove_worker(
     ApiQuery(q): ApiQuery<RemoveQuery>,
 ) -> Result<Json<proto::WorkerRemoval>> {
     let url = url.trim_end_matches('/').to_owned();
-    let in_pool = app.pool().remove(&url);
-    let (stored, purged, jobs) = app.store().remove_worker(&url, q.purge).await?;
+    let in_pool = if q.purge {
+        app.pool().purge(&url)
+    } else {
+        app.pool().remove(&url)
+    };
+    let (stored, with_rows) = app.store().remove_worker(&url).await?;
     if !in_pool && !stored {
         return Err(Error::NotFound(format!("no worker {url}")));
     }
+    let (purged, jobs) = if q.purge {
+        app.undo_worker(&url).await?
+    } else {
+        (0, with_rows)
+    };
     tracing::info!(%url, purge = q.purge, purged, "worker removed");
     Ok(Json(proto::WorkerRemoval {
         url,

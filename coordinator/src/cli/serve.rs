@@ -49,6 +49,15 @@ pub struct Args {
     /// the last evaluations, which a resume then simulates again (to the same bits).
     #[arg(long)]
     no_fsync: bool,
+    /// Fraction of a registered (untrusted) worker's values checked by re-evaluation on
+    /// another worker, bit for bit, besides those that would become a baseline, a best
+    /// point or another job's cache answer (always checked); 1 checks every value.
+    #[arg(long, default_value_t = coordinator::pool::DEFAULT_VERIFY_FRACTION)]
+    verify_fraction: f64,
+    /// Trust registered workers as if named with --worker (no checks): only for a
+    /// cluster where the registration credential is held by the operator's machines alone.
+    #[arg(long)]
+    trust_registered: bool,
     #[command(flatten)]
     tls: net::tls::Flags,
 }
@@ -78,6 +87,12 @@ fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
              (set PCO_TOKEN, or pass --insecure)"
         ));
     }
+    if !(0.0..=1.0).contains(&args.verify_fraction) {
+        return Err(format!(
+            "--verify-fraction: must be within [0, 1], got {}",
+            args.verify_fraction
+        ));
+    }
     // Checked here so that a bad file is a usage error (exit 2) naming the flag.
     let tls = args.tls.check().map_err(|e| e.to_string())?;
     Ok((
@@ -95,6 +110,8 @@ fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
                 health_interval: seconds("health-interval", args.health_interval)?,
                 worker_token: super::env_token("PCO_WORKER_TOKEN"),
                 ca_cert: args.tls.ca_cert.clone(),
+                verify_fraction: args.verify_fraction,
+                trust_registered: args.trust_registered,
             },
             tls,
             max_running: args.max_running.max(1),

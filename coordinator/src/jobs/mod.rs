@@ -72,7 +72,7 @@ use crate::search::screen;
 use crate::search::Method;
 use crate::spec::JobSpec;
 use crate::store::Store;
-use point::{FlightTable, Point};
+use point::{Check, FlightTable, Point};
 use run::{Replays, Run};
 
 /// Screen evaluations a job keeps out at once, at least (twice the pool's slots if more).
@@ -87,6 +87,8 @@ enum Stop {
     Run,
     Cancel,
     Shutdown,
+    /// A worker's results are undone: stop, the undo rolls the job back and starts it.
+    Undo,
 }
 
 impl Stop {
@@ -95,6 +97,7 @@ impl Stop {
             Stop::Run => None,
             Stop::Cancel => Some(Error::Cancelled),
             Stop::Shutdown => Some(Error::ShuttingDown),
+            Stop::Undo => Some(Error::Undoing),
         }
     }
 }
@@ -136,6 +139,11 @@ struct Inner {
     in_flight: FlightTable,
     /// Held while jobs are submitted ([`Jobs::submission_lock`]).
     submissions: tokio::sync::Mutex<()>,
+    /// Held by an undo ([`Jobs::undo_worker`]): one at a time.
+    undo: tokio::sync::Mutex<()>,
+    /// While an undo runs, the jobs asked to start meanwhile (started when it ends); `None`
+    /// otherwise.
+    deferred: Mutex<Option<Vec<String>>>,
 }
 
 /// The job runner; cheap to clone.
@@ -163,6 +171,8 @@ impl Jobs {
                 closing: AtomicBool::new(false),
                 in_flight: Mutex::new(HashMap::new()),
                 submissions: tokio::sync::Mutex::new(()),
+                undo: tokio::sync::Mutex::new(()),
+                deferred: Mutex::new(None),
             }),
         }
     }
@@ -194,6 +204,17 @@ impl Jobs {
         if self.inner.closing.load(Ordering::SeqCst) {
             return Err(Error::ShuttingDown);
         }
+        if let Some(later) = lock(&self.inner.deferred).as_mut() {
+            // An undo is rolling jobs back: this one starts when it is done.
+            if !later.iter().any(|j| j == id) {
+                later.push(id.to_owned());
+            }
+            return Ok(());
+        }
+        self.spawn(id)
+    }
+
+    fn spawn(&self, id: &str) -> Result<()> {
         let mut active = lock(&self.inner.active);
         if active.contains_key(id) {
             return Err(Error::Conflict(format!("job {id} is already running")));
@@ -315,6 +336,78 @@ impl Jobs {
         self.start(id)
     }
 
+    /// Undoes everything worker `url` produced (it was quarantined, or purged): every
+    /// cached simulation it contributed to, its spectra and fixed evaluations, and in every
+    /// job the rows from the first one that used any of them (the baseline too, when it
+    /// came from one), and starts again each job it touched and each that was running.
+    /// A rolled-back job replays its remaining rows and continues as a run that never saw
+    /// the worker would (resume is exact), so it ends with the same bits. Returns the
+    /// simulations dropped and the jobs touched.
+    ///
+    /// Every running search is stopped first (and started again after): a search may hold
+    /// an answer of the worker's not yet stored, and no rows may be written while they are
+    /// rolled back. Jobs asked to start meanwhile start at the end.
+    pub async fn undo_worker(&self, url: &str) -> Result<(u64, Vec<String>)> {
+        let _one = self.inner.undo.lock().await;
+        *lock(&self.inner.deferred) = Some(Vec::new());
+        let outcome = self.roll_back_worker(url).await;
+        let later = lock(&self.inner.deferred).take().unwrap_or_default();
+        let (purged, touched, running) = outcome?;
+        let mut restart: Vec<String> = running;
+        for id in touched.iter().chain(later.iter()) {
+            if !restart.contains(id) {
+                restart.push(id.clone());
+            }
+        }
+        for id in &restart {
+            let job = self.inner.store.existing_job(id).await?;
+            if matches!(job.status, JobStatus::Queued | JobStatus::Running) && !self.is_active(id) {
+                self.spawn(id)?;
+            }
+        }
+        tracing::warn!(worker = %url, purged, jobs = ?touched, "undid the worker's results");
+        Ok((purged, touched))
+    }
+
+    /// The store side of [`Jobs::undo_worker`]: stops the running searches, purges, rolls
+    /// back; returns the simulations dropped, the jobs rolled back and those that ran.
+    async fn roll_back_worker(&self, url: &str) -> Result<(u64, Vec<String>, Vec<String>)> {
+        let running: Vec<String> = lock(&self.inner.active).keys().cloned().collect();
+        for id in &running {
+            if !self.stop(id, Stop::Undo, STOP_WAIT).await {
+                return Err(Error::Internal(format!(
+                    "job {id} did not stop within {STOP_WAIT:?} for the undo of {url}"
+                )));
+            }
+        }
+        let (keys, fixed) = self.inner.store.purge_worker_simulations(url).await?;
+        let purged = keys.values().map(|k| k.len() as u64).sum();
+        if fixed > 0 {
+            tracing::info!(worker = %url, fixed, "fixed evaluations sent back to pending");
+        }
+        let fingerprints: Vec<&str> = keys.keys().map(String::as_str).collect();
+        let mut touched = Vec::new();
+        for job in self.inner.store.undo_candidates(url, &fingerprints).await? {
+            let spec = JobSpec::from_stored(&job.spec)?;
+            let dropped = keys.get(&job.fingerprint);
+            let baseline = dropped.is_some_and(|k| k.contains(&bits::encode(&spec.homogeneous())));
+            let from = if baseline {
+                Some(0)
+            } else {
+                self.inner
+                    .store
+                    .first_invalid_row(&job.id, url, dropped)
+                    .await?
+            };
+            if let Some(from) = from {
+                tracing::info!(job = %job.id, from, baseline, "rolled back");
+                self.inner.store.roll_back(&job.id, from, baseline).await?;
+                touched.push(job.id);
+            }
+        }
+        Ok((purged, touched, running))
+    }
+
     /// Stops every search without changing its job's status (they resume at the next
     /// start) and waits up to `wait` for them.
     pub async fn shutdown(&self, wait: Duration) {
@@ -426,11 +519,18 @@ impl Inner {
             baseline = Some(b);
         }
         tracing::info!(job = %id, replay = replay.len(), method = ?spec.method, "search starts");
+        let best = self
+            .store
+            .evaluation_summary(id)
+            .await?
+            .best
+            .map_or(f64::INFINITY, |b| b.fun);
         let run = Arc::new(Run {
             inner: Arc::clone(self),
             job_id: id.to_owned(),
             spec: Arc::clone(&spec),
             baseline: Mutex::new(baseline),
+            best: Mutex::new(best),
             stop,
             progress,
         });
@@ -511,6 +611,9 @@ impl Inner {
             Err(Error::ShuttingDown) => {
                 tracing::info!(job = %id, "stopped for shutdown; resumes at the next start");
             }
+            Err(Error::Undoing) => {
+                tracing::info!(job = %id, "stopped for an undo; starts again after it");
+            }
             Err(e) => {
                 tracing::warn!(job = %id, error = %e, "job failed");
                 self.store
@@ -527,7 +630,9 @@ impl Inner {
     async fn measure_baseline(&self, id: &str, spec: &JobSpec, gradient: bool) -> Result<f64> {
         let what = "baseline (d = 1)";
         let densities = spec.homogeneous();
-        let (point, _flight) = self.point(id, spec, &densities, gradient, what).await?;
+        let (point, _flight) = self
+            .point(id, spec, &densities, gradient, what, Check::BASELINE)
+            .await?;
         let (b, source, sim) = match point {
             Point::Cached(s) => (s.energy(spec.band()), EvaluationSource::Cache, None),
             Point::Simulated(s) => (s.energy(spec.band()), EvaluationSource::Worker, Some(s)),

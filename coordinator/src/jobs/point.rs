@@ -1,6 +1,14 @@
 //! Where a new evaluation's simulation comes from (steps 2 to 4 of the module docs of
 //! [`super`]): the simulation cache, else a search simulating the same point right now (its
-//! [`Flight`]), else the pool.
+//! [`Flight`]), else the pool; and whether it is checked first.
+//!
+//! Verification: a value an untrusted (registered) worker produced is evaluated again on
+//! another worker, and the bits compared, before it becomes the job's baseline or a new
+//! best value, before it answers another evaluation (an unverified cache entry or another
+//! job's flight), and for a seeded fraction of the rest ([`crate::pool::Pool::sampled`]).
+//! The check goes to a trusted worker when the pool has one (its answer decides); else to
+//! other untrusted workers until two agree. A worker whose answer differs from the deciding
+//! one is quarantined, and the job runner undoes everything it produced.
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -51,6 +59,55 @@ enum Seat<'a> {
     Lead(Flight<'a>),
 }
 
+/// What the caller knows that decides whether an untrusted worker's value is checked now.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Check {
+    /// The job's baseline, once known (without it the value is the baseline: checked).
+    pub(super) baseline: Option<f64>,
+    /// The lowest value the job's searches have been given so far (a lower one is checked).
+    pub(super) best: f64,
+}
+
+impl Check {
+    /// For the baseline itself: always checked.
+    pub(super) const BASELINE: Check = Check {
+        baseline: None,
+        best: f64::NEG_INFINITY,
+    };
+}
+
+/// One worker's answer for a point, as verification compares them.
+enum Answer {
+    Sim(Simulation),
+    Unstable { message: String, worker: String },
+}
+
+impl Answer {
+    fn worker(&self) -> &str {
+        match self {
+            Answer::Sim(s) => &s.worker,
+            Answer::Unstable { worker, .. } => worker,
+        }
+    }
+
+    fn agrees_with(&self, other: &Answer) -> std::result::Result<(), String> {
+        match (self, other) {
+            (Answer::Sim(a), Answer::Sim(b)) => a.agrees_with(b),
+            (Answer::Unstable { .. }, Answer::Unstable { .. }) => Ok(()),
+            (Answer::Sim(_), Answer::Unstable { worker, .. }) => Err(format!(
+                "a value where {worker} found the simulation unstable"
+            )),
+            (Answer::Unstable { .. }, Answer::Sim(s)) => Err(format!(
+                "an unstable simulation where {} simulated it",
+                s.worker
+            )),
+        }
+    }
+}
+
+/// Most workers asked for one point before verification gives up (no two agreed).
+const MAX_OPINIONS: usize = 4;
+
 /// What the point lookup found.
 pub(super) enum Point {
     Cached(Simulation),
@@ -88,12 +145,16 @@ impl Inner {
         densities: &[f64],
         gradient: bool,
         what: &str,
+        check: Check,
     ) -> Result<(Point, Option<Flight<'_>>)> {
         let key: FlightKey = (spec.fingerprint.clone(), bits::encode(densities));
         let flight = loop {
             if let Some(sim) = self.store.simulation(&spec.fingerprint, densities).await? {
                 if sim.answers(spec.band(), gradient) {
-                    return Ok((Point::Cached(sim), None));
+                    let sim = self
+                        .checked_cache(job_id, spec, densities, gradient, what, sim)
+                        .await?;
+                    return Ok((sim, None));
                 }
             }
             match self.join_or_lead(key.clone()) {
@@ -108,7 +169,10 @@ impl Inner {
                         // The same bits a simulation of our own would give (workers are
                         // deterministic); served like a cache hit.
                         Some(sim) if sim.answers(spec.band(), gradient) => {
-                            return Ok((Point::Cached(sim), None))
+                            let sim = self
+                                .checked_cache(job_id, spec, densities, gradient, what, sim)
+                                .await?;
+                            return Ok((sim, None));
                         }
                         // It lacked our band, or the gradient we need: simulate with ours.
                         Some(_) => break None,
@@ -118,24 +182,135 @@ impl Inner {
                 }
             }
         };
-        // With the gradient, the job's band alone: each band's gradient is one more reverse
-        // pass (about 2.4 values, BENCHMARKS.md), and a search needs only its own. The
-        // other bands of a point come with its value-only evaluations (the cache merges).
-        let bands = if gradient {
-            vec![*spec.band()]
+        let request = request(spec, densities, gradient);
+        let answer = self.answer(self.pool.evaluate(job_id, &request).await, &request, what)?;
+        let untrusted = self.pool.trust(answer.worker()) != proto::Trust::Trusted;
+        let answer = if untrusted && self.must_check(spec, densities, &answer, check) {
+            self.verify(job_id, &request, what, answer).await?
         } else {
-            spec.bands.clone()
+            answer
         };
-        let request = proto::EvaluationRequest {
-            experiment: spec.request.experiment.clone(),
-            densities: densities.to_vec(),
-            bands: bands.clone(),
-            spectrum: false,
-            gradient,
+        match answer {
+            Answer::Sim(sim) => {
+                if let Some(flight) = &flight {
+                    flight.land(&sim);
+                }
+                Ok((Point::Simulated(sim), flight))
+            }
+            Answer::Unstable { message, worker } => Ok((Point::Unstable { message, worker }, None)),
+        }
+    }
+
+    /// Whether an untrusted worker's `answer` is checked before the search sees it: it
+    /// would be the baseline or the job's best value, or it is in the seeded sample.
+    fn must_check(&self, spec: &JobSpec, densities: &[f64], answer: &Answer, check: Check) -> bool {
+        let new_best = match (answer, check.baseline) {
+            (_, None) => true,
+            (Answer::Sim(sim), Some(b)) => {
+                sim.energy(spec.band()).is_none_or(|l| l / b < check.best)
+            }
+            (Answer::Unstable { .. }, Some(_)) => false,
         };
-        match self.pool.evaluate(job_id, &request).await {
+        new_best || self.pool.sampled(&spec.fingerprint, densities)
+    }
+
+    /// A cached simulation (or another job's flight) as an answer: checked first when no
+    /// trusted worker produced it and nobody reproduced it yet.
+    async fn checked_cache(
+        &self,
+        job_id: &str,
+        spec: &JobSpec,
+        densities: &[f64],
+        gradient: bool,
+        what: &str,
+        sim: Simulation,
+    ) -> Result<Point> {
+        if sim.verified {
+            return Ok(Point::Cached(sim));
+        }
+        let request = request(spec, densities, gradient);
+        match self
+            .verify(job_id, &request, what, Answer::Sim(sim))
+            .await?
+        {
+            Answer::Sim(checked) => {
+                self.store
+                    .mark_verified(&spec.fingerprint, densities)
+                    .await?;
+                Ok(Point::Cached(checked))
+            }
+            Answer::Unstable { message, worker } => Ok(Point::Unstable { message, worker }),
+        }
+    }
+
+    /// Checks `first` by re-evaluating `request` elsewhere until a trusted worker answers or
+    /// two workers agree, quarantining every worker whose answer differs from the deciding
+    /// one; returns the deciding answer, verified.
+    async fn verify(
+        &self,
+        job_id: &str,
+        request: &proto::EvaluationRequest,
+        what: &str,
+        first: Answer,
+    ) -> Result<Answer> {
+        let mut seen = vec![first];
+        loop {
+            let not_on: Vec<String> = seen.iter().map(|a| a.worker().to_owned()).collect();
+            let reply = self.pool.evaluate_elsewhere(job_id, request, not_on).await;
+            let other = self.answer(reply, request, what)?;
+            let deciding = self.pool.trust(other.worker()) == proto::Trust::Trusted
+                || seen.iter().any(|a| a.agrees_with(&other).is_ok());
+            if deciding {
+                for a in &seen {
+                    match a.agrees_with(&other) {
+                        Ok(()) => {
+                            self.pool.credit(a.worker());
+                            self.store.worker_checked(a.worker(), None).await?;
+                        }
+                        Err(why) => {
+                            let why =
+                                format!("{what}: answered {why} (checked on {})", other.worker());
+                            self.store.worker_checked(a.worker(), Some(&why)).await?;
+                            self.pool.quarantine(a.worker(), &why);
+                        }
+                    }
+                }
+                if self.pool.trust(other.worker()) != proto::Trust::Trusted {
+                    self.pool.credit(other.worker());
+                    self.store.worker_checked(other.worker(), None).await?;
+                }
+                return Ok(match other {
+                    Answer::Sim(mut sim) => {
+                        sim.verified = true;
+                        Answer::Sim(sim)
+                    }
+                    unstable => unstable,
+                });
+            }
+            seen.push(other);
+            if seen.len() >= MAX_OPINIONS {
+                return Err(Error::EvaluationFailed {
+                    what: what.to_owned(),
+                    attempts: u32::try_from(seen.len()).unwrap_or(u32::MAX),
+                    cause: "no two of the untrusted workers asked agree on this point, and the \
+                            pool has no trusted worker"
+                        .to_owned(),
+                });
+            }
+        }
+    }
+
+    /// A pool reply as an answer (or the job's error).
+    fn answer(
+        &self,
+        reply: std::result::Result<Outcome, DispatchError>,
+        request: &proto::EvaluationRequest,
+        what: &str,
+    ) -> Result<Answer> {
+        match reply {
             Ok(Outcome::Simulated { response, worker }) => {
-                let sim = Simulation {
+                let bands = &request.bands;
+                Ok(Answer::Sim(Simulation {
                     bands: bands
                         .iter()
                         .copied()
@@ -150,16 +325,12 @@ impl Inner {
                     time_step: response.time_step,
                     steps: response.steps,
                     elapsed_s: response.elapsed_s,
+                    verified: self.pool.trust(&worker) == proto::Trust::Trusted,
+                    workers: vec![worker.clone()],
                     worker,
-                };
-                if let Some(flight) = &flight {
-                    flight.land(&sim);
-                }
-                Ok((Point::Simulated(sim), flight))
+                }))
             }
-            Ok(Outcome::Unstable { message, worker }) => {
-                Ok((Point::Unstable { message, worker }, None))
-            }
+            Ok(Outcome::Unstable { message, worker }) => Ok(Answer::Unstable { message, worker }),
             Err(DispatchError::Exhausted { attempts, cause }) => Err(Error::EvaluationFailed {
                 what: what.to_owned(),
                 attempts,
@@ -177,5 +348,23 @@ impl Inner {
             }),
             Err(DispatchError::Closed) => Err(Error::ShuttingDown),
         }
+    }
+}
+
+/// The worker request for `densities`. With the gradient, the job's band alone: each
+/// band's gradient is one more reverse pass (about 2.4 values, BENCHMARKS.md), and a search
+/// needs only its own. The other bands of a point come with its value-only evaluations (the
+/// cache merges).
+fn request(spec: &JobSpec, densities: &[f64], gradient: bool) -> proto::EvaluationRequest {
+    proto::EvaluationRequest {
+        experiment: spec.request.experiment.clone(),
+        densities: densities.to_vec(),
+        bands: if gradient {
+            vec![*spec.band()]
+        } else {
+            spec.bands.clone()
+        },
+        spectrum: false,
+        gradient,
     }
 }

@@ -11,7 +11,7 @@ use proto::{EvaluationSource, JobProgress, JobResult, Phase, Phases, ScreenSumma
 use tokio::runtime::Handle;
 use tokio::sync::watch;
 
-use super::point::Point;
+use super::point::{Check, Point};
 use super::{check_baseline, lock, stopped, Inner, Progress, Stop, SCREEN_WINDOW};
 use crate::bits;
 use crate::error::{Error, Result};
@@ -161,6 +161,9 @@ pub(super) struct Run {
     pub(super) spec: Arc<JobSpec>,
     /// `None` only before a single Powell search's first evaluation (see `drive`).
     pub(super) baseline: Mutex<Option<f64>>,
+    /// The lowest value stored for the job so far: an untrusted worker's value below it is
+    /// checked before the search sees it (`point::Check`).
+    pub(super) best: Mutex<f64>,
     pub(super) stop: watch::Receiver<Stop>,
     pub(super) progress: Arc<Mutex<JobProgress>>,
 }
@@ -596,9 +599,13 @@ impl Run {
         if densities.iter().any(|d| !d.is_finite()) {
             row.failure = Some("x is not finite: nothing was simulated".to_owned());
         } else {
+            let check = Check {
+                baseline: *lock(&self.baseline),
+                best: *lock(&self.best),
+            };
             let (point, flight) = self
                 .inner
-                .point(&self.job_id, spec, &densities, gradient, &what)
+                .point(&self.job_id, spec, &densities, gradient, &what, check)
                 .await?;
             _flight = flight;
             match point {
@@ -662,6 +669,12 @@ impl Run {
             .await?;
         if new_baseline.is_some() {
             *lock(&self.baseline) = new_baseline;
+        }
+        {
+            let mut best = lock(&self.best);
+            if row.value < *best {
+                *best = row.value;
+            }
         }
         Ok((
             row.value,

@@ -19,6 +19,13 @@
 //!   `max_attempts` attempts the evaluation fails with the last cause. A 4xx answer fails
 //!   it at once (our request was bad). A 500 with code `simulation_failed` is an answer,
 //!   not a failure: the simulation of that point is unstable, deterministically.
+//! - Trust: operator-named workers are trusted; registered ones are untrusted (unless
+//!   `trust_registered`), and their values are checked by re-evaluation on another worker
+//!   (`jobs::point` decides which; [`Pool::evaluate_elsewhere`] places the check on a
+//!   trusted worker when the pool has one). A worker whose value another did not reproduce
+//!   is quarantined ([`Pool::quarantine`]): it gets no more work, its answers still in
+//!   flight are refused, and the quarantine is announced ([`Pool::quarantines`]) so that
+//!   everything it produced is undone.
 //! - Cancellation: dropping the future of [`Pool::evaluate`] abandons the evaluation: a
 //!   queued one is never sent, an in-flight one finishes on its worker and is discarded.
 
@@ -48,6 +55,12 @@ pub struct PoolConfig {
     pub worker_token: Option<String>,
     /// Extra CA trusted for `https` workers (`--ca-cert`), besides the public roots.
     pub ca_cert: Option<std::path::PathBuf>,
+    /// The fraction of an untrusted worker's other values checked by re-evaluation
+    /// (`--verify-fraction`; 1.0 checks every value).
+    pub verify_fraction: f64,
+    /// Registered workers start trusted (`--trust-registered`: for a cluster whose
+    /// registration credential only the operator's machines hold).
+    pub trust_registered: bool,
 }
 
 impl Default for PoolConfig {
@@ -59,6 +72,8 @@ impl Default for PoolConfig {
             health_interval: Duration::from_secs(2),
             worker_token: None,
             ca_cert: None,
+            verify_fraction: DEFAULT_VERIFY_FRACTION,
+            trust_registered: false,
         }
     }
 }
@@ -111,6 +126,18 @@ pub enum DispatchError {
 
 type Reply = Result<Outcome, DispatchError>;
 
+/// `--verify-fraction`'s default.
+pub const DEFAULT_VERIFY_FRACTION: f64 = 0.05;
+
+impl Outcome {
+    /// The worker that answered.
+    pub fn worker(&self) -> &str {
+        match self {
+            Outcome::Simulated { worker, .. } | Outcome::Unstable { worker, .. } => worker,
+        }
+    }
+}
+
 struct Task {
     body: Bytes,
     bands: usize,
@@ -119,6 +146,9 @@ struct Task {
     fingerprint: String,
     attempts: u32,
     tried: Vec<String>,
+    /// A check of another worker's answer: never these workers, and only trusted ones when
+    /// the pool has any.
+    elsewhere: Option<Vec<String>>,
     enqueued: Instant,
     reply: oneshot::Sender<Reply>,
 }
@@ -134,6 +164,10 @@ struct Member {
     last_seen: String,
     evaluations: u64,
     failures: u64,
+    trust: proto::Trust,
+    verified: u64,
+    mismatches: u64,
+    quarantine_reason: Option<String>,
 }
 
 #[derive(Default)]
@@ -141,6 +175,9 @@ struct State {
     members: Vec<Member>,
     queue: FairQueue<Task>,
     next: usize,
+    /// Purged workers no longer in the pool: answers to attempts sent before the purge
+    /// are refused.
+    purged: Vec<(String, Instant)>,
 }
 
 struct Inner {
@@ -148,6 +185,11 @@ struct Inner {
     client: reqwest::Client,
     config: PoolConfig,
     metrics: Arc<Metrics>,
+    /// Announces each newly quarantined worker.
+    quarantines: tokio::sync::broadcast::Sender<String>,
+    /// The secret key of the verification sample: a worker cannot tell which of its
+    /// values will be checked.
+    sample_key: std::collections::hash_map::RandomState,
 }
 
 /// The pool; cheap to clone.
@@ -220,9 +262,12 @@ impl Pool {
                 client,
                 config: PoolConfig {
                     max_attempts: config.max_attempts.max(1),
+                    verify_fraction: config.verify_fraction.clamp(0.0, 1.0),
                     ..config
                 },
                 metrics,
+                quarantines: tokio::sync::broadcast::channel(64).0,
+                sample_key: std::collections::hash_map::RandomState::new(),
             }),
         })
     }
@@ -234,6 +279,101 @@ impl Pool {
         let before = st.members.len();
         st.members.retain(|m| m.url != url);
         before != st.members.len()
+    }
+
+    /// Takes worker `url` out of the pool for a purge: as [`Pool::remove`], and the answers
+    /// of its attempts still in flight are refused (their evaluations go elsewhere).
+    pub fn purge(&self, url: &str) -> bool {
+        let mut st = lock(&self.inner.state);
+        st.purged.retain(|(u, _)| u != url);
+        st.purged.push((url.to_owned(), Instant::now()));
+        let before = st.members.len();
+        st.members.retain(|m| m.url != url);
+        before != st.members.len()
+    }
+
+    /// The trust of worker `url` (untrusted when the pool does not know it).
+    pub fn trust(&self, url: &str) -> proto::Trust {
+        lock(&self.inner.state)
+            .members
+            .iter()
+            .find(|m| m.url == url)
+            .map_or(proto::Trust::Untrusted, |m| m.trust)
+    }
+
+    /// Whether the pool has a trusted worker (healthy or not).
+    pub fn has_trusted(&self) -> bool {
+        lock(&self.inner.state)
+            .members
+            .iter()
+            .any(|m| m.trust == proto::Trust::Trusted)
+    }
+
+    /// Gives member `url` the trust and counts the store keeps for it (at start, and when a
+    /// known worker registers again). A static member stays trusted.
+    pub fn restore(&self, w: &crate::store::StoredWorker) {
+        let mut st = lock(&self.inner.state);
+        if let Some(m) = st.members.iter_mut().find(|m| m.url == w.url) {
+            if !m.is_static {
+                m.trust = w.trust;
+            }
+            m.verified = w.verified;
+            m.mismatches = w.mismatches;
+            m.quarantine_reason.clone_from(&w.quarantine_reason);
+        }
+    }
+
+    /// Books a value of `url`'s that a re-evaluation reproduced.
+    pub fn credit(&self, url: &str) {
+        if let Some(m) = lock(&self.inner.state)
+            .members
+            .iter_mut()
+            .find(|m| m.url == url)
+        {
+            m.verified += 1;
+        }
+    }
+
+    /// Quarantines worker `url` (a value of its was not reproduced: `why`): no more work,
+    /// its answers in flight refused. Announced on [`Pool::quarantines`] the first time.
+    /// A trusted worker is never quarantined (it was the reference); returns whether `url`
+    /// was newly quarantined.
+    pub fn quarantine(&self, url: &str, why: &str) -> bool {
+        let mut st = lock(&self.inner.state);
+        let Some(m) = st.members.iter_mut().find(|m| m.url == url) else {
+            return false;
+        };
+        m.mismatches += 1;
+        if m.trust != proto::Trust::Untrusted {
+            return false;
+        }
+        m.trust = proto::Trust::Quarantined;
+        m.quarantine_reason = Some(why.to_owned());
+        tracing::warn!(worker = %url, reason = %why, "worker quarantined");
+        let _ = self.inner.quarantines.send(url.to_owned());
+        true
+    }
+
+    /// Every worker quarantined from now on.
+    pub fn quarantines(&self) -> tokio::sync::broadcast::Receiver<String> {
+        self.inner.quarantines.subscribe()
+    }
+
+    /// Whether the value of `densities` (of experiment `fingerprint`) is in the seeded
+    /// sample of values checked (`verify_fraction`), by a hash keyed with a secret.
+    pub fn sampled(&self, fingerprint: &str, densities: &[f64]) -> bool {
+        use std::hash::{BuildHasher, Hash, Hasher};
+        let f = self.inner.config.verify_fraction;
+        if f >= 1.0 {
+            return true;
+        }
+        let mut h = self.inner.sample_key.build_hasher();
+        fingerprint.hash(&mut h);
+        for d in densities {
+            d.to_bits().hash(&mut h);
+        }
+        // 53 bits of the hash as a number in [0, 1).
+        ((h.finish() >> 11) as f64) / ((1u64 << 53) as f64) < f
     }
 
     /// Whether `url` is a static (`--worker`) member.
@@ -260,10 +400,18 @@ impl Pool {
             m.last_heartbeat = now;
             m.last_seen = wall;
             m.is_static |= is_static;
+            if is_static {
+                m.trust = proto::Trust::Trusted;
+            }
             if !is_static {
                 m.healthy = true;
             }
         } else {
+            let trust = if is_static || self.inner.config.trust_registered {
+                proto::Trust::Trusted
+            } else {
+                proto::Trust::Untrusted
+            };
             st.members.push(Member {
                 url: url.to_owned(),
                 slots: slots.max(1),
@@ -274,6 +422,10 @@ impl Pool {
                 last_seen: wall,
                 evaluations: 0,
                 failures: 0,
+                trust,
+                verified: 0,
+                mismatches: 0,
+                quarantine_reason: None,
             });
         }
         self.inner.pump(&mut st);
@@ -292,6 +444,10 @@ impl Pool {
                 last_seen: m.last_seen.clone(),
                 evaluations: m.evaluations,
                 failures: m.failures,
+                trust: m.trust,
+                verified: m.verified,
+                mismatches: m.mismatches,
+                quarantine_reason: m.quarantine_reason.clone(),
             })
             .collect()
     }
@@ -312,6 +468,28 @@ impl Pool {
     /// Evaluates `request` on some worker (see the module docs for placement, retries and
     /// waiting). Cancel by dropping the future.
     pub async fn evaluate(&self, tenant: &str, request: &proto::EvaluationRequest) -> Reply {
+        self.enqueue(tenant, request, None).await
+    }
+
+    /// Evaluates `request` again to check another worker's answer: on a worker not in
+    /// `not_on`, a trusted one whenever the pool has one (else another untrusted one; two
+    /// must then agree, `jobs::point` decides). Waits, like any evaluation, for such a
+    /// worker.
+    pub async fn evaluate_elsewhere(
+        &self,
+        tenant: &str,
+        request: &proto::EvaluationRequest,
+        not_on: Vec<String>,
+    ) -> Reply {
+        self.enqueue(tenant, request, Some(not_on)).await
+    }
+
+    async fn enqueue(
+        &self,
+        tenant: &str,
+        request: &proto::EvaluationRequest,
+        elsewhere: Option<Vec<String>>,
+    ) -> Reply {
         let body = match serde_json::to_vec(request) {
             Ok(b) => Bytes::from(b),
             Err(e) => {
@@ -333,6 +511,7 @@ impl Pool {
                     fingerprint: request.experiment.fingerprint(),
                     attempts: 0,
                     tried: Vec::new(),
+                    elsewhere,
                     enqueued: Instant::now(),
                     reply: tx,
                 },
@@ -417,7 +596,7 @@ impl Inner {
             let Some(task) = st.queue.front() else {
                 return;
             };
-            let Some(i) = choose(st, &task.tried) else {
+            let Some(i) = choose(st, &task.tried, task.elsewhere.as_deref()) else {
                 return;
             };
             let Some((tenant, task)) = st.queue.pop_front() else {
@@ -428,9 +607,10 @@ impl Inner {
             st.next = i + 1;
             let url = m.url.clone();
             let inner = Arc::clone(self);
+            let sent = Instant::now();
             tokio::spawn(async move {
                 let attempt = inner.attempt(&url, &task).await;
-                inner.complete(&url, &tenant, task, attempt);
+                inner.complete(&url, &tenant, task, attempt, sent);
             });
         }
     }
@@ -495,8 +675,34 @@ impl Inner {
     }
 
     /// Books an attempt's end and answers, requeues or fails the task.
-    fn complete(self: &Arc<Self>, url: &str, tenant: &str, mut task: Task, attempt: Attempt) {
+    fn complete(
+        self: &Arc<Self>,
+        url: &str,
+        tenant: &str,
+        mut task: Task,
+        attempt: Attempt,
+        sent: Instant,
+    ) {
         let mut st = lock(&self.state);
+        // A quarantined worker's answers, and those a purge overtook, are not taken: the
+        // evaluation runs elsewhere (it costs no attempt).
+        let refused = st.purged.iter().any(|(u, at)| u == url && sent < *at)
+            || st
+                .members
+                .iter()
+                .any(|m| m.url == url && m.trust == proto::Trust::Quarantined);
+        if refused {
+            if let Some(m) = st.members.iter_mut().find(|m| m.url == url) {
+                m.in_flight = m.in_flight.saturating_sub(1);
+            }
+            if !task.tried.iter().any(|t| t == url) {
+                task.tried.push(url.to_owned());
+            }
+            tracing::info!(worker = %url, "answer refused (quarantined or purged worker)");
+            st.queue.push_front(tenant, task);
+            self.pump(&mut st);
+            return;
+        }
         let member = st.members.iter_mut().find(|m| m.url == url);
         let reply = match attempt {
             Attempt::Done(outcome) => {
@@ -551,14 +757,23 @@ impl Inner {
 
 /// The index of the worker the next evaluation goes to: healthy with a free slot,
 /// preferring those not in `tried`, then the most free slots, then round-robin order.
-fn choose(st: &State, tried: &[String]) -> Option<usize> {
+/// A check (`elsewhere`) never goes to the workers listed, and only to a trusted worker
+/// when the pool has one; a quarantined worker gets nothing.
+fn choose(st: &State, tried: &[String], elsewhere: Option<&[String]>) -> Option<usize> {
     let n = st.members.len();
+    let trusted_only =
+        elsewhere.is_some() && st.members.iter().any(|m| m.trust == proto::Trust::Trusted);
     let mut best: Option<(usize, (bool, u32))> = None;
     for k in 0..n {
         let i = (st.next + k) % n;
         let m = &st.members[i];
-        if !m.healthy || m.in_flight >= m.slots {
+        if !m.healthy || m.in_flight >= m.slots || m.trust == proto::Trust::Quarantined {
             continue;
+        }
+        if let Some(not_on) = elsewhere {
+            if not_on.contains(&m.url) || (trusted_only && m.trust != proto::Trust::Trusted) {
+                continue;
+            }
         }
         let key = (!tried.contains(&m.url), m.slots - m.in_flight);
         if best.is_none_or(|(_, b)| key > b) {
@@ -647,6 +862,10 @@ mod tests {
             last_seen: String::new(),
             evaluations: 0,
             failures: 0,
+            trust: proto::Trust::Trusted,
+            verified: 0,
+            mismatches: 0,
+            quarantine_reason: None,
         }
     }
 
@@ -661,16 +880,18 @@ mod tests {
             ],
             queue: FairQueue::default(),
             next: 0,
+            purged: Vec::new(),
         };
-        assert_eq!(choose(&st, &[]), Some(1));
-        assert_eq!(choose(&st, &["b".into()]), Some(0));
-        assert_eq!(choose(&st, &["a".into(), "b".into()]), Some(1));
+        assert_eq!(choose(&st, &[], None), Some(1));
+        assert_eq!(choose(&st, &["b".into()], None), Some(0));
+        assert_eq!(choose(&st, &["a".into(), "b".into()], None), Some(1));
         let full = State {
             members: vec![member("a", 1, 1, true), member("c", 8, 0, false)],
             queue: FairQueue::default(),
             next: 0,
+            purged: Vec::new(),
         };
-        assert_eq!(choose(&full, &[]), None);
+        assert_eq!(choose(&full, &[], None), None);
     }
 
     #[test]
@@ -679,10 +900,11 @@ mod tests {
             members: vec![member("a", 1, 0, true), member("b", 1, 0, true)],
             queue: FairQueue::default(),
             next: 0,
+            purged: Vec::new(),
         };
-        assert_eq!(choose(&st, &[]), Some(0));
+        assert_eq!(choose(&st, &[], None), Some(0));
         st.next = 1;
-        assert_eq!(choose(&st, &[]), Some(1));
+        assert_eq!(choose(&st, &[], None), Some(1));
     }
 
     #[test]

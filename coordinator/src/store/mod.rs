@@ -35,6 +35,7 @@ mod evaluations;
 mod jobs;
 mod simulations;
 mod spectra;
+mod undo;
 mod workers;
 
 pub use campaigns::{CampaignRecord, FixedRecord, NewCampaign, SavedCampaign};
@@ -42,6 +43,7 @@ use evaluations::PendingRow;
 pub use evaluations::{NewEvaluation, Replayed};
 pub use jobs::{EvaluationSummary, JobFilter, JobRecord};
 pub use simulations::{bands_json, Simulation};
+pub use undo::{PurgedKeys, UndoCandidate};
 pub use workers::StoredWorker;
 
 /// The migrations of the root `migrations/` folder, embedded at compile time.
@@ -350,6 +352,8 @@ mod tests {
             steps: 3,
             elapsed_s: 0.01,
             worker: "http://w".into(),
+            workers: Vec::new(),
+            verified: true,
         };
         let mut r = row("j", Phase::Powell, 0, 0, 1.0);
         s.record(&r, Some(("fp", &sim(0, 2.0))), None)
@@ -392,6 +396,8 @@ mod tests {
             steps: 3,
             elapsed_s: 0.01,
             worker: "http://w".into(),
+            workers: Vec::new(),
+            verified: true,
         };
         let mut r = row("j", Phase::Powell, 0, 0, 1.0);
         s.record(&r, Some(("fp", &plain)), None)
@@ -582,6 +588,9 @@ mod tests {
             steps: 3,
             elapsed_s: 0.1,
             worker: "http://w".into(),
+            // Filled by migration 0006 from `worker`; entries from before it count verified.
+            workers: vec!["http://w".into()],
+            verified: true,
         };
         sqlx::query(
             "INSERT INTO simulations (fingerprint, densities, bands, bands_json, time_step,
@@ -628,11 +637,13 @@ mod tests {
     #[tokio::test]
     async fn registered_workers_unseen_for_long_are_forgotten_static_ones_never() {
         let (_d, s) = store().await;
-        s.upsert_worker("http://old", 1, false).await.expect("old");
-        s.upsert_worker("http://fresh", 1, false)
+        s.upsert_worker("http://old", 1, false, proto::Trust::Untrusted)
+            .await
+            .expect("old");
+        s.upsert_worker("http://fresh", 1, false, proto::Trust::Untrusted)
             .await
             .expect("fresh");
-        s.upsert_worker("http://static", 1, true)
+        s.upsert_worker("http://static", 1, true, proto::Trust::Untrusted)
             .await
             .expect("static");
         sqlx::query(
@@ -659,9 +670,15 @@ mod tests {
     #[tokio::test]
     async fn workers_are_upserted_by_url() {
         let (_d, s) = store().await;
-        s.upsert_worker("http://a", 2, true).await.expect("a");
-        s.upsert_worker("http://b", 1, false).await.expect("b");
-        s.upsert_worker("http://a", 4, true).await.expect("a again");
+        s.upsert_worker("http://a", 2, true, proto::Trust::Untrusted)
+            .await
+            .expect("a");
+        s.upsert_worker("http://b", 1, false, proto::Trust::Untrusted)
+            .await
+            .expect("b");
+        s.upsert_worker("http://a", 4, true, proto::Trust::Untrusted)
+            .await
+            .expect("a again");
         let w = s.workers().await.expect("workers");
         assert_eq!(w.len(), 2);
         assert_eq!(
@@ -669,5 +686,31 @@ mod tests {
             ("http://a", 4, true)
         );
         assert_eq!((w[1].url.as_str(), w[1].is_static), ("http://b", false));
+        // Static workers are trusted, registered ones start as asked; a quarantine is kept
+        // through the next registration, with its first reason.
+        assert_eq!(
+            (w[0].trust, w[1].trust),
+            (proto::Trust::Trusted, proto::Trust::Untrusted)
+        );
+        s.worker_checked("http://b", None).await.expect("ok");
+        s.worker_checked("http://b", Some("first"))
+            .await
+            .expect("bad");
+        s.worker_checked("http://b", Some("second"))
+            .await
+            .expect("bad");
+        let b = s
+            .upsert_worker("http://b", 1, false, proto::Trust::Untrusted)
+            .await
+            .expect("b again");
+        assert_eq!(
+            (
+                b.trust,
+                b.verified,
+                b.mismatches,
+                b.quarantine_reason.as_deref()
+            ),
+            (proto::Trust::Quarantined, 1, 2, Some("first"))
+        );
     }
 }

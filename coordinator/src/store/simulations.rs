@@ -22,6 +22,12 @@ pub struct Simulation {
     pub elapsed_s: f64,
     /// The worker that simulated it.
     pub worker: String,
+    /// Every worker whose answer is in it (a cache entry merges several; the first is
+    /// `worker`). Only filled when read from the store.
+    pub workers: Vec<String>,
+    /// Taken as true: its worker was trusted, or another worker reproduced it bit for bit.
+    /// An unverified simulation is checked before it answers another evaluation.
+    pub verified: bool,
 }
 
 impl Simulation {
@@ -64,6 +70,48 @@ impl Simulation {
         if self.smooth.is_none() {
             self.smooth = other.smooth;
         }
+        self.verified &= other.verified;
+    }
+
+    /// Whether `other` (a re-evaluation of the same point) reproduces this simulation: the
+    /// same step and time step, and the same bits for every band and gradient both hold.
+    /// `Err` says the first difference.
+    pub fn agrees_with(&self, other: &Simulation) -> std::result::Result<(), String> {
+        if self.steps != other.steps || self.time_step.to_bits() != other.time_step.to_bits() {
+            return Err(format!(
+                "steps/time_step {}/{:e} against {}/{:e}",
+                self.steps, self.time_step, other.steps, other.time_step
+            ));
+        }
+        for (b, e) in &self.bands {
+            if let Some(o) = other.energy(b) {
+                if e.to_bits() != o.to_bits() {
+                    return Err(format!(
+                        "band_energy of omega {:?} mu/pi {:?}: {e:e} against {o:e}",
+                        b.omega, b.mu_over_pi
+                    ));
+                }
+            }
+        }
+        for (b, g) in &self.gradients {
+            if let Some(o) = other.gradient(b) {
+                if let Some(i) = (0..g.len().min(o.len()))
+                    .find(|&i| g[i].to_bits() != o[i].to_bits())
+                    .or((g.len() != o.len()).then_some(g.len().min(o.len())))
+                {
+                    return Err(format!(
+                        "band_gradient[{i}] of omega {:?} mu/pi {:?} differs",
+                        b.omega, b.mu_over_pi
+                    ));
+                }
+            }
+        }
+        if let (Some(a), Some(o)) = (self.smooth, other.smooth) {
+            if a != o {
+                return Err(format!("smooth {a} against {o}"));
+            }
+        }
+        Ok(())
     }
 
     /// The gradients as stored: per band its four edges, then its entries; `None` when
@@ -177,8 +225,8 @@ impl Store {
         let inserted = sqlx::query(
             "INSERT INTO simulations (fingerprint, densities, bands, bands_json, gradients,
                  gradients_json, smooth, time_step, steps, elapsed_s, worker, created_at,
-                 updated_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
+                 updated_at, workers, verified)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
              ON CONFLICT (fingerprint, densities) DO NOTHING",
         )
         .bind(fingerprint)
@@ -194,6 +242,8 @@ impl Store {
         .bind(&sim.worker)
         .bind(now)
         .bind(now)
+        .bind(&sim.worker)
+        .bind(sim.verified)
         .execute(&mut **tx)
         .await?;
         if inserted.rows_affected() == 1 {
@@ -202,7 +252,7 @@ impl Store {
         // The point was simulated before for other bands, or without gradients: add the
         // new ones.
         let r = sqlx::query(
-            "SELECT bands, gradients, smooth FROM simulations
+            "SELECT bands, gradients, smooth, workers, verified FROM simulations
              WHERE fingerprint = ? AND densities = ?",
         )
         .bind(fingerprint)
@@ -216,12 +266,22 @@ impl Store {
                 None => Vec::new(),
             },
             smooth: r.try_get("smooth")?,
+            verified: r.try_get("verified")?,
             ..sim.clone()
         };
         merged.merge(sim);
+        let mut workers: Vec<String> = r
+            .try_get::<Option<String>, _>("workers")?
+            .unwrap_or_default()
+            .lines()
+            .map(str::to_owned)
+            .collect();
+        if !workers.contains(&sim.worker) {
+            workers.push(sim.worker.clone());
+        }
         sqlx::query(
             "UPDATE simulations SET bands = ?, bands_json = ?, gradients = ?,
-                 gradients_json = ?, smooth = ?, updated_at = ?
+                 gradients_json = ?, smooth = ?, updated_at = ?, workers = ?, verified = ?
              WHERE fingerprint = ? AND densities = ?",
         )
         .bind(merged.bands_blob())
@@ -230,6 +290,8 @@ impl Store {
         .bind(gradients_json(&merged.gradients))
         .bind(merged.smooth)
         .bind(now)
+        .bind(workers.join("\n"))
+        .bind(merged.verified)
         .bind(fingerprint)
         .bind(&key)
         .execute(&mut **tx)
@@ -309,8 +371,8 @@ impl Store {
             return Ok(None);
         }
         let r = sqlx::query(
-            "SELECT bands, gradients, smooth, time_step, steps, elapsed_s, worker
-             FROM simulations WHERE fingerprint = ? AND densities = ?",
+            "SELECT bands, gradients, smooth, time_step, steps, elapsed_s, worker, workers,
+                 verified FROM simulations WHERE fingerprint = ? AND densities = ?",
         )
         .bind(fingerprint)
         .bind(bits::encode(densities))
@@ -328,8 +390,26 @@ impl Store {
                 time_step: r.try_get("time_step")?,
                 steps: u64_of(r.try_get("steps")?, "simulations.steps")?,
                 elapsed_s: r.try_get("elapsed_s")?,
+                workers: r
+                    .try_get::<Option<String>, _>("workers")?
+                    .unwrap_or_default()
+                    .lines()
+                    .map(str::to_owned)
+                    .collect(),
                 worker: r.try_get("worker")?,
+                verified: r.try_get("verified")?,
             })),
         }
+    }
+
+    /// Marks the cached simulation of `densities` verified (another worker reproduced it).
+    pub async fn mark_verified(&self, fingerprint: &str, densities: &[f64]) -> Result<()> {
+        let _w = self.write.lock().await;
+        sqlx::query("UPDATE simulations SET verified = 1 WHERE fingerprint = ? AND densities = ?")
+            .bind(fingerprint)
+            .bind(bits::encode(densities))
+            .execute(&self.pool)
+            .await?;
+        Ok(())
     }
 }
