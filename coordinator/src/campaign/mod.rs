@@ -33,6 +33,14 @@ mod view;
 pub use submit::{Campaigns, RunSummary, Submitted};
 pub use view::{fixed_responses, view, views};
 
+/// Most `[[job]]` entries a campaign may have (API.md; more is 413 before anything is
+/// validated or stored).
+pub const MAX_JOBS: usize = 1000;
+
+/// Most `[[fixed]]` entries (fixed evaluations) a campaign may have (API.md; as
+/// [`MAX_JOBS`]).
+pub const MAX_FIXED: usize = 10_000;
+
 /// Which paper figure or table an entry belongs to (decides how the report shows it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -256,10 +264,22 @@ impl Campaign {
 
     /// Parses and validates a campaign. Errors name the entry (`job P-G4: ...`,
     /// `fixed[2]: ...`) and the field; an experiment's are `InvalidExperiment`, a column over
-    /// the workers' default cap `TooLarge`, anything else `InvalidRequest`.
+    /// the workers' default cap `TooLarge`, as are more than [`MAX_JOBS`] job or
+    /// [`MAX_FIXED`] fixed entries (checked first, naming `job` or `fixed`), anything else
+    /// `InvalidRequest`.
     pub fn parse(text: &str) -> Result<Campaign> {
         let bad = |m: String| Error::InvalidRequest(m);
         let file: FileDe = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+        for (field, got, cap) in [
+            ("job", file.job.len(), MAX_JOBS),
+            ("fixed", file.fixed.len(), MAX_FIXED),
+        ] {
+            if got > cap {
+                return Err(Error::TooLarge(format!(
+                    "{field}: at most {cap} entries, got {got}"
+                )));
+            }
+        }
         check_name("name", &file.name)?;
         let mut ids = std::collections::HashSet::new();
         let mut jobs = Vec::new();

@@ -8,8 +8,8 @@ use proto::FixedStatus;
 use super::{Campaign, FixedEntry};
 use crate::error::{Error, Result};
 use crate::fixed::FixedRunner;
-use crate::jobs::Jobs;
-use crate::store::{CampaignRecord, NewCampaign, Store};
+use crate::jobs::{resumes, Jobs};
+use crate::store::{CampaignJob, CampaignRecord, NewCampaign, Store};
 
 /// The rule for a fixed evaluation submitted again: its stored row stands while the entry
 /// makes the very same request (byte for byte) and it did not fail (a pending one is then
@@ -58,24 +58,24 @@ impl Campaigns {
         Campaigns { store, jobs, fixed }
     }
 
-    /// Submits a parsed campaign: for every job entry, the job of its request
-    /// ([`Jobs::find_or_create_locked`], the submission lock held across all of them); stores
-    /// the campaign (new, or the one of the same name updated) with its entries; starts every
-    /// fixed evaluation not stored yet on the pool in the background. Returns at once; nothing
-    /// is simulated twice however often the same campaign is submitted.
+    /// Submits a parsed campaign (already validated and within the caps,
+    /// [`Campaign::parse`]), stored whole or not at all: in one transaction
+    /// ([`Store::save_campaign`], the submission lock held), the job of every job entry
+    /// (found by its canonical request, resumed if it failed or was cancelled, else
+    /// created), the campaign (new, or the one of the same name updated) and its entries.
+    /// Once committed, starts the jobs created or resumed and every fixed evaluation not
+    /// stored yet on the pool, in the background. Returns at once; nothing is simulated
+    /// twice however often the same campaign is submitted.
     pub async fn submit(&self, campaign: &Campaign) -> Result<Submitted> {
-        let one_at_a_time = self.jobs.submission_lock().await;
+        let _one_at_a_time = self.jobs.submission_lock().await;
         if self.jobs.is_closing() {
             return Err(Error::ShuttingDown);
         }
-        let mut jobs = Vec::with_capacity(campaign.jobs.len());
-        for j in &campaign.jobs {
-            let (id, _) = self
-                .jobs
-                .find_or_create_locked(&j.spec, &one_at_a_time)
-                .await?;
-            jobs.push((j.id.as_str(), id));
-        }
+        let new_jobs = campaign
+            .jobs
+            .iter()
+            .map(|j| self.jobs.new_job(&j.spec))
+            .collect::<Result<Vec<_>>>()?;
         let requests = campaign
             .fixed
             .iter()
@@ -88,7 +88,19 @@ impl Campaigns {
                 source: &campaign.source,
                 figure: campaign.figure.as_str(),
                 description: &campaign.description,
-                jobs: jobs.iter().map(|(e, id)| (*e, id.as_str())).collect(),
+                jobs: campaign
+                    .jobs
+                    .iter()
+                    .zip(&new_jobs)
+                    .map(|(j, n)| CampaignJob {
+                        entry: &j.id,
+                        spec: &n.spec,
+                        new_id: &n.id,
+                        name: &n.name,
+                        fingerprint: &n.fingerprint,
+                    })
+                    .collect(),
+                resume_job: resumes,
                 fixed: campaign
                     .fixed
                     .iter()
@@ -98,6 +110,12 @@ impl Campaigns {
                 keep_fixed: keeps_stored_fixed,
             })
             .await?;
+        let started: Vec<_> = saved
+            .jobs
+            .iter()
+            .map(|(_, id, found)| (id.as_str(), *found))
+            .collect();
+        self.jobs.start_submitted(&started).await;
         for (entry, request) in &saved.to_run {
             self.fixed.start(&saved.campaign.id, entry, request);
         }

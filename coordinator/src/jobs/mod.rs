@@ -54,7 +54,7 @@ mod run;
 mod submit;
 pub mod view;
 
-pub use submit::{Found, Submission};
+pub use submit::{resumes, Found, NewJob, Submission};
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -8,7 +8,7 @@
 use proto::JobStatus;
 use tokio::sync::MutexGuard;
 
-use super::Jobs;
+use super::{lock, wait_done, Jobs, STOP_WAIT};
 use crate::error::{Error, Result};
 use crate::spec::JobSpec;
 
@@ -26,6 +26,27 @@ pub enum Found {
 /// Proof that the caller holds the submission lock.
 pub type Submission<'a> = MutexGuard<'a, ()>;
 
+/// The rule for a job asked for again: a failed or cancelled one is resumed, any other
+/// left as it is.
+pub fn resumes(status: JobStatus) -> bool {
+    matches!(status, JobStatus::Failed | JobStatus::Cancelled)
+}
+
+/// A job as it would be stored if none had its request: for a caller that stores it in a
+/// transaction of its own (a campaign, `Store::save_campaign`), then calls
+/// [`Jobs::start_submitted`].
+#[derive(Debug, Clone)]
+pub struct NewJob {
+    /// The id a new job gets.
+    pub id: String,
+    /// Its name (the request's, else the id).
+    pub name: String,
+    /// The canonical request JSON it is found by.
+    pub spec: String,
+    /// The experiment's fingerprint.
+    pub fingerprint: String,
+}
+
 impl Jobs {
     /// The lock held while jobs are submitted (one campaign's entries together).
     pub async fn submission_lock(&self) -> Submission<'_> {
@@ -39,18 +60,54 @@ impl Jobs {
         self.insert(&spec).await
     }
 
+    /// `spec` as a [`NewJob`] with a fresh id.
+    pub fn new_job(&self, spec: &JobSpec) -> Result<NewJob> {
+        let id = uuid::Uuid::new_v4().simple().to_string();
+        Ok(NewJob {
+            name: spec.request.name.clone().unwrap_or_else(|| id.clone()),
+            spec: spec.canonical_json()?,
+            fingerprint: spec.fingerprint.clone(),
+            id,
+        })
+    }
+
     async fn insert(&self, spec: &JobSpec) -> Result<String> {
         if self.is_closing() {
             return Err(Error::ShuttingDown);
         }
-        let id = uuid::Uuid::new_v4().simple().to_string();
-        let name = spec.request.name.clone().unwrap_or_else(|| id.clone());
+        let job = self.new_job(spec)?;
         self.inner
             .store
-            .insert_job(&id, &name, &spec.canonical_json()?, &spec.fingerprint)
+            .insert_job(&job.id, &job.name, &job.spec, &job.fingerprint)
             .await?;
-        self.start(&id)?;
-        Ok(id)
+        self.start(&job.id)?;
+        Ok(job.id)
+    }
+
+    /// Starts the searches of jobs a caller stored itself (`Store::save_campaign`):
+    /// `(id, status found)`, `None` for a job created. A created job is started, a resumed
+    /// one ([`resumes`]) once its last search has stopped; any other is left as it is. A
+    /// job that cannot be started now (the coordinator is stopping) stays `queued` and
+    /// starts with the next start of the coordinator.
+    pub async fn start_submitted(&self, jobs: &[(&str, Option<JobStatus>)]) {
+        for &(id, found) in jobs {
+            match found {
+                None => {}
+                Some(status) if resumes(status) => {
+                    let stopping = lock(&self.inner.active).get(id).map(|a| a.done.clone());
+                    if let Some(done) = stopping {
+                        if !wait_done(done, STOP_WAIT).await {
+                            tracing::warn!(job = %id, "still stopping; resumes at the next start");
+                            continue;
+                        }
+                    }
+                }
+                Some(_) => continue,
+            }
+            if let Err(e) = self.start(id) {
+                tracing::warn!(job = %id, error = %e, "not started; it resumes at the next start");
+            }
+        }
     }
 
     /// The job of `spec` (see the module docs), taking the submission lock.
@@ -71,7 +128,7 @@ impl Jobs {
             .job_by_spec(&spec.canonical_json()?)
             .await?
         {
-            Some(rec) if matches!(rec.status, JobStatus::Failed | JobStatus::Cancelled) => {
+            Some(rec) if resumes(rec.status) => {
                 self.resume(&rec.id).await?;
                 Ok((rec.id, Found::Resumed(rec.status)))
             }

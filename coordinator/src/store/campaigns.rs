@@ -32,14 +32,33 @@ pub struct NewCampaign<'a> {
     pub figure: &'a str,
     /// The file's `description`.
     pub description: &'a str,
-    /// `(entry, job id)` of every `[[job]]` entry, in file order.
-    pub jobs: Vec<(&'a str, &'a str)>,
+    /// Every `[[job]]` entry, in file order: its job is found by its canonical spec or
+    /// created, in the campaign's transaction.
+    pub jobs: Vec<CampaignJob<'a>>,
+    /// The caller's rule for a job found by its spec: whether a job in this status is
+    /// resumed (set back to `queued`, its result cleared); any other is left as it is.
+    pub resume_job: fn(JobStatus) -> bool,
     /// `(entry, request JSON)` of every `[[fixed]]` entry, in file order.
     pub fixed: Vec<(&'a str, &'a str)>,
     /// The caller's rule for a fixed entry stored before: given its stored request and
     /// status and the entry's request now, whether the stored row stands (else it is set
     /// to `pending` with the new request).
     pub keep_fixed: fn(&str, FixedStatus, &str) -> bool,
+}
+
+/// A `[[job]]` entry of a [`NewCampaign`]: the job its request finds, or the one created.
+#[derive(Debug, Clone)]
+pub struct CampaignJob<'a> {
+    /// The entry's id.
+    pub entry: &'a str,
+    /// The canonical request JSON the job is found by.
+    pub spec: &'a str,
+    /// The id, name and fingerprint of the job created when none has `spec`.
+    pub new_id: &'a str,
+    /// See `new_id`.
+    pub name: &'a str,
+    /// See `new_id`.
+    pub fingerprint: &'a str,
 }
 
 /// What [`Store::save_campaign`] did.
@@ -49,6 +68,9 @@ pub struct SavedCampaign {
     pub campaign: CampaignRecord,
     /// Whether its name was new.
     pub created: bool,
+    /// `(entry, job id, status found)` of every `[[job]]` entry in file order: the status
+    /// is `None` for a job created, else the one the job had (a resumed one is `queued` now).
+    pub jobs: Vec<(String, String, Option<JobStatus>)>,
     /// `(entry, request JSON)` of every fixed evaluation left pending.
     pub to_run: Vec<(String, String)>,
 }
@@ -85,9 +107,11 @@ impl Store {
         })
     }
 
-    /// Stores a submission of campaign `c.name` in one transaction: the campaign (new, or
-    /// the stored one of that name with its source replaced), the job of every `[[job]]`
-    /// entry, and a row per `[[fixed]]` entry. A stored fixed row stands where
+    /// Stores a submission of campaign `c.name` in one transaction, so that it is stored
+    /// whole or not at all: the job of every `[[job]]` entry (the newest whose spec is the
+    /// entry's, resumed where `c.resume_job` says so, or a new `queued` one), the campaign
+    /// (new, or the stored one of that name with its source replaced), its entries' jobs,
+    /// and a row per `[[fixed]]` entry. A stored fixed row stands where
     /// `c.keep_fixed` says so; any other is (re)set to `pending`. Rows of entries no longer
     /// in the campaign are deleted. Returns the campaign, whether it is new, and the fixed
     /// entries to evaluate: `(entry, request)` of every pending row.
@@ -95,6 +119,40 @@ impl Store {
         let _w = self.write.lock().await;
         let now = proto::timestamp::now();
         let mut tx = self.pool.begin().await?;
+        let mut jobs = Vec::with_capacity(c.jobs.len());
+        for j in &c.jobs {
+            let found = sqlx::query(
+                "SELECT id, status FROM jobs WHERE spec = ? ORDER BY created_at DESC LIMIT 1",
+            )
+            .bind(j.spec)
+            .fetch_optional(&mut *tx)
+            .await?;
+            let (id, status) = match found {
+                Some(r) => {
+                    let id: String = r.try_get("id")?;
+                    let status: String = r.try_get("status")?;
+                    let status = JobStatus::from_str(&status)
+                        .map_err(|e| corrupt(&format!("jobs.status of {id}"), e))?;
+                    if (c.resume_job)(status) {
+                        super::jobs::transition_in(
+                            &mut tx,
+                            &id,
+                            &[status],
+                            JobStatus::Queued,
+                            None,
+                        )
+                        .await?;
+                    }
+                    (id, Some(status))
+                }
+                None => {
+                    super::jobs::insert_job_in(&mut tx, j.new_id, j.name, j.spec, j.fingerprint)
+                        .await?;
+                    (j.new_id.to_owned(), None)
+                }
+            };
+            jobs.push((j.entry.to_owned(), id, status));
+        }
         let existing: Option<String> =
             sqlx::query_scalar("SELECT id FROM campaigns WHERE name = ?")
                 .bind(c.name)
@@ -138,7 +196,7 @@ impl Store {
             .bind(&id)
             .execute(&mut *tx)
             .await?;
-        for (position, (entry, job_id)) in c.jobs.iter().enumerate() {
+        for (position, (entry, job_id, _)) in jobs.iter().enumerate() {
             sqlx::query(
                 "INSERT INTO campaign_jobs (campaign_id, entry, position, job_id)
                  VALUES (?, ?, ?, ?)",
@@ -163,8 +221,9 @@ impl Store {
                 (r.try_get("request")?, r.try_get("status")?),
             );
         }
+        let entries: HashSet<&str> = c.fixed.iter().map(|(e, _)| *e).collect();
         for entry in stored.keys() {
-            if !c.fixed.iter().any(|(e, _)| e == entry) {
+            if !entries.contains(entry.as_str()) {
                 sqlx::query("DELETE FROM fixed_evaluations WHERE campaign_id = ? AND entry = ?")
                     .bind(&id)
                     .bind(entry)
@@ -221,9 +280,15 @@ impl Store {
             .await?;
         let campaign = Self::campaign_of(&row)?;
         tx.commit().await?;
+        for (_, id, status) in &jobs {
+            if status.is_some_and(c.resume_job) {
+                self.changed(id);
+            }
+        }
         Ok(SavedCampaign {
             campaign,
             created,
+            jobs,
             to_run,
         })
     }

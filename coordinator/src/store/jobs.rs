@@ -62,20 +62,8 @@ impl Store {
         fingerprint: &str,
     ) -> Result<()> {
         let _w = self.write.lock().await;
-        let now = proto::timestamp::now();
-        sqlx::query(
-            "INSERT INTO jobs (id, name, spec, fingerprint, status, created_at, updated_at)
-             VALUES (?, ?, ?, ?, 'queued', ?, ?)",
-        )
-        .bind(id)
-        .bind(name)
-        .bind(spec)
-        .bind(fingerprint)
-        .bind(&now)
-        .bind(&now)
-        .execute(&self.pool)
-        .await?;
-        Ok(())
+        let mut conn = self.pool.acquire().await?;
+        insert_job_in(&mut conn, id, name, spec, fingerprint).await
     }
 
     pub(super) fn job_of(row: &SqliteRow) -> Result<JobRecord> {
@@ -274,38 +262,12 @@ impl Store {
     ) -> Result<bool> {
         let _w = self.write.lock().await;
         let mut tx = self.pool.begin().await?;
-        let current: Option<String> = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
-            .bind(id)
-            .fetch_optional(&mut *tx)
-            .await?;
-        let Some(current) = current else {
-            return Ok(false);
-        };
-        if !from.iter().any(|s| s.as_str() == current) {
-            return Ok(false);
-        }
-        let clear_result = matches!(to, JobStatus::Queued);
-        sqlx::query(
-            "UPDATE jobs SET status = ?1, error = ?2, updated_at = ?3,
-                result_x = CASE WHEN ?4 THEN NULL ELSE result_x END,
-                result_fun = CASE WHEN ?4 THEN NULL ELSE result_fun END,
-                result_direc = CASE WHEN ?4 THEN NULL ELSE result_direc END,
-                result_phases = CASE WHEN ?4 THEN NULL ELSE result_phases END,
-                result_densities = CASE WHEN ?4 THEN NULL ELSE result_densities END,
-                result_jac = CASE WHEN ?4 THEN NULL ELSE result_jac END,
-                result_njev = CASE WHEN ?4 THEN NULL ELSE result_njev END
-             WHERE id = ?5",
-        )
-        .bind(to.as_str())
-        .bind(error)
-        .bind(proto::timestamp::now())
-        .bind(clear_result)
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
+        let moved = transition_in(&mut tx, id, from, to, error).await?;
         tx.commit().await?;
-        self.changed(id);
-        Ok(true)
+        if moved {
+            self.changed(id);
+        }
+        Ok(moved)
     }
 
     /// Records a finished search (status `succeeded`) if the job is still `running`.
@@ -397,4 +359,69 @@ impl Store {
         }
         Ok(out)
     }
+}
+
+/// Inserts a new job in status `queued` on `conn` (the caller holds the write lock).
+pub(super) async fn insert_job_in(
+    conn: &mut SqliteConnection,
+    id: &str,
+    name: &str,
+    spec: &str,
+    fingerprint: &str,
+) -> Result<()> {
+    let now = proto::timestamp::now();
+    sqlx::query(
+        "INSERT INTO jobs (id, name, spec, fingerprint, status, created_at, updated_at)
+         VALUES (?, ?, ?, ?, 'queued', ?, ?)",
+    )
+    .bind(id)
+    .bind(name)
+    .bind(spec)
+    .bind(fingerprint)
+    .bind(&now)
+    .bind(&now)
+    .execute(&mut *conn)
+    .await?;
+    Ok(())
+}
+
+/// [`Store::transition`] on `conn` (the caller holds the write lock, commits and sends the
+/// change): whether job `id` moved.
+pub(super) async fn transition_in(
+    conn: &mut SqliteConnection,
+    id: &str,
+    from: &[JobStatus],
+    to: JobStatus,
+    error: Option<&str>,
+) -> Result<bool> {
+    let current: Option<String> = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
+        .bind(id)
+        .fetch_optional(&mut *conn)
+        .await?;
+    let Some(current) = current else {
+        return Ok(false);
+    };
+    if !from.iter().any(|s| s.as_str() == current) {
+        return Ok(false);
+    }
+    let clear_result = matches!(to, JobStatus::Queued);
+    sqlx::query(
+        "UPDATE jobs SET status = ?1, error = ?2, updated_at = ?3,
+            result_x = CASE WHEN ?4 THEN NULL ELSE result_x END,
+            result_fun = CASE WHEN ?4 THEN NULL ELSE result_fun END,
+            result_direc = CASE WHEN ?4 THEN NULL ELSE result_direc END,
+            result_phases = CASE WHEN ?4 THEN NULL ELSE result_phases END,
+            result_densities = CASE WHEN ?4 THEN NULL ELSE result_densities END,
+            result_jac = CASE WHEN ?4 THEN NULL ELSE result_jac END,
+            result_njev = CASE WHEN ?4 THEN NULL ELSE result_njev END
+         WHERE id = ?5",
+    )
+    .bind(to.as_str())
+    .bind(error)
+    .bind(proto::timestamp::now())
+    .bind(clear_result)
+    .bind(id)
+    .execute(&mut *conn)
+    .await?;
+    Ok(true)
 }

@@ -21,8 +21,8 @@ use std::time::Duration;
 
 use proto::{Best, EvaluationRow, EvaluationSource, FixedStatus, JobResult, JobStatus, Phase};
 use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
-    SqliteSynchronous,
+    SqliteConnectOptions, SqliteConnection, SqliteJournalMode, SqlitePool, SqlitePoolOptions,
+    SqliteRow, SqliteSynchronous,
 };
 use sqlx::Row;
 
@@ -37,7 +37,7 @@ mod simulations;
 mod spectra;
 mod workers;
 
-pub use campaigns::{CampaignRecord, FixedRecord, NewCampaign, SavedCampaign};
+pub use campaigns::{CampaignJob, CampaignRecord, FixedRecord, NewCampaign, SavedCampaign};
 use evaluations::PendingRow;
 pub use evaluations::{NewEvaluation, Replayed};
 pub use jobs::{EvaluationSummary, JobFilter, JobRecord};

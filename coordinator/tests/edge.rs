@@ -1,0 +1,114 @@
+//! The services' edge against untrusted input (issue 24): a campaign over the caps is
+//! refused before anything is stored; a worker's reply larger than its request allows is
+//! refused without being read whole; a band outside the spectrum is refused by both
+//! services, naming the field; and every answer of both services says `nosniff`.
+
+mod support;
+
+/// A campaign of `jobs` job entries and `fixed` fixed entries on the tiny column.
+fn campaign(jobs: usize, fixed: usize) -> String {
+    let mut text = String::from(
+        "name = \"huge\"\n[experiment.column]\nk = 2\nn = 8\nbuffer = 1\ncrystal = 2\n\
+         detector = 3\n",
+    );
+    for i in 0..jobs {
+        text.push_str(&format!(
+            "[[job]]\nid = \"j{i}\"\nband = \"G{}\"\n",
+            i % 5 + 1
+        ));
+    }
+    for i in 0..fixed {
+        text.push_str(&format!("[[fixed]]\nid = \"f{i}\"\n"));
+    }
+    text
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_campaign_over_the_caps_is_refused_and_stores_nothing() {
+    let t = support::TestApp::spawn(&[], |c| c.synchronous_full = false).await;
+    for (text, needle) in [
+        (campaign(20_000, 0), "job: at most 1000 entries, got 20000"),
+        (
+            campaign(1, 10_001),
+            "fixed: at most 10000 entries, got 10001",
+        ),
+    ] {
+        let (s, v) = t
+            .api
+            .post_body("/v1/campaigns", Some("application/toml"), text)
+            .await;
+        assert_eq!(
+            (s, v["error"]["code"].as_str()),
+            (413, Some("too_large")),
+            "{v}"
+        );
+        let m = v["error"]["message"].as_str().expect("message");
+        assert!(m.contains(needle), "{m}");
+    }
+    assert_eq!(t.app.store().row_counts().await.expect("counts").0, 0);
+    assert!(t
+        .app
+        .store()
+        .campaigns()
+        .await
+        .expect("campaigns")
+        .is_empty());
+    // The command line's path (`coordinator run CAMPAIGN.toml`) parses with the same caps.
+    let err = coordinator::campaign::Campaign::parse(&campaign(1001, 0)).expect_err("cap");
+    assert!(matches!(err, coordinator::Error::TooLarge(_)), "{err}");
+    t.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_campaign_is_stored_with_its_jobs_or_not_at_all() {
+    // No worker: the jobs stay queued, which is all this test looks at.
+    let t = support::TestApp::spawn(&[], |c| c.synchronous_full = false).await;
+    // The last entry is refused (no such stripe): nothing of the others is stored, no job,
+    // no campaign.
+    let mut text = campaign(50, 3);
+    text.push_str("[[job]]\nid = \"bad\"\nband = \"Gamma_9\"\n");
+    let (s, v) = t
+        .api
+        .post_body("/v1/campaigns", Some("application/toml"), text)
+        .await;
+    assert_eq!(s, 400, "{v}");
+    let m = v["error"]["message"].as_str().expect("message");
+    assert_eq!(m, "job bad: band \"Gamma_9\" is not Gamma_1..Gamma_5");
+    assert_eq!(t.app.store().row_counts().await.expect("counts").0, 0);
+    assert!(t
+        .app
+        .store()
+        .campaigns()
+        .await
+        .expect("campaigns")
+        .is_empty());
+
+    // A valid one is stored whole: every job, every entry; submitted again, the same jobs.
+    let text = campaign(50, 3);
+    let (s, v) = t
+        .api
+        .post_body("/v1/campaigns", Some("application/toml"), text.clone())
+        .await;
+    assert_eq!(s, 201, "{v}");
+    let id = v["id"].as_str().expect("id").to_owned();
+    assert_eq!(t.app.store().row_counts().await.expect("counts").0, 50);
+    let jobs = t.app.store().campaign_jobs(&id).await.expect("jobs");
+    assert_eq!(jobs.len(), 50);
+    assert_eq!(
+        t.app
+            .store()
+            .fixed_evaluations(&id)
+            .await
+            .expect("fixed")
+            .len(),
+        3
+    );
+    let (s, v) = t
+        .api
+        .post_body("/v1/campaigns", Some("application/toml"), text)
+        .await;
+    assert_eq!(s, 200, "{v}");
+    assert_eq!(t.app.store().row_counts().await.expect("counts").0, 50);
+    assert_eq!(t.app.store().campaign_jobs(&id).await.expect("jobs"), jobs);
+    t.stop().await;
+}
