@@ -5,6 +5,8 @@
 
 mod support;
 
+use axum::http::header;
+
 /// A campaign of `jobs` job entries and `fixed` fixed entries on the tiny column.
 fn campaign(jobs: usize, fixed: usize) -> String {
     let mut text = String::from(
@@ -110,5 +112,60 @@ async fn a_campaign_is_stored_with_its_jobs_or_not_at_all() {
     assert_eq!(s, 200, "{v}");
     assert_eq!(t.app.store().row_counts().await.expect("counts").0, 50);
     assert_eq!(t.app.store().campaign_jobs(&id).await.expect("jobs"), jobs);
+    t.stop().await;
+}
+
+/// Sends `req`, checks its status and its `X-Content-Type-Options`; returns its headers.
+async fn nosniff(
+    client: &reqwest::Client,
+    req: reqwest::RequestBuilder,
+    status: u16,
+) -> reqwest::header::HeaderMap {
+    let resp = client
+        .execute(req.build().expect("request"))
+        .await
+        .expect("send");
+    assert_eq!(resp.status().as_u16(), status, "{}", resp.url());
+    assert_eq!(
+        resp.headers()
+            .get("x-content-type-options")
+            .and_then(|v| v.to_str().ok()),
+        Some("nosniff"),
+        "{} {}",
+        resp.status(),
+        resp.url()
+    );
+    resp.headers().clone()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_answer_of_both_services_says_nosniff() {
+    let w = support::worker().await;
+    let t = support::TestApp::spawn(&[], |_| {}).await;
+    let c = reqwest::Client::new();
+    let long = "x".repeat(9000);
+    for base in [t.api.url.clone(), w.url.clone()] {
+        nosniff(&c, c.get(format!("{base}/healthz")), 200).await;
+        nosniff(&c, c.get(format!("{base}/openapi.json")), 200).await;
+        nosniff(&c, c.get(format!("{base}/metrics")), 200).await;
+        nosniff(&c, c.get(format!("{base}/no/such/route")), 404).await;
+        nosniff(&c, c.get(format!("{base}/healthz?{long}")), 414).await;
+    }
+    let coordinator = &t.api.url;
+    let json = |c: &reqwest::Client, url: String, body: &'static str| {
+        c.post(url)
+            .header(header::CONTENT_TYPE.as_str(), "application/json")
+            .body(body)
+    };
+    nosniff(&c, json(&c, format!("{coordinator}/v1/jobs"), "{"), 400).await;
+    nosniff(&c, c.delete(format!("{coordinator}/v1/jobs")), 405).await;
+    let page = nosniff(&c, c.get(format!("{coordinator}/")), 200).await;
+    assert!(
+        page.get("content-security-policy").is_some(),
+        "the dashboard keeps its CSP"
+    );
+    let worker = &w.url;
+    nosniff(&c, json(&c, format!("{worker}/v1/evaluate"), "{"), 400).await;
+    nosniff(&c, c.get(format!("{worker}/v1/info")), 200).await;
     t.stop().await;
 }

@@ -42,13 +42,25 @@ impl Default for Limits {
     }
 }
 
-/// `router` with the head limits and the body deadline of `limits` in front of it, and
-/// the API.md error body put on any 4xx or 5xx that lacks one (outermost, so that it sees
-/// the rejections of every other layer).
+/// `router` with the head limits and the body deadline of `limits` in front of it, the
+/// API.md error body put on any 4xx or 5xx that lacks one, and `X-Content-Type-Options:
+/// nosniff` on every answer (both outermost, so that they see the rejections of every
+/// other layer; only hyper's own bare 431 for a head over 64 KiB passes by them).
 pub fn harden(router: axum::Router, limits: Limits) -> axum::Router {
     router
         .layer(middleware::from_fn_with_state(limits, check_head))
         .layer(middleware::map_response(with_error_body))
+        .layer(middleware::map_response(nosniff))
+}
+
+/// Says that every answer is of the content type it declares: a browser never sniffs a
+/// JSON error, a CSV or a tar into HTML or script.
+async fn nosniff(mut resp: Response) -> Response {
+    resp.headers_mut().insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    resp
 }
 
 /// The error a body read gives when [`Limits::body_deadline`] passes first.
