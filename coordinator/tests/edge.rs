@@ -6,6 +6,7 @@
 mod support;
 
 use axum::http::header;
+use serde_json::json;
 
 /// A campaign of `jobs` job entries and `fixed` fixed entries on the tiny column.
 fn campaign(jobs: usize, fixed: usize) -> String {
@@ -112,6 +113,71 @@ async fn a_campaign_is_stored_with_its_jobs_or_not_at_all() {
     assert_eq!(s, 200, "{v}");
     assert_eq!(t.app.store().row_counts().await.expect("counts").0, 50);
     assert_eq!(t.app.store().campaign_jobs(&id).await.expect("jobs"), jobs);
+    t.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_band_outside_the_spectrum_is_refused_by_both_services() {
+    let w = support::worker().await;
+    let t = support::TestApp::spawn(&[], |_| {}).await;
+    let band = |omega: [f64; 2], mu: [f64; 2]| json!({"omega": omega, "mu_over_pi": mu});
+    let cases = [
+        (
+            band([0.0, 9.0], [0.0, 1.0]),
+            "omega[1]: must be within [0, 4], got 9",
+        ),
+        (
+            band([-0.5, 2.0], [0.0, 1.0]),
+            "omega[0]: must be within [0, 4], got -0.5",
+        ),
+        (
+            band([0.0, 2.0], [0.5, 1.5]),
+            "mu_over_pi[1]: must be within [0, 1], got 1.5",
+        ),
+        (
+            band([0.0, 2.0], [-1.0, 0.5]),
+            "mu_over_pi[0]: must be within [0, 1], got -1",
+        ),
+    ];
+    for (b, rule) in &cases {
+        let job = json!({"experiment": support::tiny(), "band": b});
+        let (s, v) = t.api.post("/v1/jobs", &job).await;
+        assert_eq!(s, 400, "{v}");
+        assert_eq!(v["error"]["code"], "invalid_request", "{v}");
+        assert_eq!(v["error"]["message"], format!("band.{rule}"), "{v}");
+
+        // A campaign's entry, among valid ones.
+        let mut text = campaign(3, 0);
+        text.push_str(&format!(
+            "[[job]]\nid = \"bad\"\nband = {{ omega = {}, mu_over_pi = {} }}\n",
+            b["omega"], b["mu_over_pi"]
+        ));
+        let (s, v) = t
+            .api
+            .post_body("/v1/campaigns", Some("application/toml"), text)
+            .await;
+        assert_eq!(s, 400, "{v}");
+        assert_eq!(
+            v["error"]["message"],
+            format!("job bad: band.{rule}"),
+            "{v}"
+        );
+
+        let request = json!({"experiment": support::tiny(), "densities": [1.0, 1.0],
+            "bands": [support::stripe(1), b]});
+        let (s, v) = support::Api::new(&w.url)
+            .post("/v1/evaluate", &request)
+            .await;
+        assert_eq!(s, 400, "{v}");
+        assert_eq!(v["error"]["code"], "invalid_request", "{v}");
+        assert_eq!(v["error"]["message"], format!("bands[1].{rule}"), "{v}");
+    }
+    // The spectrum's edges themselves are a band.
+    let whole = json!({"experiment": support::tiny(), "densities": [1.0, 1.0],
+        "bands": [band([0.0, 4.0], [0.0, 1.0])]});
+    let (s, v) = support::Api::new(&w.url).post("/v1/evaluate", &whole).await;
+    assert_eq!(s, 200, "{v}");
+    assert_eq!(t.app.store().row_counts().await.expect("counts").0, 0);
     t.stop().await;
 }
 

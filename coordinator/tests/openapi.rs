@@ -276,6 +276,16 @@ fn check(doc: &Value, schema: &Value, v: &Value, at: &str) -> Result<(), String>
             return Err(format!("{at}: {x} < minimum {min}"));
         }
     }
+    if let (Some(max), Some(x)) = (schema["maximum"].as_f64(), v.as_f64()) {
+        if x > max {
+            return Err(format!("{at}: {x} > maximum {max}"));
+        }
+    }
+    if let (Some(max), Some(s)) = (schema["maxLength"].as_u64(), v.as_str()) {
+        if s.chars().count() as u64 > max {
+            return Err(format!("{at}: {} characters > maxLength {max}", s.len()));
+        }
+    }
     if let (Some(s), Some("date-time")) = (v.as_str(), schema["format"].as_str()) {
         if proto::timestamp::epoch_seconds(s).is_none() {
             return Err(format!("{at}: {s:?} is not a date-time"));
@@ -927,4 +937,76 @@ fn operations_carry_the_wire_bodies() {
         .map(|k| (k, false))
         .collect()
     );
+}
+
+/// The bounds the services check and JSON Schema can state are in both documents, so that
+/// a schema-valid band or registration is not refused for them (the fuzzer's positive
+/// data, tests/fuzz) and a value outside them is schema-invalid.
+#[test]
+fn schemas_state_the_bounds_the_services_check() {
+    let doc = doc();
+    let band = schema(&doc, "Band");
+    for (field, [min, max]) in [
+        ("omega", worker::wire::OMEGA_RANGE),
+        ("mu_over_pi", worker::wire::MU_OVER_PI_RANGE),
+    ] {
+        let items = &band["properties"][field]["items"];
+        assert_eq!(items["minimum"].as_f64(), Some(min), "{field}: {band}");
+        assert_eq!(items["maximum"].as_f64(), Some(max), "{field}: {band}");
+        assert_eq!(band["properties"][field]["minItems"], 2, "{band}");
+        assert_eq!(band["properties"][field]["maxItems"], 2, "{band}");
+    }
+    admits(
+        &doc,
+        "Band",
+        &json!({"omega": [0.0, 4.0], "mu_over_pi": [0.0, 1.0]}),
+    );
+    for b in [
+        json!({"omega": [0.0, 9.0], "mu_over_pi": [0.0, 1.0]}),
+        json!({"omega": [-1.0, 2.0], "mu_over_pi": [0.0, 1.0]}),
+        json!({"omega": [0.0, 2.0], "mu_over_pi": [0.5, 1.5]}),
+        json!({"omega": [0.0, 2.0], "mu_over_pi": [-0.1, 0.5]}),
+    ] {
+        assert!(
+            check(&doc, schema(&doc, "Band"), &b, "Band").is_err(),
+            "{b}"
+        );
+    }
+    // The worker's document has the same Band.
+    let worker_doc =
+        serde_json::to_value(worker::service::openapi::ApiDoc::openapi()).expect("document");
+    assert_eq!(schema(&worker_doc, "Band"), band);
+
+    let reg = schema(&doc, "WorkerRegistration");
+    let slots = &reg["properties"]["slots"];
+    assert_eq!(slots["minimum"].as_u64(), Some(1), "{reg}");
+    assert_eq!(
+        slots["maximum"].as_u64(),
+        Some(u64::from(coordinator::pool::MAX_SLOTS)),
+        "{reg}"
+    );
+    let url = &reg["properties"]["url"];
+    assert_eq!(
+        url["maxLength"].as_u64(),
+        Some(coordinator::pool::MAX_URL_LEN as u64),
+        "{reg}"
+    );
+    let pattern = url["pattern"].as_str().expect("a pattern");
+    assert!(
+        pattern.starts_with("^[Hh][Tt][Tt][Pp][Ss]?://"),
+        "{pattern}"
+    );
+    admits(
+        &doc,
+        "WorkerRegistration",
+        &json!({"url": "http://127.0.0.1:7001", "slots": 1024}),
+    );
+    let too_long = format!("http://{}", "a".repeat(coordinator::pool::MAX_URL_LEN));
+    for r in [
+        json!({"url": "http://127.0.0.1:7001", "slots": 1025}),
+        json!({"url": too_long, "slots": 1}),
+    ] {
+        let err = check(&doc, reg, &r, "WorkerRegistration");
+        assert!(err.is_err(), "{r}");
+    }
 }

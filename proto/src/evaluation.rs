@@ -9,8 +9,9 @@ use crate::experiment::Experiment;
 /// A rectangle of the (mu, Omega) plane, half-open on both axes (SPEC section 6):
 /// `Omega in [omega[0], omega[1])`, `mu / pi in [mu_over_pi[0], mu_over_pi[1])`.
 ///
-/// Both fields are required. Finiteness and `min < max` are checked by the worker
-/// (`worker::wire::validate_band`), not here.
+/// Both fields are required. Both lie inside the spectrum, `omega` within `[0, 4]` (up to
+/// Nyquist, SPEC section 4) and `mu_over_pi` within `[0, 1]`, with `min < max`: checked by
+/// the worker (`worker::wire::validate_band`), not here; the schema states the bounds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[cfg_attr(
     feature = "openapi",
@@ -18,12 +19,51 @@ use crate::experiment::Experiment;
     serde(deny_unknown_fields)
 )]
 pub struct Band {
-    /// `[Omega_min, Omega_max)`, frequency in units of `w_ref`.
-    #[cfg_attr(feature = "openapi", schema(min_items = 2, max_items = 2))]
+    /// `[Omega_min, Omega_max)`, frequency in units of `w_ref`, within `[0, 4]`.
+    #[cfg_attr(feature = "openapi", schema(schema_with = omega_schema))]
     pub omega: [f64; 2],
-    /// `[mu_min, mu_max)`, wavenumber `mu = kappa h` in units of pi.
-    #[cfg_attr(feature = "openapi", schema(min_items = 2, max_items = 2))]
+    /// `[mu_min, mu_max)`, wavenumber `mu = kappa h` in units of pi, within `[0, 1]`.
+    #[cfg_attr(feature = "openapi", schema(schema_with = mu_over_pi_schema))]
     pub mu_over_pi: [f64; 2],
+}
+
+/// A band interval's schema: two numbers within `[min, max]`.
+#[cfg(feature = "openapi")]
+fn interval_schema(min: f64, max: f64, description: &str) -> utoipa::openapi::schema::Array {
+    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+    let end = ObjectBuilder::new()
+        .schema_type(Type::Number)
+        .format(Some(utoipa::openapi::SchemaFormat::KnownFormat(
+            utoipa::openapi::KnownFormat::Double,
+        )))
+        .minimum(Some(min))
+        .maximum(Some(max));
+    ArrayBuilder::new()
+        .items(end)
+        .min_items(Some(2))
+        .max_items(Some(2))
+        .description(Some(description))
+        .build()
+}
+
+#[cfg(feature = "openapi")]
+fn omega_schema() -> utoipa::openapi::schema::Array {
+    interval_schema(
+        0.0,
+        4.0,
+        "`[Omega_min, Omega_max)`, frequency in units of `w_ref`, within `[0, 4]` (Nyquist), \
+         min < max.",
+    )
+}
+
+#[cfg(feature = "openapi")]
+fn mu_over_pi_schema() -> utoipa::openapi::schema::Array {
+    interval_schema(
+        0.0,
+        1.0,
+        "`[mu_min, mu_max)`, wavenumber `mu = kappa h` in units of pi, within `[0, 1]`, \
+         min < max.",
+    )
 }
 
 #[derive(Deserialize)]

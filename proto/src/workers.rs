@@ -12,10 +12,15 @@ use serde::{Deserialize, Serialize};
     serde(deny_unknown_fields)
 )]
 pub struct WorkerRegistration {
-    /// Base URL the coordinator reaches the worker at, e.g. `http://127.0.0.1:7001`.
+    /// Base URL the coordinator reaches the worker at, e.g. `http://127.0.0.1:7001`: an
+    /// `http` or `https` URL of at most 2048 bytes, no credentials, query or fragment.
+    #[cfg_attr(
+        feature = "openapi",
+        schema(max_length = 2048, pattern = r"^[Hh][Tt][Tt][Pp][Ss]?://[^?#]+$")
+    )]
     pub url: String,
-    /// Evaluations the worker runs at once (at least 1).
-    #[cfg_attr(feature = "openapi", schema(minimum = 1))]
+    /// Evaluations the worker runs at once, 1 to 1024.
+    #[cfg_attr(feature = "openapi", schema(minimum = 1, maximum = 1024))]
     pub slots: u32,
 }
 

@@ -167,19 +167,31 @@ pub fn band_unchecked(b: &proto::Band) -> Band {
     }
 }
 
-/// Checks a band: both intervals finite with `min < max`. `field` names the band in the
-/// request (`bands[3]` in an evaluation, `band` in a job); errors name the interval, e.g.
-/// `bands[3].omega`.
-///
-/// Intervals reaching outside the spectrum (negative `Omega`, `mu / pi` above 1) are allowed:
-/// they only cover fewer cells.
+/// Where a band's `omega` may lie: `[0, 4]`, the normalised frequencies up to Nyquist
+/// (SPEC section 4: `Omega = 8 q / n_t`, `q < n_t / 2`).
+pub const OMEGA_RANGE: [f64; 2] = [0.0, 4.0];
+
+/// Where a band's `mu_over_pi` may lie: `[0, 1]`, the wavenumbers of the grid
+/// (`mu_p / pi = 2 p / n_z`, `p <= n_z / 2`).
+pub const MU_OVER_PI_RANGE: [f64; 2] = [0.0, 1.0];
+
+/// Checks a band: both intervals inside the spectrum (`omega` within [`OMEGA_RANGE`],
+/// `mu_over_pi` within [`MU_OVER_PI_RANGE`], so finite) with `min < max`. `field` names
+/// the band in the request (`bands[3]` in an evaluation, `band` in a job); errors name the
+/// interval or its end, e.g. `bands[3].omega[1]: must be within [0, 4], got 9`.
 pub fn validate_band(field: &str, band: &proto::Band) -> Result<()> {
-    for (name, [lo, hi]) in [("omega", band.omega), ("mu_over_pi", band.mu_over_pi)] {
-        if !(lo.is_finite() && hi.is_finite()) {
-            return Err(Error::invalid(
-                format!("{field}.{name}"),
-                format!("must be finite, got [{lo}, {hi}]"),
-            ));
+    for (name, [lo, hi], [min, max]) in [
+        ("omega", band.omega, OMEGA_RANGE),
+        ("mu_over_pi", band.mu_over_pi, MU_OVER_PI_RANGE),
+    ] {
+        for (i, v) in [lo, hi].into_iter().enumerate() {
+            // Also false for NaN.
+            if !(min <= v && v <= max) {
+                return Err(Error::invalid(
+                    format!("{field}.{name}[{i}]"),
+                    format!("must be within [{min}, {max}], got {v}"),
+                ));
+            }
         }
         if lo >= hi {
             return Err(Error::invalid(
@@ -546,18 +558,26 @@ mod tests {
             band_from_wire("band", &b).expect("valid"),
             band_unchecked(&b)
         );
-        assert!(validate_band("band", &band([-1.0, 5.0], [0.0, 1.5])).is_ok());
+        // The whole spectrum is a band.
+        assert!(validate_band("band", &band([0.0, 4.0], [0.0, 1.0])).is_ok());
 
         for (b, field) in [
-            (band([f64::NAN, 2.0], [0.0, 1.0]), "band.omega"),
-            (band([0.0, f64::INFINITY], [0.0, 1.0]), "band.omega"),
+            (band([f64::NAN, 2.0], [0.0, 1.0]), "band.omega[0]"),
+            (band([0.0, f64::INFINITY], [0.0, 1.0]), "band.omega[1]"),
             (band([2.0, 2.0], [0.0, 1.0]), "band.omega"),
             (band([2.0, 1.0], [0.0, 1.0]), "band.omega"),
-            (band([0.0, 2.0], [0.0, f64::NAN]), "band.mu_over_pi"),
+            (band([0.0, 2.0], [0.0, f64::NAN]), "band.mu_over_pi[1]"),
             (band([0.0, 2.0], [0.8, 0.6]), "band.mu_over_pi"),
+            // Outside the spectrum: beyond Nyquist, negative, mu above pi.
+            (band([0.0, 9.0], [0.0, 1.0]), "band.omega[1]"),
+            (band([-1.0, 2.0], [0.0, 1.0]), "band.omega[0]"),
+            (band([0.0, 2.0], [-0.2, 0.5]), "band.mu_over_pi[0]"),
+            (band([0.0, 2.0], [0.5, 1.5]), "band.mu_over_pi[1]"),
         ] {
             assert_eq!(field_of(validate_band("band", &b)), field, "{b:?}");
         }
+        let e = validate_band("band", &band([0.0, 9.0], [0.0, 1.0])).expect_err("9");
+        assert_eq!(e.to_string(), "band.omega[1]: must be within [0, 4], got 9");
 
         let bands = [
             band([0.0, 2.0], [0.0, 0.2]),
