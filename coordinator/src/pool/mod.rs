@@ -23,6 +23,7 @@
 //!   queued one is never sent, an in-flight one finishes on its worker and is discarded.
 
 mod queue;
+mod reply;
 
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -457,9 +458,14 @@ impl Inner {
             Err(e) => return Attempt::Retry(format!("{url}: {}", error_chain(&e))),
         };
         let status = resp.status();
-        let bytes = match resp.bytes().await {
+        let bytes = match reply::read(resp, reply::limit(task)).await {
             Ok(b) => b,
-            Err(e) => return Attempt::Retry(format!("{url}: reply cut off ({})", error_chain(&e))),
+            Err(reply::Refused::TooLarge(why)) => {
+                return Attempt::Retry(format!("{url}: malformed reply: {why}"))
+            }
+            Err(reply::Refused::Cut(e)) => {
+                return Attempt::Retry(format!("{url}: reply cut off ({})", error_chain(&e)))
+            }
         };
         if status.is_success() {
             return match check_reply(&bytes, task) {
