@@ -20,10 +20,15 @@
   PCO_WORKER_TOKEN and never PCO_TOKEN (the users' API token);
 - every flag the manifests pass exists in `worker serve --help` / `coordinator serve --help`,
   when built binaries are at hand ($PCO_BIN_DIR, else target/release or target/debug);
+- static workers: every `--worker URL` the examples name is a URL the worker there accepts
+  the derived bearer for (its --advertise-url or a --public-url, normalised as both
+  binaries normalise it);
 - example token files hold no token;
 - smoke (with the binaries): the manifests' command lines on loopback, each worker given the
   tokens its manifest gives it; registration refused with PCO_TOKEN, taken with
-  PCO_REGISTER_TOKEN, which opens nothing else.
+  PCO_REGISTER_TOKEN, which opens nothing else; each worker opens /v1/* for the bearer
+  derived for the URL it registered (HMAC-SHA256 of PCO_WORKER_TOKEN and the URL) and
+  refuses the one derived for another URL.
 
 Prints one line per check and, last, `N passed, M failed, K skipped`; exits 1 on any failure.
 Usage: python3 deploy/check_manifests.py
@@ -31,6 +36,8 @@ Usage: python3 deploy/check_manifests.py
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
 import os
 import queue
@@ -212,6 +219,34 @@ def seconds(v) -> float | None:
             return None
         total += float(n) * units.get(u or "s", 1)
     return total
+
+
+def normalise_url(url: str) -> str:
+    """The worker URL as both binaries normalise it (net::credential::normalise_url):
+    scheme and host in lower case, a default port dropped, no trailing slash."""
+    u = urllib.parse.urlsplit(url.strip())
+    scheme, host = u.scheme.lower(), (u.hostname or "").lower()
+    if ":" in host:
+        host = f"[{host}]"
+    port = u.port
+    if port is not None and (scheme, port) not in (("http", 80), ("https", 443)):
+        host = f"{host}:{port}"
+    return f"{scheme}://{host}{u.path}".rstrip("/")
+
+
+def derived_bearer(token: str, url: str) -> str:
+    """What the coordinator presents to the worker at url: hex(HMAC-SHA256(token, url))."""
+    return hmac.new(token.encode(), normalise_url(url).encode(), hashlib.sha256).hexdigest()
+
+
+def commented_values(path: Path) -> dict[str, list[str]]:
+    """`#KEY=value` example lines of an env file (the suggestions it ships commented out)."""
+    out: dict[str, list[str]] = {}
+    for line in path.read_text(encoding="utf-8").splitlines():
+        m = re.fullmatch(r"#\s*([A-Z_][A-Z0-9_]*)=(.*)", line.strip())
+        if m:
+            out.setdefault(m.group(1), []).append(m.group(2).strip())
+    return out
 
 
 def env_file_values(path: Path) -> dict[str, str]:
@@ -956,6 +991,43 @@ def check_systemd_units() -> None:
             listen = flag(words, "--listen")
             R.ok(f"systemd {n}: --listen and --advertise-url use the instance port", port_of(listen) == 8081 and port_of(flag(words, "--advertise-url")) == 8081, f"{listen} {flag(words, '--advertise-url')}")
             R.ok(f"systemd {n}: registers with --coordinator", url_parts(flag(words, "--coordinator"))[0] == "http")
+    check_systemd_static_workers()
+
+
+def check_systemd_static_workers() -> None:
+    """A static worker (`--worker URL` in the coordinator's example options) must accept the
+    bearer derived for exactly that URL: the worker unit's --advertise-url with the example
+    PCO_ADVERTISE_HOST, or a --public-url of the example PCO_WORKER_ARGS."""
+    sd = DEPLOY / "systemd"
+    cex, wex = sd / "coordinator.env.example", sd / "worker.env.example"
+    if not (cex.exists() and wex.exists()):
+        R.fail("systemd: coordinator.env.example and worker.env.example exist", "missing")
+        return
+    statics = []
+    for v in commented_values(cex).get("PCO_COORDINATOR_ARGS", []) + [env_file_values(cex).get("PCO_COORDINATOR_ARGS", "")]:
+        words = shlex.split(v)
+        statics += [words[i + 1] for i, w in enumerate(words[:-1]) if w == "--worker"]
+    u = parse_unit(sd / "pco-worker@.service")
+    execs = u.get("Service", {}).get("ExecStart", [])
+    wenv = unit_env(u)
+    examples = commented_values(wex)
+    hosts = examples.get("PCO_ADVERTISE_HOST", []) + [env_file_values(wex).get("PCO_ADVERTISE_HOST", wenv.get("PCO_ADVERTISE_HOST", ""))]
+    worker_args = examples.get("PCO_WORKER_ARGS", []) + [env_file_values(wex).get("PCO_WORKER_ARGS", "")]
+    served = set()
+    for url in statics:
+        port = str(port_of(url.split("//", 1)[-1].split("/", 1)[0]) or 8081)
+        for host in hosts:
+            for extra in worker_args:
+                env = dict(wenv, PCO_ADVERTISE_HOST=host, PCO_WORKER_ARGS=extra)
+                words = expand_exec(execs[0], env, port) if execs else []
+                served |= {normalise_url(words[i + 1]) for i, w in enumerate(words[:-1]) if w in ("--advertise-url", "--public-url")}
+    R.ok("systemd: the examples name at least one static --worker URL", bool(statics), str(statics))
+    for url in statics:
+        R.ok(
+            f"systemd: static --worker {url} is a URL the worker unit accepts the derived bearer for (--advertise-url or --public-url)",
+            normalise_url(url) in served,
+            str(sorted(served)),
+        )
 
 
 def systemd_root(tmp: Path) -> Path:
@@ -1268,6 +1340,13 @@ def check_smoke(info: dict) -> None:
                 R.ok(f"smoke: {source}: worker /healthz answers 200 without a token", status == 200, str(status))
                 status, _ = http_get(f"http://127.0.0.1:{port}/v1/info")
                 R.ok(f"smoke: {source}: worker /v1/info answers 401 without PCO_WORKER_TOKEN", status == 401, str(status))
+                if "PCO_WORKER_TOKEN" in keys:
+                    mine = derived_bearer(tokens["PCO_WORKER_TOKEN"], f"http://127.0.0.1:{port}")
+                    status, _ = http_get(f"http://127.0.0.1:{port}/v1/info", mine)
+                    R.ok(f"smoke: {source}: worker /v1/info answers 200 to the bearer derived for its URL", status == 200, str(status))
+                    theirs = derived_bearer(tokens["PCO_WORKER_TOKEN"], "http://169.254.169.254/latest")
+                    status, _ = http_get(f"http://127.0.0.1:{port}/v1/info", theirs)
+                    R.ok(f"smoke: {source}: worker /v1/info answers 401 to the bearer derived for another URL", status == 401, str(status))
 
             # Each registers itself (heartbeat every 5 s; the first at once).
             deadline, seen = time.monotonic() + 20, {}

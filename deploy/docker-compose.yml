@@ -33,7 +33,8 @@ services:
       - --db
       - /data/coordinator.db
     # tokens.env: PCO_TOKEN guards the API (users only), PCO_REGISTER_TOKEN worker
-    # registration (and nothing else), PCO_WORKER_TOKEN is sent to the workers. A
+    # registration (and nothing else), PCO_WORKER_TOKEN is the key of the bearer the
+    # coordinator derives for each worker URL (never sent itself). A
     # non-loopback --listen without PCO_TOKEN refuses to start; without PCO_REGISTER_TOKEN
     # registration is closed (401).
     env_file:
@@ -80,8 +81,10 @@ services:
           --coordinator http://coordinator:8080 \
           --advertise-url "http://$${1:?cannot resolve this container's address}:8081"
     # worker-tokens.env (tokens.env without PCO_TOKEN: a worker never holds the user
-    # token): PCO_WORKER_TOKEN guards this worker's /v1/*; PCO_REGISTER_TOKEN is sent when
-    # registering.
+    # token): PCO_WORKER_TOKEN guards this worker's /v1/*, opened by the bearer derived from
+    # it for the --advertise-url above; PCO_REGISTER_TOKEN is sent when registering. A
+    # worker the coordinator names itself (`--worker http://worker-1:8081`, no
+    # registration) needs `--public-url http://worker-1:8081`, the same URL.
     env_file:
       - worker-tokens.env
     environment:

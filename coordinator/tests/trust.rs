@@ -184,3 +184,79 @@ async fn a_removed_worker_takes_its_cache_entries_with_it() {
     t.stop().await;
     w.stop().await;
 }
+
+/// Issue 24: the coordinator presents to worker URL `u` the bearer derived for `u`, never
+/// `PCO_WORKER_TOKEN` itself (a registrant naming any URL learned the token every worker
+/// accepted), and the path to a real worker with that token still works.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_coordinator_presents_only_the_bearer_derived_for_each_url() {
+    use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+    // A listener that records the Authorization header of every request it gets.
+    let spy = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let spy_url = format!("http://{}", spy.local_addr().expect("addr"));
+    let (seen_tx, mut seen_rx) = tokio::sync::mpsc::unbounded_channel::<String>();
+    tokio::spawn(async move {
+        while let Ok((mut s, _)) = spy.accept().await {
+            let seen_tx = seen_tx.clone();
+            tokio::spawn(async move {
+                let mut buf = Vec::new();
+                let mut chunk = [0u8; 4096];
+                while !buf.windows(4).any(|w| w == b"\r\n\r\n") {
+                    match s.read(&mut chunk).await {
+                        Ok(0) | Err(_) => return,
+                        Ok(n) => buf.extend_from_slice(&chunk[..n]),
+                    }
+                }
+                let head = String::from_utf8_lossy(&buf).to_string();
+                let auth = head
+                    .lines()
+                    .find_map(|l| {
+                        l.split_once(':')
+                            .filter(|(k, _)| k.eq_ignore_ascii_case("authorization"))
+                            .map(|(_, v)| v.trim().to_owned())
+                    })
+                    .unwrap_or_default();
+                let _ = seen_tx.send(auth);
+                let _ = s
+                    .write_all(b"HTTP/1.1 200 OK\r\ncontent-length: 0\r\nconnection: close\r\n\r\n")
+                    .await;
+            });
+        }
+    });
+    let w = coordinator::local::LocalWorker::start(worker::service::ServiceConfig {
+        slots: 1,
+        threads_per_slot: Some(1),
+        token: Some("worker-secret".into()),
+        shutdown_timeout: Duration::from_secs(5),
+        ..Default::default()
+    })
+    .await
+    .expect("worker");
+    let t = TestApp::spawn(&[w.url.clone(), format!("{spy_url}/")], |c| {
+        c.pool.worker_token = Some("worker-secret".into());
+    })
+    .await;
+    let heard = tokio::time::timeout(LONG, seen_rx.recv())
+        .await
+        .expect("the spy was health-checked")
+        .expect("a request");
+    assert_eq!(
+        heard,
+        format!(
+            "Bearer {}",
+            net::credential::derived_bearer("worker-secret", &spy_url)
+        )
+    );
+    assert!(!heard.contains("worker-secret"), "{heard}");
+    // The real worker, which holds the token, opens for the bearer derived for its URL: a
+    // job runs end to end on it.
+    t.app.pool().remove(&spy_url);
+    let id = t.api.create_job(&job("derived", 4)).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert!(support::simulations(&w.url).await > 0);
+    t.stop().await;
+    w.stop().await;
+}

@@ -8,10 +8,13 @@
 //!   request body, and the error body on every rejection that lacks one (axum's own 404,
 //!   405 and extractor rejections, a middleware's empty 503).
 //! - [`tls`]: the server's certificate and key, and the clients' extra CA (`--ca-cert`).
+//! - [`credential`]: the bearer the coordinator presents to one worker URL, derived from
+//!   `PCO_WORKER_TOKEN` (HMAC-SHA256 of the normalised URL), and the doors a worker opens.
 //! - [`require_json`]: the content-type rule of JSON endpoints (415).
 //!
 //! Nothing here knows jobs or physics; it depends on `proto` only for the error body.
 
+pub mod credential;
 mod error;
 mod harden;
 mod media;

@@ -555,6 +555,103 @@ async fn a_token_guards_v1_and_leaves_probes_open() {
     server.stop().await;
 }
 
+/// Issue 24: the coordinator presents `hex(HMAC-SHA256(token, url))` for the worker's URL,
+/// never the token; the worker opens for the bearer derived for a URL it serves (the bound
+/// address, `advertise_url`, `public_urls`) and for nothing derived for another URL.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_opens_for_the_bearer_derived_for_its_own_urls_only() {
+    use net::credential::derived_bearer;
+    let server = spawn(ServiceConfig {
+        token: Some("s3cret".into()),
+        advertise_url: Some("http://worker.example:7001/".into()),
+        public_urls: vec!["https://Proxy.example/pco/".into()],
+        ..ServiceConfig::default()
+    })
+    .await;
+    let status = |bearer: String| {
+        let req = server.get("/v1/info").bearer_auth(bearer);
+        async move { req.send().await.expect("send").status().as_u16() }
+    };
+    for url in [
+        server.url.clone(),
+        format!("{}/", server.url),
+        "http://worker.example:7001".to_owned(),
+        "https://proxy.example/pco".to_owned(),
+    ] {
+        assert_eq!(status(derived_bearer("s3cret", &url)).await, 200, "{url}");
+    }
+    // The raw token still opens it (operator tools; the coordinator never sends it).
+    assert_eq!(status("s3cret".to_owned()).await, 200);
+    let other = derived_bearer("s3cret", "http://169.254.169.254/latest");
+    for (what, bearer) in [
+        ("derived for another URL", other.clone()),
+        (
+            "derived for another port",
+            derived_bearer("s3cret", "http://worker.example:7002"),
+        ),
+        (
+            "derived for another path",
+            derived_bearer("s3cret", "https://proxy.example/other"),
+        ),
+        (
+            "another URL's bearer used as the token",
+            derived_bearer(&other, &server.url),
+        ),
+        (
+            "derived from another token",
+            derived_bearer("s3cre", &server.url),
+        ),
+        (
+            "another URL's bearer with the token appended",
+            format!("{other}s3cret"),
+        ),
+    ] {
+        assert_eq!(status(bearer).await, 401, "{what}");
+    }
+    server.stop().await;
+
+    // On an unspecified address only the URLs named open it (and the raw token).
+    let listener = tokio::net::TcpListener::bind("0.0.0.0:0")
+        .await
+        .expect("bind");
+    let port = listener.local_addr().expect("addr").port();
+    let named = format!("http://localhost:{port}");
+    let (tx, rx) = oneshot::channel::<()>();
+    let handle = tokio::spawn(service::run(
+        listener,
+        ServiceConfig {
+            token: Some("s3cret".into()),
+            public_urls: vec![named.clone()],
+            ..ServiceConfig::default()
+        },
+        async {
+            let _ = rx.await;
+        },
+    ));
+    let client = reqwest::Client::new();
+    for (bearer, want) in [
+        (derived_bearer("s3cret", &named), 200),
+        (
+            derived_bearer("s3cret", &format!("http://0.0.0.0:{port}")),
+            401,
+        ),
+        (
+            derived_bearer("s3cret", &format!("http://127.0.0.1:{port}")),
+            401,
+        ),
+    ] {
+        let r = client
+            .get(format!("http://127.0.0.1:{port}/v1/info"))
+            .bearer_auth(bearer)
+            .send()
+            .await
+            .expect("send");
+        assert_eq!(r.status().as_u16(), want);
+    }
+    let _ = tx.send(());
+    let _ = handle.await;
+}
+
 /// The keys of a JSON object.
 fn keys(v: &Value) -> std::collections::BTreeSet<String> {
     v.as_object()

@@ -22,6 +22,7 @@
 //! - Cancellation: dropping the future of [`Pool::evaluate`] abandons the evaluation: a
 //!   queued one is never sent, an in-flight one finishes on its worker and is discarded.
 
+mod doors;
 mod queue;
 
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -44,7 +45,8 @@ pub struct PoolConfig {
     pub worker_expiry: Duration,
     /// Period of the health checks of static and out-of-rotation workers.
     pub health_interval: Duration,
-    /// Bearer token sent to workers (`PCO_WORKER_TOKEN`).
+    /// `PCO_WORKER_TOKEN`: the key of the bearer derived for each worker URL
+    /// ([`PoolConfig::bearer_for`]); never sent itself.
     pub worker_token: Option<String>,
     /// Extra CA trusted for `https` workers (`--ca-cert`), besides the public roots.
     pub ca_cert: Option<std::path::PathBuf>,
@@ -166,33 +168,15 @@ enum Attempt {
     },
 }
 
-/// Normalises a worker base URL: `http[s]://host:port` with a path prefix allowed, no trailing
-/// slash, no query. Errors say why, for `url` in a registration.
+/// Normalises a worker base URL (`net::credential::normalise_url`, the one rule both
+/// services use): `http[s]://host:port` with a path prefix allowed, no trailing slash, no
+/// query. Errors say why, for `url` in a registration.
 pub fn normalise_url(url: &str) -> Result<String, String> {
-    if url.len() > MAX_URL_LEN {
-        return Err(format!(
-            "at most {MAX_URL_LEN} bytes, got {} bytes",
-            url.len()
-        ));
-    }
-    let parsed = reqwest::Url::parse(url).map_err(|e| format!("not a URL ({e}): {url:?}"))?;
-    if !parsed.username().is_empty() || parsed.password().is_some() {
-        // Stored and shown in clear: no credentials in a worker's address.
-        return Err("must not carry credentials (user:password@)".to_owned());
-    }
-    if !matches!(parsed.scheme(), "http" | "https") {
-        return Err(format!("must be an http:// or https:// URL, got {url:?}"));
-    }
-    if parsed.host_str().is_none() || parsed.query().is_some() || parsed.fragment().is_some() {
-        return Err(format!(
-            "must be http[s]://host:port[/prefix] without query, got {url:?}"
-        ));
-    }
-    Ok(url.trim_end_matches('/').to_owned())
+    net::credential::normalise_url(url)
 }
 
 /// Longest worker URL taken (registration, `--worker`).
-pub const MAX_URL_LEN: usize = 2048;
+pub const MAX_URL_LEN: usize = net::credential::MAX_URL_LEN;
 
 /// Most slots a worker may claim.
 pub const MAX_SLOTS: u32 = 1024;
@@ -391,8 +375,8 @@ impl Pool {
                 .client
                 .get(format!("{url}/healthz"))
                 .timeout(Duration::from_secs(2));
-            if let Some(t) = &self.inner.config.worker_token {
-                req = req.bearer_auth(t);
+            if let Some(b) = self.inner.config.bearer_for(&url) {
+                req = req.bearer_auth(b);
             }
             let ok = matches!(req.send().await, Ok(r) if r.status().is_success());
             let mut st = lock(&self.inner.state);
@@ -443,8 +427,8 @@ impl Inner {
             .header(reqwest::header::CONTENT_TYPE, "application/json")
             .timeout(self.config.eval_timeout)
             .body(task.body.clone());
-        if let Some(t) = &self.config.worker_token {
-            req = req.bearer_auth(t);
+        if let Some(b) = self.config.bearer_for(url) {
+            req = req.bearer_auth(b);
         }
         let resp = match req.send().await {
             Ok(r) => r,

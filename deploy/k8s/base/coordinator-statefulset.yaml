@@ -65,7 +65,8 @@ spec:
                 secretKeyRef:
                   name: pco-tokens
                   key: PCO_REGISTER_TOKEN
-            # Sent to the workers as their bearer token.
+            # The key of the workers' bearers: to the worker at URL u the coordinator presents
+            # hex(HMAC-SHA256(PCO_WORKER_TOKEN, u)), never the token itself.
             - name: PCO_WORKER_TOKEN
               valueFrom:
                 secretKeyRef:

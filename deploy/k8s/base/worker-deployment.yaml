@@ -72,7 +72,9 @@ spec:
               valueFrom:
                 fieldRef:
                   fieldPath: status.podIP
-            # Guards this worker's /v1/*; the coordinator sends the same token.
+            # Guards this worker's /v1/*: the coordinator presents the bearer derived from it
+            # for the --advertise-url above (its pod IP), which is what the worker accepts
+            # (and the token itself, for operator tools).
             - name: PCO_WORKER_TOKEN
               valueFrom:
                 secretKeyRef:

@@ -62,9 +62,14 @@ pub struct Args {
     #[arg(long)]
     coordinator: Option<String>,
     /// URL the coordinator should use for this worker [default: http://BOUND_ADDRESS, https
-    /// with --tls-cert].
+    /// with --tls-cert]. The coordinator presents the bearer derived from the token for it.
     #[arg(long)]
     advertise_url: Option<String>,
+    /// Another URL this worker is reached at (repeatable): behind a proxy or NAT, or the
+    /// exact URL an operator names with `coordinator serve --worker URL`. The bearer derived
+    /// from the token for each is accepted, as for --advertise-url and the bound address.
+    #[arg(long = "public-url", value_name = "URL")]
+    public_urls: Vec<String>,
     /// Heartbeat period, seconds [default: 5].
     #[arg(long)]
     heartbeat_s: Option<f64>,
@@ -131,6 +136,14 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
             ));
         }
     }
+    for (flag, url) in args
+        .advertise_url
+        .iter()
+        .map(|u| ("--advertise-url", u))
+        .chain(args.public_urls.iter().map(|u| ("--public-url", u)))
+    {
+        net::credential::normalise_url(url).map_err(|e| format!("{flag}: {e}"))?;
+    }
     Ok(ServiceConfig {
         slots: args
             .slots
@@ -151,6 +164,7 @@ fn config(args: &Args, token: Option<String>) -> Result<ServiceConfig, String> {
         )?,
         coordinator: args.coordinator.clone(),
         advertise_url: args.advertise_url.clone(),
+        public_urls: args.public_urls.clone(),
         heartbeat: seconds("--heartbeat-s", args.heartbeat_s, d.heartbeat)?,
         tls,
         ca_cert: args.tls.ca_cert.clone(),

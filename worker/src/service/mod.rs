@@ -75,9 +75,14 @@
 //!
 //! # Access
 //!
-//! With [`ServiceConfig::token`] set, `/v1/*` needs `Authorization: Bearer <token>`; the
-//! command line takes it from `--token-file` or `PCO_WORKER_TOKEN` and refuses a non-loopback
-//! listen address without one unless `--insecure`. `/healthz` and `/metrics` stay open.
+//! With [`ServiceConfig::token`] set, `/v1/*` needs `Authorization: Bearer B` where `B` is
+//! the bearer derived from the token for a URL this worker serves
+//! (`net::credential::derived_bearer`: what the coordinator presents to that URL), or the
+//! token itself (operator tools; the coordinator never sends it). The URLs served are
+//! `advertise_url`, every `public_urls` entry and `scheme://ADDR` of the bound address when
+//! it is not unspecified ([`served_urls`]). The command line takes the token from
+//! `--token-file` or `PCO_WORKER_TOKEN` and refuses a non-loopback listen address without
+//! one unless `--insecure`. `/healthz` and `/metrics` stay open.
 //!
 //! # Shutdown and logs
 //!
@@ -175,8 +180,12 @@ pub struct ServiceConfig {
     pub shutdown_timeout: Duration,
     /// Coordinator base URL to register with (`POST {url}/v1/workers`), default none.
     pub coordinator: Option<String>,
-    /// URL to register as (default `http://` + the bound address).
+    /// URL to register as (default `http://` + the bound address); the bearer derived for
+    /// it opens `/v1/*`.
     pub advertise_url: Option<String>,
+    /// Further URLs this worker is reached at (a proxy, NAT, a name the operator gives the
+    /// coordinator with `--worker`): the bearer derived for each opens `/v1/*`.
+    pub public_urls: Vec<String>,
     /// Registration heartbeat period (default 5 s).
     pub heartbeat: Duration,
     /// TLS certificate chain and key, PEM (`--tls-cert`, `--tls-key`): serve `https`.
@@ -202,6 +211,7 @@ impl Default for ServiceConfig {
             shutdown_timeout: Duration::from_secs(60),
             coordinator: None,
             advertise_url: None,
+            public_urls: Vec::new(),
             heartbeat: Duration::from_secs(5),
             tls: None,
             ca_cert: None,
@@ -239,6 +249,7 @@ impl std::fmt::Debug for ServiceConfig {
             .field("shutdown_timeout", &self.shutdown_timeout)
             .field("coordinator", &self.coordinator)
             .field("advertise_url", &self.advertise_url)
+            .field("public_urls", &self.public_urls)
             .field("heartbeat", &self.heartbeat)
             .field("tls", &self.tls)
             .field("ca_cert", &self.ca_cert)
@@ -248,6 +259,8 @@ impl std::fmt::Debug for ServiceConfig {
 
 struct Shared {
     config: ServiceConfig,
+    /// What opens `/v1/*` (none without a token: open).
+    doors: Option<net::credential::Doors>,
     cores: usize,
     threads_per_slot: usize,
     slots: Slots,
@@ -268,8 +281,22 @@ fn invalid_config(msg: String) -> std::io::Error {
 
 impl AppState {
     /// Builds the slots' thread pools and an empty cache. Fails on zero slots or threads, or
-    /// if a pool cannot be built.
+    /// if a pool cannot be built. The doors are those of `advertise_url` and `public_urls`
+    /// (and the raw token); [`run`] adds the bound address.
     pub fn new(config: ServiceConfig) -> std::io::Result<AppState> {
+        let urls = served_urls(&config, None);
+        AppState::serving(config, &urls)
+    }
+
+    /// As [`AppState::new`], with the doors of `urls` (and of the raw token).
+    fn serving(config: ServiceConfig, urls: &[String]) -> std::io::Result<AppState> {
+        let doors = match &config.token {
+            None => None,
+            Some(t) => Some(
+                net::credential::Doors::new(t, urls, true)
+                    .map_err(|e| invalid_config(format!("worker URL {e}")))?,
+            ),
+        };
         if config.slots == 0 {
             return Err(invalid_config("slots must be at least 1".into()));
         }
@@ -284,6 +311,7 @@ impl AppState {
         Ok(AppState(Arc::new(Shared {
             columns: Lru::new(config.cache_bytes),
             config,
+            doors,
             cores,
             threads_per_slot,
             slots,
@@ -324,8 +352,8 @@ impl AppState {
         })
     }
 
-    fn token(&self) -> Option<&str> {
-        self.0.config.token.as_deref()
+    fn doors(&self) -> Option<&net::credential::Doors> {
+        self.0.doors.as_ref()
     }
 
     fn slots(&self) -> &Slots {
@@ -339,6 +367,23 @@ impl AppState {
     fn metrics(&self) -> &Arc<Metrics> {
         &self.0.metrics
     }
+}
+
+/// The URLs a worker with `config` serves, whose derived bearer opens it: `advertise_url`,
+/// each of `public_urls`, and `scheme://ADDR` of `bound` (scheme, address) when that
+/// address is not unspecified (`0.0.0.0:P` names no URL a client can use).
+pub fn served_urls(
+    config: &ServiceConfig,
+    bound: Option<(&str, std::net::SocketAddr)>,
+) -> Vec<String> {
+    let mut urls: Vec<String> = config.advertise_url.iter().cloned().collect();
+    urls.extend(config.public_urls.iter().cloned());
+    if let Some((scheme, addr)) = bound {
+        if !addr.ip().is_unspecified() {
+            urls.push(format!("{scheme}://{addr}"));
+        }
+    }
+    urls
 }
 
 /// The worker's axum app (module docs list the routes).
@@ -389,11 +434,19 @@ pub async fn run(
     config: ServiceConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    let state = AppState::new(config)?;
-    let config = state.config().clone();
     let addr = listener.local_addr()?;
     let serving = serving(&config)?;
     let scheme = serving.scheme();
+    let urls = served_urls(&config, Some((scheme, addr)));
+    let state = AppState::serving(config, &urls)?;
+    let config = state.config().clone();
+    if config.token.is_some() && urls.is_empty() {
+        tracing::warn!(
+            %addr,
+            "no URL names this worker (unspecified address, no --advertise-url or \
+             --public-url): only the raw token opens /v1/*, and the coordinator never sends it"
+        );
+    }
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
 
     let heartbeat = config.coordinator.clone().map(|coordinator| {
@@ -425,6 +478,7 @@ pub async fn run(
         slots = config.slots,
         threads_per_slot = state.threads_per_slot(),
         auth = config.token.is_some(),
+        urls = ?state.doors().map(|d| d.urls()),
         "worker serving"
     );
     let signal = async move {
