@@ -26,7 +26,8 @@
 - example token files hold no token;
 - smoke (with the binaries): the manifests' command lines on loopback, each worker given the
   tokens its manifest gives it; registration refused with PCO_TOKEN, taken with
-  PCO_REGISTER_TOKEN, which opens nothing else; each worker opens /v1/* for the bearer
+  PCO_REGISTER_TOKEN, which opens nothing else (and even then refused for a URL that does
+  not answer GET /v1/info, or a link-local one); each worker opens /v1/* for the bearer
   derived for the URL it registered (HMAC-SHA256 of PCO_WORKER_TOKEN and the URL) and
   refuses the one derived for another URL.
 
@@ -1298,8 +1299,12 @@ def check_smoke(info: dict) -> None:
             for label, tok in (("no token", None), ("PCO_TOKEN", tokens["PCO_TOKEN"]), ("PCO_WORKER_TOKEN", tokens["PCO_WORKER_TOKEN"])):
                 status, _ = http_get(f"{curl}/v1/workers", tok, method="POST", body=reg)
                 R.ok(f"smoke: coordinator refuses a registration with {label} (401)", status == 401, str(status))
+            # Past the token, a registration stands or falls by its address and by the
+            # worker's own answer to GET /v1/info (nothing listens at the probe URL).
             status, body = http_get(f"{curl}/v1/workers", tokens["PCO_REGISTER_TOKEN"], method="POST", body=reg)
-            R.ok("smoke: coordinator accepts a registration with PCO_REGISTER_TOKEN (200)", status == 200 and json.loads(body or "{}").get("url") == probe_url, f"{status}: {body[:200]}")
+            R.ok("smoke: coordinator takes PCO_REGISTER_TOKEN and refuses a URL that does not answer GET /v1/info (400 naming url)", status == 400 and json.loads(body or "{}").get("error", {}).get("message", "").startswith("url"), f"{status}: {body[:200]}")
+            status, body = http_get(f"{curl}/v1/workers", tokens["PCO_REGISTER_TOKEN"], method="POST", body={"url": "http://169.254.169.254/latest", "slots": 1})
+            R.ok("smoke: coordinator refuses to register a link-local address (400 naming url)", status == 400 and "never registered" in body, f"{status}: {body[:200]}")
             for path in ("/v1/workers", "/v1/jobs"):
                 status, _ = http_get(f"{curl}{path}", tokens["PCO_REGISTER_TOKEN"])
                 R.ok(f"smoke: coordinator GET {path} answers 401 with PCO_REGISTER_TOKEN (it grants nothing else)", status == 401, str(status))
@@ -1307,7 +1312,7 @@ def check_smoke(info: dict) -> None:
             status, _ = http_get(gone, tokens["PCO_REGISTER_TOKEN"], method="DELETE")
             R.ok("smoke: coordinator DELETE /v1/workers/{url} answers 401 with PCO_REGISTER_TOKEN", status == 401, str(status))
             status, _ = http_get(gone, tokens["PCO_TOKEN"], method="DELETE")
-            R.ok("smoke: coordinator DELETE /v1/workers/{url} with PCO_TOKEN removes the probe registration", status == 200, str(status))
+            R.ok("smoke: coordinator DELETE /v1/workers/{url} with PCO_TOKEN answers 404 for the refused probe (never registered)", status == 404, str(status))
 
             want = {}
             for source, binary, args in COMMANDS:

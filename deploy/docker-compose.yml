@@ -32,6 +32,8 @@ services:
       - 0.0.0.0:8080
       - --db
       - /data/coordinator.db
+    # Registered workers must answer GET /v1/info and lie in --register-allow (default
+    # loopback and the private ranges: the compose network's 172.16/12 or 192.168/16).
     # tokens.env: PCO_TOKEN guards the API (users only), PCO_REGISTER_TOKEN worker
     # registration (and nothing else), PCO_WORKER_TOKEN is the key of the bearer the
     # coordinator derives for each worker URL (never sent itself). A

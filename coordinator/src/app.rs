@@ -12,6 +12,7 @@ use crate::error::{Error, Result};
 use crate::fixed::FixedRunner;
 use crate::jobs::Jobs;
 use crate::metrics::{self, Metrics};
+use crate::pool::admission::{default_register_allow, Admission, Cidr};
 use crate::pool::{normalise_url, Pool, PoolConfig};
 use crate::report::Reports;
 use crate::store::Store;
@@ -46,6 +47,10 @@ pub struct Config {
     pub synchronous_full: bool,
     /// TLS certificate chain and key, PEM (`--tls-cert`, `--tls-key`): serve `https`.
     pub tls: Option<(PathBuf, PathBuf)>,
+    /// The ranges a registered worker's addresses must fall in (`--register-allow`;
+    /// default loopback and the private ranges). Link-local, multicast, unspecified and
+    /// broadcast addresses are refused whatever it says (`pool::admission`).
+    pub register_allow: Vec<Cidr>,
 }
 
 impl Default for Config {
@@ -61,12 +66,15 @@ impl Default for Config {
             max_body_bytes: 1 << 20,
             synchronous_full: true,
             tls: None,
+            register_allow: default_register_allow(),
         }
     }
 }
 
 struct Inner {
     config: Config,
+    /// Who may register, and as what.
+    admission: Admission,
     store: Store,
     pool: Pool,
     jobs: Jobs,
@@ -138,6 +146,7 @@ impl App {
         let campaigns = Campaigns::new(store.clone(), jobs.clone(), fixed.clone());
         let app = App {
             inner: Arc::new(Inner {
+                admission: Admission::new(config.register_allow.clone()),
                 config,
                 store,
                 pool,
@@ -168,6 +177,11 @@ impl App {
     /// The worker pool.
     pub fn pool(&self) -> &Pool {
         &self.inner.pool
+    }
+
+    /// The registration rules (`pool::admission`).
+    pub fn admission(&self) -> &Admission {
+        &self.inner.admission
     }
 
     /// The job runner.

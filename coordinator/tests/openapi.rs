@@ -448,6 +448,7 @@ fn worker_view() -> proto::WorkerView {
         last_seen: proto::timestamp::now(),
         evaluations: 10,
         failures: 1,
+        error: Some("health check: GET http://127.0.0.1:7001/healthz answered 503".into()),
     }
 }
 
@@ -552,7 +553,14 @@ fn views_have_the_wire_fields() {
             to_json(row(proto::EvaluationSource::Worker, 0.5)),
             to_json(row(proto::EvaluationSource::Cache, 0.5)),
         ),
-        ("WorkerView", to_json(worker_view()), to_json(worker_view())),
+        (
+            "WorkerView",
+            to_json(worker_view()),
+            to_json(proto::WorkerView {
+                error: None,
+                ..worker_view()
+            }),
+        ),
         (
             "ErrorBody",
             to_json(proto::ErrorBody::new("not_found", "no job x")),

@@ -550,16 +550,24 @@ async fn registered_workers_heartbeat_and_expire() {
     })
     .await
     .expect("worker");
-    // A registration without heartbeats.
+    // A registration without heartbeats (of a worker that answers GET /v1/info: one that
+    // does not is never registered).
+    let silent = coordinator::local::LocalWorker::start(worker::service::ServiceConfig {
+        slots: 3,
+        threads_per_slot: Some(1),
+        ..Default::default()
+    })
+    .await
+    .expect("worker");
     let (s, v) = t
         .api
         .post(
             "/v1/workers",
-            &json!({"url": "http://127.0.0.1:9/", "slots": 3}),
+            &json!({"url": format!("{}/", silent.url), "slots": 3}),
         )
         .await;
     assert_eq!(s, 200, "{v}");
-    assert_eq!(v["url"], "http://127.0.0.1:9");
+    assert_eq!(v["url"], json!(silent.url));
     assert_eq!(v["slots"], 3);
     let t0 = std::time::Instant::now();
     loop {
@@ -582,6 +590,7 @@ async fn registered_workers_heartbeat_and_expire() {
     assert_eq!(done["status"], "succeeded", "{done}");
     t.stop().await;
     w.stop().await;
+    silent.stop().await;
 }
 
 /// The stored error of failed job `id`.

@@ -28,20 +28,17 @@ async fn registration_takes_its_own_token_and_grants_nothing_else() {
         c.static_slots = 2;
     })
     .await;
+    let w = support::worker().await;
     let user = Api::new(&t.api.url).with_token("user-token");
     let joiner = Api::new(&t.api.url).with_token("join-token");
     // The user's token does not register; the registration token does not read.
-    let (s, _) = user
-        .post("/v1/workers", &registration("http://127.0.0.1:8", 1))
-        .await;
+    let (s, _) = user.post("/v1/workers", &registration(&w.url, 1)).await;
     assert_eq!(s, 401);
     let (s, _) = joiner.get("/v1/jobs").await;
     assert_eq!(s, 401);
     let (s, _) = joiner.post("/v1/jobs", &job("planted", 3)).await;
     assert_eq!(s, 401);
-    let (s, v) = joiner
-        .post("/v1/workers", &registration("http://127.0.0.1:8", 1))
-        .await;
+    let (s, v) = joiner.post("/v1/workers", &registration(&w.url, 1)).await;
     assert_eq!(s, 200, "{v}");
     // A registration never changes a static worker.
     let (s, v) = joiner
@@ -103,6 +100,7 @@ async fn registration_takes_its_own_token_and_grants_nothing_else() {
         .expect("send");
     assert_eq!(r.status(), 200);
     t.stop().await;
+    w.stop().await;
 
     // PCO_TOKEN without PCO_REGISTER_TOKEN: registration is closed.
     let t = TestApp::spawn(&[], |c| c.token = Some("user-token".into())).await;

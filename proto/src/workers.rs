@@ -47,6 +47,10 @@ pub struct WorkerView {
     pub evaluations: u64,
     /// Evaluations that failed on it (transport errors and 5xx answers).
     pub failures: u64,
+    /// Why it is out of rotation (`healthy` false): the last failed health check or
+    /// evaluation attempt. Absent while healthy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// Response of the worker's `GET /v1/info`.
@@ -114,6 +118,7 @@ mod tests {
             last_seen: "2024-05-01T12:00:00Z".into(),
             evaluations: 10,
             failures: 0,
+            error: None,
         };
         let s = serde_json::to_string(&w).expect("serialize");
         assert_eq!(serde_json::from_str::<WorkerView>(&s).expect("parse"), w);

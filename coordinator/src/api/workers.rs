@@ -6,6 +6,7 @@ use axum::Json;
 use super::{ApiJson, ApiQuery};
 use crate::app::App;
 use crate::error::{Error, Result};
+use crate::pool::admission::Refusal;
 use crate::pool::normalise_url;
 
 /// The worker pool.
@@ -16,11 +17,30 @@ pub(super) async fn list_workers(State(app): State<App>) -> Json<Vec<proto::Work
 }
 
 /// Register a worker, or renew its registration (the heartbeat).
+///
+/// The rules (`pool::admission`), in order:
+/// - `url` normalises (400 naming `url`), `slots` is 1 to `MAX_SLOTS` (400 naming `slots`);
+/// - a static worker (`--worker`) is never changed by a registration (409 naming `url`);
+/// - the host is resolved and every address checked: link-local, multicast, unspecified
+///   and broadcast are refused always, others must fall in `--register-allow` (400 naming
+///   `url`);
+/// - the coordinator asks the URL `GET /v1/info` with the bearer derived for it: a URL that
+///   does not answer as a worker is not registered (400 naming `url`: the caller named an
+///   address that is no worker we can reach); a claim above the worker's own `slots` is 409
+///   naming `slots`, and the pool takes the worker's own number, never the claim;
+/// - identity: a registered worker is its URL with the worker's own `version`, `slots` and
+///   `cores` as it answered when it joined; while it is in the pool, a registration whose
+///   `/v1/info` answers otherwise is 409 naming `url` (another worker at that address)
+///   until the entry expires or is removed.
+///
+/// So re-registering a real worker's URL with 64 slots neither takes it over nor inflates
+/// it: the pool never sends a worker more than it says it serves.
 #[utoipa::path(post, path = "/v1/workers", tag = "workers",
     request_body = proto::WorkerRegistration,
     responses(
         (status = 200, description = "The worker as the pool sees it", body = proto::WorkerView),
-        (status = 400, description = "Bad url or slots", body = proto::ErrorBody),
+        (status = 400, description = "Bad url or slots, an address outside the allowed ranges, or a URL that does not answer GET /v1/info", body = proto::ErrorBody),
+        (status = 409, description = "A static worker, a claim above the worker's own slots, or another worker registered at that URL", body = proto::ErrorBody),
     ))]
 pub(super) async fn register_worker(
     State(app): State<App>,
@@ -39,8 +59,21 @@ pub(super) async fn register_worker(
             "url: {url} is a static worker (--worker); a registration does not change it"
         )));
     }
-    app.store().upsert_worker(&url, reg.slots, false).await?;
-    app.pool().add(&url, reg.slots, false);
+    let refused = |r: Refusal| match r {
+        Refusal::Invalid(m) => Error::InvalidRequest(m),
+        Refusal::Conflict(m) => Error::Conflict(m),
+    };
+    app.admission().check_address(&url).await.map_err(refused)?;
+    let in_pool = app.pool().is_registered(&url);
+    let identity = app
+        .admission()
+        .identify(app.pool(), &url, reg.slots, in_pool)
+        .await
+        .map_err(refused)?;
+    app.store()
+        .upsert_worker(&url, identity.slots, false)
+        .await?;
+    app.pool().add(&url, identity.slots, false);
     app.pool()
         .views()
         .into_iter()

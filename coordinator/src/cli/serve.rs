@@ -1,4 +1,4 @@
-//! `coordinator serve --listen ADDR --db FILE [--worker URL ...]`.
+//! `coordinator serve --listen ADDR --db FILE [--worker URL ...] [--register-allow CIDR ...]`.
 
 use std::io::Write as _;
 use std::net::SocketAddr;
@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use coordinator::pool::admission::{default_register_allow, Cidr};
 use coordinator::pool::PoolConfig;
 use coordinator::{App, Config};
 
@@ -21,6 +22,13 @@ pub struct Args {
     /// A worker's base URL (repeatable); health-checked, never expires.
     #[arg(long = "worker", value_name = "URL")]
     workers: Vec<String>,
+    /// A range registered workers' addresses must fall in (repeatable; the list replaces
+    /// the default, loopback 127.0.0.0/8 and ::1 and the private ranges 10.0.0.0/8,
+    /// 172.16.0.0/12, 192.168.0.0/16 and fc00::/7). A registration's host is resolved and
+    /// every address checked; link-local, multicast, unspecified and broadcast addresses are
+    /// refused whatever this says.
+    #[arg(long = "register-allow", value_name = "CIDR")]
+    register_allow: Vec<String>,
     /// Slots assumed for each --worker.
     #[arg(long, default_value_t = 1)]
     worker_slots: u32,
@@ -80,6 +88,17 @@ fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
     }
     // Checked here so that a bad file is a usage error (exit 2) naming the flag.
     let tls = args.tls.check().map_err(|e| e.to_string())?;
+    let register_allow = if args.register_allow.is_empty() {
+        default_register_allow()
+    } else {
+        args.register_allow
+            .iter()
+            .map(|c| {
+                c.parse::<Cidr>()
+                    .map_err(|e| format!("--register-allow: {e}"))
+            })
+            .collect::<Result<_, _>>()?
+    };
     Ok((
         listen,
         Config {
@@ -99,6 +118,7 @@ fn config(args: &Args) -> Result<(SocketAddr, Config), String> {
             tls,
             max_running: args.max_running.max(1),
             synchronous_full: !args.no_fsync,
+            register_allow,
             ..Config::default()
         },
     ))

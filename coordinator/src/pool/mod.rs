@@ -1,9 +1,10 @@
 //! The worker pool: who can evaluate, how many at once, and what happens when one fails.
 //!
-//! - Membership: `--worker URL` entries are *static* (never leave; a health check,
-//!   `GET /healthz` every `health_interval`, decides whether they get work); registered
-//!   workers (`POST /v1/workers`, repeated as a heartbeat) leave the pool once no
-//!   heartbeat came for `worker_expiry`.
+//! - Membership: `--worker URL` entries are *static* (never leave); registered workers
+//!   (`POST /v1/workers`, repeated as a heartbeat, admitted by `admission`) leave the pool
+//!   once no heartbeat came for `worker_expiry`. A health check of every member,
+//!   `GET /healthz` every `health_interval`, decides whether it gets work; a member out of
+//!   rotation shows the error that took it out.
 //! - Capacity: a worker never has more than its `slots` evaluations in flight.
 //! - Fairness: the queue (`queue::FairQueue`) has one lane per tenant (a job, a
 //!   campaign's fixed evaluations); lanes take turns, FIFO within each, so a job with
@@ -22,6 +23,7 @@
 //! - Cancellation: dropping the future of [`Pool::evaluate`] abandons the evaluation: a
 //!   queued one is never sent, an in-flight one finishes on its worker and is discarded.
 
+pub mod admission;
 mod doors;
 mod queue;
 
@@ -136,6 +138,8 @@ struct Member {
     last_seen: String,
     evaluations: u64,
     failures: u64,
+    /// Why it is out of rotation (the last failed health check or attempt).
+    error: Option<String>,
 }
 
 #[derive(Default)]
@@ -246,6 +250,7 @@ impl Pool {
             m.is_static |= is_static;
             if !is_static {
                 m.healthy = true;
+                m.error = None;
             }
         } else {
             st.members.push(Member {
@@ -258,6 +263,7 @@ impl Pool {
                 last_seen: wall,
                 evaluations: 0,
                 failures: 0,
+                error: None,
             });
         }
         self.inner.pump(&mut st);
@@ -276,6 +282,7 @@ impl Pool {
                 last_seen: m.last_seen.clone(),
                 evaluations: m.evaluations,
                 failures: m.failures,
+                error: m.error.clone(),
             })
             .collect()
     }
@@ -358,16 +365,12 @@ impl Pool {
         });
     }
 
-    /// `GET /healthz` on every static worker and every worker out of rotation; a worker
-    /// that answers 200 is put in rotation, one that does not is taken out.
+    /// `GET /healthz` on every worker; one that answers 200 is put in rotation, one that
+    /// does not is taken out, with the error shown in its view.
     pub async fn health_check(&self) {
         let targets: Vec<String> = {
             let st = lock(&self.inner.state);
-            st.members
-                .iter()
-                .filter(|m| m.is_static || !m.healthy)
-                .map(|m| m.url.clone())
-                .collect()
+            st.members.iter().map(|m| m.url.clone()).collect()
         };
         for url in targets {
             let mut req = self
@@ -378,13 +381,25 @@ impl Pool {
             if let Some(b) = self.inner.config.bearer_for(&url) {
                 req = req.bearer_auth(b);
             }
-            let ok = matches!(req.send().await, Ok(r) if r.status().is_success());
+            let error = match req.send().await {
+                Ok(r) if r.status().is_success() => None,
+                Ok(r) => Some(format!(
+                    "health check: GET {url}/healthz answered {}",
+                    r.status()
+                )),
+                Err(e) => Some(format!(
+                    "health check: GET {url}/healthz: {}",
+                    error_chain(&e)
+                )),
+            };
+            let ok = error.is_none();
             let mut st = lock(&self.inner.state);
             if let Some(m) = st.members.iter_mut().find(|m| m.url == url) {
                 if m.healthy != ok {
-                    tracing::info!(worker = %url, healthy = ok, "health check");
+                    tracing::info!(worker = %url, healthy = ok, error = ?error, "health check");
                 }
                 m.healthy = ok;
+                m.error = error;
             }
             self.inner.pump(&mut st);
         }
@@ -506,6 +521,7 @@ impl Inner {
                     m.in_flight = m.in_flight.saturating_sub(1);
                     m.failures += 1;
                     m.healthy = false;
+                    m.error = Some(cause.clone());
                 }
                 task.attempts += 1;
                 tracing::warn!(attempt = task.attempts, %cause, "evaluation attempt failed");
@@ -631,6 +647,7 @@ mod tests {
             last_seen: String::new(),
             evaluations: 0,
             failures: 0,
+            error: None,
         }
     }
 

@@ -50,6 +50,10 @@ spec:
             - 0.0.0.0:8080
             - --db
             - /data/coordinator.db
+            # Registered workers' addresses must lie in --register-allow (default loopback
+            # and the private ranges, 10/8 among them). Pod IPs elsewhere, e.g. in
+            # 100.64.0.0/10: add `- --register-allow` `- 100.64.0.0/10` (the list replaces
+            # the default).
           env:
             # Bearer token of the API (users only). Required: without it a non-loopback
             # --listen refuses to start.
