@@ -462,6 +462,7 @@ fn worker_view() -> proto::WorkerView {
         verified: 4,
         mismatches: 1,
         quarantine_reason: Some("band_energy[0] differs".into()),
+        error: Some("health check: GET http://127.0.0.1:7001/healthz answered 503".into()),
     }
 }
 
@@ -566,7 +567,14 @@ fn views_have_the_wire_fields() {
             to_json(row(proto::EvaluationSource::Worker, 0.5)),
             to_json(row(proto::EvaluationSource::Cache, 0.5)),
         ),
-        ("WorkerView", to_json(worker_view()), to_json(worker_view())),
+        (
+            "WorkerView",
+            to_json(worker_view()),
+            to_json(proto::WorkerView {
+                error: None,
+                ..worker_view()
+            }),
+        ),
         (
             "ErrorBody",
             to_json(proto::ErrorBody::new("not_found", "no job x")),

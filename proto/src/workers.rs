@@ -63,6 +63,10 @@ pub struct WorkerView {
     /// Why it was quarantined (the first mismatch), when it was.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quarantine_reason: Option<String>,
+    /// Why it is out of rotation (`healthy` false): the last failed health check or
+    /// evaluation attempt. Absent while healthy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// A worker's trust level (API.md `GET /v1/workers`).
@@ -172,6 +176,7 @@ mod tests {
             verified: 3,
             mismatches: 1,
             quarantine_reason: Some("band_energy[0] differs".into()),
+            error: None,
         };
         let s = serde_json::to_string(&w).expect("serialize");
         assert!(s.contains(r#""trust":"quarantined""#), "{s}");

@@ -1,9 +1,10 @@
 //! The worker pool: who can evaluate, how many at once, and what happens when one fails.
 //!
-//! - Membership: `--worker URL` entries are *static* (never leave; a health check,
-//!   `GET /healthz` every `health_interval`, decides whether they get work); registered
-//!   workers (`POST /v1/workers`, repeated as a heartbeat) leave the pool once no
-//!   heartbeat came for `worker_expiry`.
+//! - Membership: `--worker URL` entries are *static* (never leave); registered workers
+//!   (`POST /v1/workers`, repeated as a heartbeat, admitted by `admission`) leave the pool
+//!   once no heartbeat came for `worker_expiry`. A health check of every member,
+//!   `GET /healthz` every `health_interval`, decides whether it gets work; a member out of
+//!   rotation shows the error that took it out.
 //! - Capacity: a worker never has more than its `slots` evaluations in flight.
 //! - Fairness: the queue (`queue::FairQueue`) has one lane per tenant (a job, a
 //!   campaign's fixed evaluations); lanes take turns, FIFO within each, so a job with
@@ -29,6 +30,8 @@
 //! - Cancellation: dropping the future of [`Pool::evaluate`] abandons the evaluation: a
 //!   queued one is never sent, an in-flight one finishes on its worker and is discarded.
 
+pub mod admission;
+mod doors;
 mod queue;
 mod reply;
 
@@ -52,7 +55,8 @@ pub struct PoolConfig {
     pub worker_expiry: Duration,
     /// Period of the health checks of static and out-of-rotation workers.
     pub health_interval: Duration,
-    /// Bearer token sent to workers (`PCO_WORKER_TOKEN`).
+    /// `PCO_WORKER_TOKEN`: the key of the bearer derived for each worker URL
+    /// ([`PoolConfig::bearer_for`]); never sent itself.
     pub worker_token: Option<String>,
     /// Extra CA trusted for `https` workers (`--ca-cert`), besides the public roots.
     pub ca_cert: Option<std::path::PathBuf>,
@@ -169,6 +173,8 @@ struct Member {
     verified: u64,
     mismatches: u64,
     quarantine_reason: Option<String>,
+    /// Why it is out of rotation (the last failed health check or attempt).
+    error: Option<String>,
 }
 
 #[derive(Default)]
@@ -209,33 +215,15 @@ enum Attempt {
     },
 }
 
-/// Normalises a worker base URL: `http[s]://host:port` with a path prefix allowed, no trailing
-/// slash, no query. Errors say why, for `url` in a registration.
+/// Normalises a worker base URL (`net::credential::normalise_url`, the one rule both
+/// services use): `http[s]://host:port` with a path prefix allowed, no trailing slash, no
+/// query. Errors say why, for `url` in a registration.
 pub fn normalise_url(url: &str) -> Result<String, String> {
-    if url.len() > MAX_URL_LEN {
-        return Err(format!(
-            "at most {MAX_URL_LEN} bytes, got {} bytes",
-            url.len()
-        ));
-    }
-    let parsed = reqwest::Url::parse(url).map_err(|e| format!("not a URL ({e}): {url:?}"))?;
-    if !parsed.username().is_empty() || parsed.password().is_some() {
-        // Stored and shown in clear: no credentials in a worker's address.
-        return Err("must not carry credentials (user:password@)".to_owned());
-    }
-    if !matches!(parsed.scheme(), "http" | "https") {
-        return Err(format!("must be an http:// or https:// URL, got {url:?}"));
-    }
-    if parsed.host_str().is_none() || parsed.query().is_some() || parsed.fragment().is_some() {
-        return Err(format!(
-            "must be http[s]://host:port[/prefix] without query, got {url:?}"
-        ));
-    }
-    Ok(url.trim_end_matches('/').to_owned())
+    net::credential::normalise_url(url)
 }
 
 /// Longest worker URL taken (registration, `--worker`).
-pub const MAX_URL_LEN: usize = 2048;
+pub const MAX_URL_LEN: usize = net::credential::MAX_URL_LEN;
 
 /// Most slots a worker may claim.
 pub const MAX_SLOTS: u32 = 1024;
@@ -406,6 +394,7 @@ impl Pool {
             }
             if !is_static {
                 m.healthy = true;
+                m.error = None;
             }
         } else {
             let trust = if is_static || self.inner.config.trust_registered {
@@ -427,6 +416,7 @@ impl Pool {
                 verified: 0,
                 mismatches: 0,
                 quarantine_reason: None,
+                error: None,
             });
         }
         self.inner.pump(&mut st);
@@ -449,6 +439,7 @@ impl Pool {
                 verified: m.verified,
                 mismatches: m.mismatches,
                 quarantine_reason: m.quarantine_reason.clone(),
+                error: m.error.clone(),
             })
             .collect()
     }
@@ -554,16 +545,12 @@ impl Pool {
         });
     }
 
-    /// `GET /healthz` on every static worker and every worker out of rotation; a worker
-    /// that answers 200 is put in rotation, one that does not is taken out.
+    /// `GET /healthz` on every worker; one that answers 200 is put in rotation, one that
+    /// does not is taken out, with the error shown in its view.
     pub async fn health_check(&self) {
         let targets: Vec<String> = {
             let st = lock(&self.inner.state);
-            st.members
-                .iter()
-                .filter(|m| m.is_static || !m.healthy)
-                .map(|m| m.url.clone())
-                .collect()
+            st.members.iter().map(|m| m.url.clone()).collect()
         };
         for url in targets {
             let mut req = self
@@ -571,16 +558,28 @@ impl Pool {
                 .client
                 .get(format!("{url}/healthz"))
                 .timeout(Duration::from_secs(2));
-            if let Some(t) = &self.inner.config.worker_token {
-                req = req.bearer_auth(t);
+            if let Some(b) = self.inner.config.bearer_for(&url) {
+                req = req.bearer_auth(b);
             }
-            let ok = matches!(req.send().await, Ok(r) if r.status().is_success());
+            let error = match req.send().await {
+                Ok(r) if r.status().is_success() => None,
+                Ok(r) => Some(format!(
+                    "health check: GET {url}/healthz answered {}",
+                    r.status()
+                )),
+                Err(e) => Some(format!(
+                    "health check: GET {url}/healthz: {}",
+                    error_chain(&e)
+                )),
+            };
+            let ok = error.is_none();
             let mut st = lock(&self.inner.state);
             if let Some(m) = st.members.iter_mut().find(|m| m.url == url) {
                 if m.healthy != ok {
-                    tracing::info!(worker = %url, healthy = ok, "health check");
+                    tracing::info!(worker = %url, healthy = ok, error = ?error, "health check");
                 }
                 m.healthy = ok;
+                m.error = error;
             }
             self.inner.pump(&mut st);
         }
@@ -624,8 +623,8 @@ impl Inner {
             .header(reqwest::header::CONTENT_TYPE, "application/json")
             .timeout(self.config.eval_timeout)
             .body(task.body.clone());
-        if let Some(t) = &self.config.worker_token {
-            req = req.bearer_auth(t);
+        if let Some(b) = self.config.bearer_for(url) {
+            req = req.bearer_auth(b);
         }
         let resp = match req.send().await {
             Ok(r) => r,
@@ -734,6 +733,7 @@ impl Inner {
                     m.in_flight = m.in_flight.saturating_sub(1);
                     m.failures += 1;
                     m.healthy = false;
+                    m.error = Some(cause.clone());
                 }
                 task.attempts += 1;
                 tracing::warn!(attempt = task.attempts, %cause, "evaluation attempt failed");
@@ -872,6 +872,7 @@ mod tests {
             verified: 0,
             mismatches: 0,
             quarantine_reason: None,
+            error: None,
         }
     }
 
