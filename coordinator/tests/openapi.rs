@@ -428,6 +428,7 @@ fn job(full: bool) -> proto::Job {
         result: full.then(|| result(true)),
         error: full.then(|| "evaluation 3: unstable".to_owned()),
         progress: full.then(progress),
+        request: full.then(job_request),
     }
 }
 

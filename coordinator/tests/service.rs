@@ -947,3 +947,45 @@ async fn a_point_in_flight_for_one_job_is_not_simulated_again_for_another() {
     assert!(seen.values().all(|&n| n == 1), "{seen:?}");
     t.stop().await;
 }
+
+/// The job view says what the job was asked: the request as stored with every default
+/// filled in and the omitted column count derived; a running global job's progress names
+/// the screen from its first view on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_says_what_it_was_asked() {
+    let w = support::worker().await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let body = json!({"name": "asked",
+        "experiment": {"column": {"k": 2, "n": 8, "buffer": 1, "crystal": 2}},
+        "band": stripe(4), "optimizer": {"method": "global", "screen_budget": 4, "polish": 1,
+                                         "maxfev": 4}});
+    let (s, created) = t.api.post("/v1/jobs", &body).await;
+    assert_eq!(s, 201, "{created}");
+    let id = created["id"].as_str().expect("id").to_owned();
+    for view in [created.clone(), t.api.job(&id).await] {
+        let r = &view["request"];
+        assert_eq!(r["name"], "asked", "{view}");
+        assert_eq!(r["experiment"]["column"]["detector"], 3, "derived: {view}");
+        assert_eq!(r["experiment"]["column"]["k"], 2);
+        assert!(r["experiment"]["material"].is_object(), "{view}");
+        assert_eq!(r["band"], stripe(4));
+        assert_eq!(r["optimizer"]["method"], "global");
+        assert_eq!(r["optimizer"]["xtol"], 1e-4, "defaults filled in: {view}");
+        assert_eq!(r["optimizer"]["polish_method"], "powell", "{view}");
+        // Queued: no progress yet; running: the screen first.
+        match view["status"].as_str() {
+            Some("running") => assert_eq!(view["progress"]["phase"], "screen", "{view}"),
+            Some("queued") => assert!(view["progress"].is_null(), "{view}"),
+            _ => {}
+        }
+    }
+    // The same column spelled out is the same experiment: the same request, found again.
+    let mut spelled = body.clone();
+    spelled["experiment"]["column"]["detector"] = json!(3);
+    let (_, again) = t.api.post("/v1/jobs", &spelled).await;
+    assert_eq!(again["request"], created["request"]);
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["request"], created["request"]);
+    t.stop().await;
+    w.stop().await;
+}

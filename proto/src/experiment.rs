@@ -31,17 +31,70 @@ pub struct Column {
     pub detector: u32,
 }
 
+/// The wire form of a column: every count optional. Omitted counts take SPEC's defaults,
+/// except the one the others fix: `detector = n - 2 - buffer - crystal` when `detector` is
+/// omitted, else `n = 2 + buffer + crystal + detector` when `n` is. So `{"crystal": 10}`
+/// alone is the default column with ten crystal layers (detector 36), and the stored,
+/// canonical request shows the derived count.
 #[derive(Deserialize)]
-#[serde(remote = "Column", default = "Column::default", deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 struct ColumnDe {
-    k: u32,
-    n: u32,
-    buffer: u32,
-    crystal: u32,
-    detector: u32,
+    k: Option<u32>,
+    n: Option<u32>,
+    buffer: Option<u32>,
+    crystal: Option<u32>,
+    detector: Option<u32>,
 }
 
-map_only!(Column, ColumnDe);
+impl From<ColumnDe> for Column {
+    fn from(c: ColumnDe) -> Column {
+        let d = Column::default();
+        let (buffer, crystal) = (c.buffer.unwrap_or(d.buffer), c.crystal.unwrap_or(d.crystal));
+        let (n, detector) = match (c.n, c.detector) {
+            (Some(n), Some(detector)) => (n, detector),
+            (None, Some(detector)) => (
+                2u32.saturating_add(buffer)
+                    .saturating_add(crystal)
+                    .saturating_add(detector),
+                detector,
+            ),
+            (n, None) => {
+                let n = n.unwrap_or(d.n);
+                // Too few layers for the others: 0, and validation names the rule.
+                let detector = n
+                    .checked_sub(2)
+                    .and_then(|r| r.checked_sub(buffer))
+                    .and_then(|r| r.checked_sub(crystal))
+                    .unwrap_or(0);
+                (n, detector)
+            }
+        };
+        Column {
+            k: c.k.unwrap_or(d.k),
+            n,
+            buffer,
+            crystal,
+            detector,
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Column {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct MapOnly;
+        impl<'de> serde::de::Visitor<'de> for MapOnly {
+            type Value = Column;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "an object (struct Column)")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<Column, A::Error> {
+                ColumnDe::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(Column::from)
+            }
+        }
+        d.deserialize_map(MapOnly)
+    }
+}
 
 impl Default for Column {
     fn default() -> Self {
@@ -288,6 +341,27 @@ impl Default for Experiment {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_omitted_count_is_derived_from_the_others() {
+        let c = |v: serde_json::Value| serde_json::from_value::<Column>(v).expect("column");
+        assert_eq!(c(serde_json::json!({})), Column::default());
+        let ten = c(serde_json::json!({"crystal": 10}));
+        assert_eq!((ten.n, ten.detector), (50, 36));
+        let short = c(serde_json::json!({"n": 20, "buffer": 1, "crystal": 4}));
+        assert_eq!(short.detector, 13);
+        let by_n = c(serde_json::json!({"crystal": 4, "detector": 10}));
+        assert_eq!(by_n.n, 2 + 2 + 4 + 10);
+        // Given counts are kept as given (validation checks their sum).
+        let given = c(serde_json::json!({"n": 50, "crystal": 4, "detector": 10}));
+        assert_eq!((given.n, given.detector), (50, 10));
+        // Too few layers: 0, which validation refuses naming the rule.
+        assert_eq!(c(serde_json::json!({"n": 5, "crystal": 8})).detector, 0);
+        assert!(
+            serde_json::from_value::<Column>(serde_json::json!({"crystal": 4, "x": 1})).is_err()
+        );
+        assert!(serde_json::from_value::<Column>(serde_json::json!([3, 50, 2, 8, 38])).is_err());
+    }
     use serde_json::json;
 
     fn parse(v: serde_json::Value) -> Result<Experiment, serde_json::Error> {

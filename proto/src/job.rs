@@ -470,6 +470,13 @@ pub struct Job {
     #[serde(default)]
     #[cfg_attr(feature = "openapi", schema(required = true))]
     pub progress: Option<JobProgress>,
+    /// What the job was asked: the request as stored, every default filled in (the whole
+    /// experiment with derived column counts, the band, every option of its method), so a
+    /// stored job says what it searched a week later. `null` only for a job whose stored
+    /// request no longer parses.
+    #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
+    pub request: Option<JobRequest>,
 }
 
 /// Where an evaluated value came from.

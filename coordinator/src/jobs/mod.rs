@@ -482,6 +482,12 @@ impl Inner {
         };
         let job = self.store.existing_job(id).await?;
         let spec = Arc::new(JobSpec::from_stored(&job.spec)?);
+        // The first view of a running job names the phase it starts with (the screen for
+        // a global search), before its baseline is measured.
+        lock(&progress).phase = match &spec.method {
+            Method::Single(local) | Method::MultiStart(local, _) => local.phase(),
+            Method::Global { .. } => Phase::Screen,
+        };
         if !self
             .store
             .transition(

@@ -35,7 +35,19 @@ pub fn view_of(job: &JobRecord, summary: EvaluationSummary) -> proto::Job {
         result: job.result.clone().map(|r| with_densities(job, r)),
         error: job.error.clone(),
         progress: None,
+        request: serde_json::from_str(&job.spec).ok().map(shown),
     }
+}
+
+/// The stored request as the view shows it: the stored form leaves out the one default
+/// that changes nothing stored (a global search's `polish_method`, Powell), so that
+/// requests stored before it existed keep matching; the view names it.
+fn shown(mut r: proto::JobRequest) -> proto::JobRequest {
+    let o = &mut r.optimizer;
+    if o.method == proto::OptimizerMethod::Global && o.polish_method.is_none() {
+        o.polish_method = Some(proto::PolishMethod::Powell);
+    }
+    r
 }
 
 /// A result stored before results kept their densities gets `d(x)` over the job's
@@ -50,10 +62,17 @@ fn with_densities(job: &JobRecord, mut r: proto::JobResult) -> proto::JobResult 
 }
 
 impl Jobs {
+    /// Where `job`'s search is, once it runs (a queued job waiting for its turn has none).
+    fn live_progress(&self, job: &JobRecord) -> Option<proto::JobProgress> {
+        (job.status == proto::JobStatus::Running)
+            .then(|| self.progress(&job.id))
+            .flatten()
+    }
+
     /// The view of `job`: [`stored_view`] with the progress of its search if it runs here.
     pub async fn view(&self, job: &JobRecord) -> Result<proto::Job> {
         let mut view = stored_view(&self.inner.store, job).await?;
-        view.progress = self.progress(&job.id);
+        view.progress = self.live_progress(job);
         Ok(view)
     }
 
@@ -64,7 +83,7 @@ impl Jobs {
             .into_iter()
             .map(|(job, summary)| {
                 let mut view = view_of(&job, summary);
-                view.progress = self.progress(&job.id);
+                view.progress = self.live_progress(&job);
                 view
             })
             .collect())
