@@ -154,7 +154,11 @@ async fn tiny_campaign_runs_and_reports() {
     .expect("app");
     let campaigns = tiny_campaigns();
     for c in &campaigns {
-        let outcome = app.campaigns().run(c, &|_| {}).await.expect("run");
+        let outcome = app
+            .campaigns()
+            .run(c, &|_| {}, Duration::from_secs(60))
+            .await
+            .expect("run");
         assert!(outcome.failed_jobs.is_empty(), "{:?}", outcome.failed_jobs);
         assert!(
             outcome.failed_fixed.is_empty(),
@@ -179,7 +183,11 @@ async fn tiny_campaign_runs_and_reports() {
     let sims = simulated().await;
     let mut done = Vec::new();
     for c in &campaigns {
-        let again = app.campaigns().run(c, &|_| {}).await.expect("rerun");
+        let again = app
+            .campaigns()
+            .run(c, &|_| {}, Duration::from_secs(60))
+            .await
+            .expect("rerun");
         assert_eq!(again.jobs.len(), c.jobs.len());
         assert!(again.failed_fixed.is_empty(), "{:?}", again.failed_fixed);
         let rows = app

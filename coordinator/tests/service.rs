@@ -822,6 +822,62 @@ ftol = 1e-9
     assert_eq!(&png[..4], b"\x89PNG");
 }
 
+/// With stderr not a terminal (a log), `coordinator run` prints plain progress lines, one
+/// per `--progress-every` and one at each phase change, and no escape codes anywhere.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn run_command_logs_plain_progress_when_stderr_is_not_a_terminal() {
+    let dir = tempfile::tempdir().expect("dir");
+    let job_file = support::file(&dir, "global.toml");
+    std::fs::write(
+        &job_file,
+        r#"name = "logged"
+[experiment.column]
+k = 2
+n = 10
+buffer = 1
+crystal = 4
+[band]
+omega = [0.0, 2.0]
+mu_over_pi = [0.2, 0.4]
+[optimizer]
+method = "global"
+screen_budget = 16
+polish = 1
+maxfev = 40
+"#,
+    )
+    .expect("write");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_coordinator"))
+        .arg("run")
+        .arg(&job_file)
+        .args(["--local-workers", "1", "--progress-every", "0.05", "--db"])
+        .arg(support::file(&dir, "logged.db"))
+        .arg("--report")
+        .arg(dir.path().join("report"))
+        .env("RUST_LOG", "info")
+        .output()
+        .expect("run");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(
+        !stderr.contains('\x1b'),
+        "escape codes in a log: {stderr:?}"
+    );
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains(" evaluations ("))
+        .collect();
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("] screen: ") && l.contains("screen ")),
+        "{stderr}"
+    );
+    assert!(lines.iter().any(|l| l.contains("] polish: ")), "{stderr}");
+    assert!(lines.iter().any(|l| l.contains("best delta ")), "{stderr}");
+    assert!(lines.iter().any(|l| l.contains(", ETA ")), "{stderr}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unstable_simulations_become_nan_values_and_the_search_goes_on() {
     // A worker whose simulations are unstable everywhere but at the homogeneous column.

@@ -127,11 +127,13 @@ impl Campaigns {
 
     /// Runs the whole campaign: [`Campaigns::submit`]s it (creating or resuming every job and
     /// starting every fixed evaluation not stored yet) and waits until every job and fixed
-    /// evaluation is done. `progress` is called with a line of text now and then.
+    /// evaluation is done. `progress` is called with a line of text as each job ends, and
+    /// with the jobs still running every `every`.
     pub async fn run(
         &self,
         campaign: &Campaign,
         progress: &(dyn Fn(&str) + Sync),
+        every: Duration,
     ) -> Result<RunSummary> {
         let submitted = self.submit(campaign).await?;
         let id = submitted.campaign.id;
@@ -173,7 +175,7 @@ impl Campaigns {
             if active == 0 && fixed == 0 {
                 break;
             }
-            if last.elapsed() > Duration::from_secs(60) {
+            if last.elapsed() >= every {
                 progress(&format!(
                     "{active} of {} jobs and {fixed} fixed evaluations still running",
                     summary.jobs.len()

@@ -14,9 +14,10 @@
 //! concurrently and its fixed evaluations over the same pool, then writes the campaign
 //! report ([`coordinator::figures`]) into the report folder.
 
+use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use coordinator::jobs::Found;
 use coordinator::jobs::Progress;
@@ -58,9 +59,13 @@ pub struct Args {
     /// Report folder (default: JOB's file name with `-report`, beside it).
     #[arg(long)]
     report: Option<PathBuf>,
-    /// No progress bar.
+    /// No progress bar (and no progress lines).
     #[arg(long)]
     quiet: bool,
+    /// With stderr not a terminal (nohup, SLURM, CI logs): print one plain progress line
+    /// every this many seconds, and at each phase change, instead of the bar.
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    progress_every: f64,
     /// Print the job as JSON (`GET /v1/jobs/{id}`, result included) instead of the summary
     /// (the report's `result.json` holds it either way).
     #[arg(long)]
@@ -93,7 +98,7 @@ fn beside(job: &Path, suffix: &str) -> PathBuf {
 }
 
 fn bar(quiet: bool, maxfev: Option<u64>) -> ProgressBar {
-    if quiet {
+    if quiet || !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
     let pb = match maxfev {
@@ -110,6 +115,81 @@ fn bar(quiet: bool, maxfev: Option<u64>) -> ProgressBar {
     }
     pb.enable_steady_tick(Duration::from_millis(200));
     pb
+}
+
+/// Progress for a log (stderr not a terminal): one plain line, no escapes, every `every`
+/// and whenever the phase changes: phase, evaluations and their rate, the best delta, and an
+/// ETA where one is known (the screen's layouts left, or a single search's `maxfev`).
+struct PlainProgress {
+    every: Duration,
+    started: Instant,
+    last: Option<Instant>,
+    phase: Option<proto::Phase>,
+}
+
+impl PlainProgress {
+    fn new(every: Duration) -> PlainProgress {
+        PlainProgress {
+            every,
+            started: Instant::now(),
+            last: None,
+            phase: None,
+        }
+    }
+
+    /// The line to print now, if one is due.
+    fn line(
+        &mut self,
+        evaluations: u64,
+        best: f64,
+        progress: Option<&proto::JobProgress>,
+        limit: Option<u64>,
+    ) -> Option<String> {
+        let now = Instant::now();
+        let phase = progress.map(|p| p.phase);
+        let changed = phase.is_some() && phase != self.phase;
+        let due = self
+            .last
+            .is_none_or(|t| now.duration_since(t) >= self.every);
+        if !changed && !due {
+            return None;
+        }
+        self.last = Some(now);
+        self.phase = phase.or(self.phase);
+        let elapsed = now.duration_since(self.started).as_secs_f64();
+        let rate = if elapsed > 0.0 {
+            evaluations as f64 / elapsed
+        } else {
+            0.0
+        };
+        let mut line = format!(
+            "[{:>6.0} s] {}: {evaluations} evaluations ({rate:.1}/s)",
+            elapsed,
+            self.phase
+                .map_or_else(|| "starting".to_owned(), |p| p.to_string())
+        );
+        if best.is_finite() {
+            line.push_str(&format!(", best delta {best:.6e}"));
+        }
+        let left = match progress {
+            Some(p) if p.phase == proto::Phase::Screen => {
+                line.push_str(&format!(", screen {}/{}", p.screen_done, p.screen_total));
+                Some(p.screen_total.saturating_sub(p.screen_done))
+            }
+            Some(p) if p.starts_total > 1 => {
+                line.push_str(&format!(
+                    ", {} running, {}/{} done",
+                    p.starts_running, p.starts_done, p.starts_total
+                ));
+                None
+            }
+            _ => limit.map(|l| l.saturating_sub(evaluations)),
+        };
+        if let Some(left) = left.filter(|_| rate > 0.0) {
+            line.push_str(&format!(", ETA {:.0} s", left as f64 / rate));
+        }
+        Some(line)
+    }
 }
 
 /// The progress bar's account of a multi-phase search: the screen's count while it runs,
@@ -200,6 +280,9 @@ async fn drive(
         Method::MultiStart(..) | Method::Global { .. } => None,
     };
     let pb = bar(args.quiet, limit);
+    let mut plain = (!args.quiet && !std::io::stderr().is_terminal())
+        .then(|| PlainProgress::new(Duration::from_secs_f64(args.progress_every.max(0.1))));
+    let mut evaluations = 0u64;
     let mut best = f64::INFINITY;
     let mut replayed = 0u64;
     let signal = super::shutdown_signal();
@@ -237,12 +320,16 @@ async fn drive(
                         best = value;
                     }
                     pb.inc(1);
-                    let phase = app
-                        .jobs()
-                        .progress(&id)
-                        .map(|p| phase_text(&p))
-                        .unwrap_or_default();
+                    evaluations += 1;
+                    let progress = app.jobs().progress(&id);
+                    let phase = progress.as_ref().map(phase_text).unwrap_or_default();
                     pb.set_message(format!("{best:.6e}{phase}"));
+                    if let Some(line) = plain
+                        .as_mut()
+                        .and_then(|p| p.line(evaluations, best, progress.as_ref(), limit))
+                    {
+                        eprintln!("{line}");
+                    }
                 }
                 Ok(_) | Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
                 Err(_) => break,
@@ -250,6 +337,13 @@ async fn drive(
             () = tokio::time::sleep(Duration::from_millis(250)) => {
                 if !app.jobs().is_active(&id) {
                     break;
+                }
+                let progress = app.jobs().progress(&id);
+                if let Some(line) = plain
+                    .as_mut()
+                    .and_then(|p| p.line(evaluations, best, progress.as_ref(), limit))
+                {
+                    eprintln!("{line}");
                 }
             }
         }
@@ -489,7 +583,11 @@ async fn run_campaign(args: Args) -> ExitCode {
                     );
                     ExitCode::from(130)
                 }
-                r = app.campaigns().run(&campaign, &say) => match r {
+                r = app.campaigns().run(
+                    &campaign,
+                    &say,
+                    Duration::from_secs_f64(args.progress_every.max(0.1)),
+                ) => match r {
                     Err(e) => {
                         eprintln!("error: {e}");
                         ExitCode::from(1)
