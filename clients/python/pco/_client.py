@@ -23,7 +23,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python < 3.11 only
     import tomli as tomllib
 
-__all__ = ["Client", "Event", "load_job", "extract_tar", "parse_sse", "TERMINAL"]
+__all__ = ["Client", "Event", "Spectrum", "evaluate", "stripes", "load_job", "extract_tar",
+           "parse_sse", "TERMINAL", "STRIPE_COLUMNS"]
 
 Job = Dict[str, Any]
 JobRef = Union[str, Dict[str, Any]]
@@ -37,6 +38,133 @@ MAX_EVALUATIONS_PAGE = 10_000
 
 #: Most jobs or campaigns one ``GET /v1/jobs`` or ``GET /v1/campaigns`` page may ask for.
 MAX_LIST_PAGE = 1_000
+
+#: The CSV's (and :meth:`Client.evaluations` rows') names of the band energies of SPEC's
+#: five stripes Gamma_1..Gamma_5 (SPEC section 6).
+STRIPE_COLUMNS = tuple(f"L_Gamma_{k}" for k in range(1, 6))
+
+
+def stripes() -> List[Dict[str, List[float]]]:
+    """SPEC's five stripes as bands: ``Gamma_k``: ``omega`` in ``[0, 2)``, ``mu_over_pi``
+    in ``[0.2 (k - 1), 0.2 k)``, ``k = 1..5`` (SPEC section 6)."""
+    return [{"omega": [0.0, 2.0], "mu_over_pi": [round(0.2 * k, 1), round(0.2 * (k + 1), 1)]}
+            for k in range(5)]
+
+
+class Spectrum(NamedTuple):
+    """A spectrum grid (SPEC section 5) as numpy arrays: ``mu`` (wavenumbers in units of
+    pi, ``mu_p / pi = 2 p / n_z``, shape ``(P,)``), ``omega`` (normalised frequencies
+    ``Omega_q = w / w_ref = 8 q / n_t``, shape ``(Q,)``) and ``energy`` (``S(mu[p],
+    omega[q])`` at ``energy[p, q]``, shape ``(P, Q)``; the wire's row-major list
+    reshaped). Unpacks as ``mu, omega, energy = ...``; for ``matplotlib``'s
+    ``pcolormesh(mu, omega, energy.T)``."""
+
+    mu: Any
+    omega: Any
+    energy: Any
+
+
+def _numpy() -> Any:
+    try:
+        import numpy
+    except ImportError as e:  # pragma: no cover - numpy is a dependency
+        raise ImportError("pco needs numpy for spectra and evaluations: pip install numpy") from e
+    return numpy
+
+
+def _spectrum_of(grid: Dict[str, Any]) -> Spectrum:
+    """The wire's ``SpectrumGrid`` (``mu``, ``omega``, ``energy`` row-major) as a
+    :class:`Spectrum`; a grid whose ``energy`` is not ``len(mu) * len(omega)`` values
+    raises ``ValueError``."""
+    np = _numpy()
+    mu = np.asarray(grid["mu"], dtype=float)
+    omega = np.asarray(grid["omega"], dtype=float)
+    energy = np.asarray(grid["energy"], dtype=float)
+    if energy.size != mu.size * omega.size:
+        raise ValueError(f"spectrum: {mu.size} x {omega.size} grid with {energy.size} values")
+    return Spectrum(mu, omega, energy.reshape(mu.size, omega.size))
+
+
+def _float_or_none(text: str) -> Optional[float]:
+    """A CSV cell written shortest-round-trip (``NaN``/``inf`` for non-finite, empty for
+    missing) as a float, ``None`` when empty."""
+    return None if text == "" else float(text)
+
+
+def evaluate(worker_url: str, densities: Iterable[float], experiment: Optional[Dict[str, Any]] = None,
+             bands: Optional[List[Dict[str, Any]]] = None, token: Optional[str] = None,
+             gradient: bool = False, *, spectrum: bool = False, timeout: float = 600.0,
+             http: Optional[requests.Session] = None) -> Dict[str, Any]:
+    """One evaluation on a worker, directly: ``POST {worker_url}/v1/evaluate`` (API.md,
+    "Worker"), no coordinator involved, nothing stored.
+
+    Args:
+        worker_url: the worker's base URL, e.g. ``"http://127.0.0.1:7171"``.
+        densities: relative crystal densities, one per crystal layer (``column.crystal``
+            of them), each inside the experiment's ``density_range``.
+        experiment: the experiment (API.md ``Experiment``; omitted fields take SPEC's
+            defaults); ``None`` is the default experiment.
+        bands: the bands to integrate (``{"omega": [a, b], "mu_over_pi": [c, d]}``);
+            ``None`` asks for SPEC's five stripes Gamma_1..5 (:func:`stripes`), so that
+            ``band_energy[k - 1]`` is ``L(X, Gamma_k)``.
+        token: the worker's token (its ``PCO_WORKER_TOKEN``, or the bearer derived for
+            its URL), sent as ``Authorization: Bearer``; ``None`` sends none.
+        gradient: also ask for ``band_gradient`` (``dL_b / dd_i``, the exact adjoint) and
+            ``smooth``.
+        spectrum: also ask for the forward spectrum grid.
+        timeout: seconds allowed for the answer.
+
+    Returns:
+        The worker's answer as a dict (``band_energy``, ``group_velocity``, ``time_step``,
+        ``steps``, ``w_ref``, ``fingerprint``, ...), with ``band_energy`` a numpy array of
+        shape ``(len(bands),)``, ``band_gradient`` (when asked) one of shape
+        ``(len(bands), len(densities))``, ``densities`` the array sent, and ``spectrum`` a
+        :class:`Spectrum` when asked (else ``None``).
+
+    Raises:
+        pco.ApiError: the worker refused (``BadRequest`` naming the field,
+            ``Unauthorized`` without the right token, ``PayloadTooLarge`` over its caps).
+    """
+    np = _numpy()
+    if not re.match(r"^https?://", worker_url):
+        raise ValueError(f"worker_url: expected http://HOST:PORT or https://..., got {worker_url!r}")
+    d = np.asarray(list(densities), dtype=float)
+    if d.ndim != 1:
+        raise ValueError(f"densities: one value per crystal layer, got shape {d.shape}")
+    body: Dict[str, Any] = {"densities": d.tolist(),
+                            "bands": stripes() if bands is None else list(bands)}
+    if experiment is not None:
+        body["experiment"] = experiment
+    if spectrum:
+        body["spectrum"] = True
+    if gradient:
+        body["gradient"] = True
+    headers = {"User-Agent": f"pco-client/{__version__}"}
+    if token is not None:
+        headers["Authorization"] = f"Bearer {token}"
+    session = http if http is not None else requests.Session()
+    try:
+        resp = session.post(worker_url.rstrip("/") + "/v1/evaluate", json=body,
+                            headers=headers, timeout=timeout)
+    finally:
+        if http is None:
+            session.close()
+    if resp.status_code >= 400:
+        try:
+            parsed = resp.json()
+        except ValueError:
+            parsed = None
+        raise from_response(resp.status_code, resp.text, parsed)
+    answer: Dict[str, Any] = resp.json()
+    answer["densities"] = d
+    answer["band_energy"] = np.asarray(
+        [np.nan if v is None else v for v in answer.get("band_energy", [])], dtype=float)
+    if answer.get("band_gradient") is not None:
+        g = np.asarray(answer["band_gradient"], dtype=float)
+        answer["band_gradient"] = g.reshape(len(answer["band_energy"]), d.size)
+    grid = answer.get("spectrum")
+    answer["spectrum"] = _spectrum_of(grid) if grid else None
+    return answer
 
 
 def _job_id(job: JobRef) -> str:
@@ -333,18 +461,61 @@ class Client:
             after = page[-1]["seq"]
 
     def evaluations(self, job: JobRef, after: Optional[int] = None,
-                    page_size: int = MAX_EVALUATIONS_PAGE) -> List[Dict[str, Any]]:
+                    page_size: int = MAX_EVALUATIONS_PAGE,
+                    stripes: bool = True) -> List[Dict[str, Any]]:
         """Every evaluated point of a job, in ``seq`` order (``GET
         /v1/jobs/{id}/evaluations``, all pages), as dicts: ``seq``, ``x``, ``densities``,
         ``band_energy``, ``value`` (the normalised objective; ``None`` when not finite),
-        ``source`` (``"worker"`` or ``"cache"``), ``worker``, ``elapsed_s``,
-        ``created_at``, ``phase``, ``start``, ``step``.
+        ``gradient``, ``source`` (``"worker"`` or ``"cache"``), ``worker``, ``elapsed_s``,
+        ``created_at``, ``phase``, ``start``, ``step``, and, as the CSV names them,
+        ``L_Gamma_1`` .. ``L_Gamma_5``: the row's band energies of SPEC's five stripes
+        (``None`` where not stored: a failed simulation), read from ``GET
+        .../evaluations.csv`` (one more request, streamed) after the JSON pages, so every
+        row the pages gave has them.
 
         Args:
             after: only rows with ``seq > after`` (all when ``None``).
             page_size: rows per request (at most 10 000).
+            stripes: add the five stripes' energies (``False``: the JSON rows as they are,
+                one request fewer).
         """
-        return list(self.iter_evaluations(job, after=after, page_size=page_size))
+        rows = list(self.iter_evaluations(job, after=after, page_size=page_size))
+        if stripes and rows:
+            energies = self._stripe_energies(job, after)
+            for row in rows:
+                values = energies.get(row["seq"])
+                for k, name in enumerate(STRIPE_COLUMNS):
+                    row[name] = None if values is None else values[k]
+        return rows
+
+    def _stripe_energies(self, job: JobRef,
+                         after: Optional[int]) -> Dict[int, List[Optional[float]]]:
+        """``seq -> [L_Gamma_1..5]`` from the streamed CSV (exact: the server writes floats
+        shortest-round-trip), rows with ``seq > after`` only."""
+        import csv
+
+        resp = self._request("GET", self._path(job, "/evaluations.csv"), stream=True)
+        out: Dict[int, List[Optional[float]]] = {}
+        try:
+            reader = csv.reader(resp.iter_lines(decode_unicode=True))
+            header = next(reader, None)
+            if header is None:
+                return out
+            try:
+                seq_at = header.index("seq")
+                cols = [header.index(name) for name in STRIPE_COLUMNS]
+            except ValueError:
+                return out  # a server without the stripes' columns
+            for line in reader:
+                if not line:
+                    continue
+                seq = int(line[seq_at])
+                if after is not None and seq <= after:
+                    continue
+                out[seq] = [_float_or_none(line[c]) for c in cols]
+        finally:
+            resp.close()
+        return out
 
     def evaluations_frame(self, job: JobRef) -> "Any":
         """Every evaluated point of a job as a ``pandas.DataFrame``, one row per
@@ -387,6 +558,22 @@ class Client:
         when the job has no finite value yet."""
         return self._json("GET", self._path(job, "/best"))
 
+    def spectrum(self, job: JobRef) -> Spectrum:
+        """The forward spectrum of the job's best point so far, ``GET
+        /v1/jobs/{id}/spectrum``, as numpy arrays: a :class:`Spectrum` ``(mu, omega,
+        energy)``, ``mu`` in units of pi (shape ``(P,)``), ``omega`` = w / w_ref (shape
+        ``(Q,)``), ``energy[p, q]`` = ``S(mu[p], omega[q])`` (shape ``(P, Q)``).
+
+        The first call for a best point asks a worker for it (seconds; the coordinator
+        keeps the answer), so it is given :attr:`report_timeout`.
+
+        Raises:
+            pco.NotFound: no such job, or no finite value yet.
+            pco.Unavailable: no worker answered.
+        """
+        return _spectrum_of(self._json("GET", self._path(job, "/spectrum"),
+                                       timeout=self.report_timeout))
+
     def events(self, job: JobRef, last_event_id: Optional[Union[int, str]] = None,
                until_done: bool = True,
                read_timeout: Optional[float] = None) -> Iterator["Event"]:
@@ -394,7 +581,8 @@ class Client:
 
         The server sends first a ``status`` event (``data``: the job, as :meth:`job`
         answers it; no ``id``), then an ``evaluation`` event for every stored row
-        (``id``: its ``seq``; ``data``: the row, as :meth:`evaluations` gives it), then,
+        (``id``: its ``seq``; ``data``: the row, as :meth:`iter_evaluations` gives it,
+        without the stripes' energies :meth:`evaluations` adds), then,
         live, each new row and a ``status`` event at every change of status. It never
         closes the stream itself, so with ``until_done`` (the default) the iterator ends
         once the job has a final status (``succeeded``, ``failed``, ``cancelled``) and

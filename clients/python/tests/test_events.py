@@ -14,7 +14,7 @@ def test_events_of_a_finished_job_are_its_status_then_every_row(client, done_job
     rows = [e for e in events[1:]]
     assert all(e.event == "evaluation" for e in rows)
     assert [e.id for e in rows] == [str(i) for i in range(done_job["nfev"])]
-    assert [e.data for e in rows] == client.evaluations(done_job)
+    assert [e.data for e in rows] == client.evaluations(done_job, stripes=False)
 
 
 def test_events_continue_after_the_last_event_id(client, done_job):
@@ -32,7 +32,7 @@ def test_events_follow_a_running_job_to_its_end(client):
     final = client.job(job)
     rows = [e.data for e in events if e.event == "evaluation"]
     assert [r["seq"] for r in rows] == list(range(final["nfev"]))
-    assert rows == client.evaluations(job)
+    assert rows == client.evaluations(job, stripes=False)
 
 
 def test_events_without_until_done_keep_following(client, done_job):

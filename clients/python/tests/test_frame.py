@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from conftest import ROOT, tiny_job, unique
+from conftest import ROOT, TOKEN, tiny_job, unique
 
 pd = pytest.importorskip("pandas")
 
@@ -49,38 +49,55 @@ def test_the_frame_of_an_unknown_job_is_not_found(client):
         client.evaluations_frame("no-such-job")
 
 
-def readme_example() -> str:
+def readme_examples() -> list:
     text = (ROOT / "clients" / "python" / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)
     assert blocks, "no ```python block in clients/python/README.md"
-    return blocks[0]
+    return blocks
+
+
+def readme_example() -> str:
+    return readme_examples()[0]
 
 
 def test_the_readme_example_is_five_lines():
     assert len(readme_example().strip().splitlines()) == 5
 
 
-def test_the_readme_example_runs_and_plots_the_objective(stack, tmp_path, monkeypatch):
+def test_the_readme_examples_run_with_the_token(secured, tmp_path, monkeypatch):
+    """The README's blocks in order, as a user pastes them, against the coordinator with
+    PCO_TOKEN (the example reads it from the environment) on a tiny job: the objective's
+    plot, the spectrum's, one evaluation on the worker."""
     pytest.importorskip("matplotlib")
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
-    code = readme_example()
-    url = re.search(r'pco\.Client\("([^"]+)"\)', code).group(1)
-    job_file = re.search(r'submit\("([^"]+)"\)', code).group(1)
+    first, spectrum, evaluate = readme_examples()[:3]
+    url = re.search(r'pco\.Client\("([^"]+)", token=os\.environ\.get\("PCO_TOKEN"\)\)', first).group(1)
+    job_file = re.search(r'submit\("([^"]+)"\)', first).group(1)
     assert job_file == "examples/quick.toml" and (ROOT / job_file).is_file()
     # The same lines against the test coordinator, on a tiny job instead of quick.toml
     # (a minute of simulation).
     (tmp_path / "examples").mkdir()
     import json
     (tmp_path / "examples" / "quick.json").write_text(json.dumps(tiny_job(unique("readme"))))
-    code = code.replace(url, stack.url).replace(job_file, "examples/quick.json")
+    code = first.replace(url, secured.url).replace(job_file, "examples/quick.json")
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("PCO_TOKEN", TOKEN)
+    monkeypatch.delenv("PCO_WORKER_TOKEN", raising=False)
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
     ax = plt.gca()
     line = ax.get_lines()[0]
     assert len(line.get_ydata()) == scope["df"].shape[0] > 0
     assert ax.get_yscale() == "log"
+    exec(compile(spectrum, "README.md", "exec"), scope)
+    assert scope["energy"].shape == (scope["mu"].size, scope["omega"].size)
+    assert plt.gca().collections, "no pcolormesh drawn"
+    worker = re.search(r'pco\.evaluate\("([^"]+)"', evaluate).group(1)
+    exec(compile(evaluate.replace(worker, secured.worker.url), "README.md", "exec"), scope)
+    assert isinstance(scope["a"]["band_energy"], np.ndarray) and scope["a"]["band_energy"].shape == (5,)
+    assert scope["a"]["band_gradient"].shape == (5, 8)
     plt.close("all")
