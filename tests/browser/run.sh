@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The dashboard's browser test: headless Chromium (Debian's `chromium` and
-# `chromium-driver`) driven by Selenium against the real release binaries.
+# `chromium-driver`) driven by Selenium against the real release binaries; first, when
+# node is installed, the page's pure functions (lib.js) under `node --test`.
 #   bash tests/browser/run.sh [pytest args...]
 # Installs selenium and pytest into the CI venv (${PCO_CI_VENV:-$HOME/.cache/pco-ci-venv}),
 # builds the release binaries if needed, and exits non-zero on any failure. Skips (exit 0,
@@ -8,6 +9,13 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
+
+if command -v node >/dev/null; then
+    node --test "$here/lib.test.mjs"
+else
+    echo "tests/browser: lib.test.mjs SKIPPED: node not installed (the Selenium suite still" \
+         "calls lib.js in the page)"
+fi
 
 chromium="${CHROMIUM:-$(command -v chromium || command -v chromium-browser || true)}"
 driver="${CHROMEDRIVER:-$(command -v chromedriver || true)}"

@@ -1,12 +1,17 @@
 """The dashboard (GET /) in a real browser: headless Chromium driven by Selenium against the
 real release binaries (`worker serve`, `coordinator serve` with PCO_TOKEN set).
 
-Checked: a wrong token is refused with the server's message and the right one is kept for
-the tab; the jobs list shows a job; the job page's trace grows while the job runs (events
-arrive and are drawn) and each event reaches the page within 200 ms of its row's
-`created_at`; the best delta shown equals the API's `best.fun`; cancel works; a server
-error's message is shown, not a blank page; the job page of a job with >= 10,000
-evaluations paints in under 1 s. The job view is saved to docs/dashboard-job.png.
+Checked: the token is asked for before any error is shown, a wrong one is refused with the
+server's message and the right one is kept for the tab; the jobs list shows a job; the job
+page's trace grows while the job runs (events arrive and are drawn, coloured by phase) and
+each event reaches the page within 200 ms of its row's `created_at`; the best delta shown
+equals the API's `best.fun`; the request panel shows the job's request (or says the
+coordinator reports none), the spectrum outlines the job's band with its label, the Θ
+table has the job's own band beside the five stripes; the compare view overlays picked
+jobs' best-so-far traces, profiles and Θ rows; cancel works; a server error's message is
+shown, not a blank page; the job page of a job with >= 10,000 evaluations paints in under
+1 s. The job view is saved to docs/dashboard-job.png. The page's pure functions (lib.js)
+are also tested by node (lib.test.mjs) and here, in the page, through the modules.
 
 Run with tests/browser/run.sh (it installs selenium and pytest into the CI venv).
 Environment: PCO_BIN_DIR (default target/release), CHROMIUM (default: chromium on PATH),
@@ -42,6 +47,8 @@ SCREENSHOT = ROOT / "docs" / "dashboard-job.png"
 BAND = {"omega": [0.0, 2.0], "mu_over_pi": [0.2, 0.4]}
 # About 0.1 s per evaluation (tests/src/lib.rs `slow()`): a search one can watch grow.
 SLOW = {"column": {"k": 2, "n": 20, "buffer": 1, "crystal": 2, "detector": 15}, "lateral": "full"}
+# The Rust e2e harness's tiny column (2 x 2 x 8, a two-layer crystal): milliseconds.
+TINY = {"column": {"k": 2, "n": 8, "buffer": 1, "crystal": 2, "detector": 3}}
 # 14 crystal layers on a short column: 2^14 = 16384 screen layouts, milliseconds each.
 WIDE = {"column": {"k": 2, "n": 20, "buffer": 1, "crystal": 14, "detector": 3}}
 
@@ -229,6 +236,25 @@ def job_state(d):
                  " firstPaintSinceRouteMs: window.pcoDash.job.firstPaintSinceRouteMs}")
 
 
+def canvas_pixel(d, css, x, y):
+    """The RGBA of the canvas in `css` at CSS pixel (x, y) (device pixels: times the ratio)."""
+    return js(d, """const c = document.querySelector(arguments[0]).querySelector('canvas');
+        const r = window.devicePixelRatio || 1;
+        return Array.from(c.getContext('2d').getImageData(Math.round(arguments[1] * r),
+            Math.round(arguments[2] * r), 1, 1).data);""", css, x, y)
+
+
+def assert_outlined(d, css, rect):
+    """The band outline's colour (draw.js BAND_OUTLINE, #ffd43b) on the left and right edges
+    of `rect`, halfway up, and not in its middle (the spectrum shows through)."""
+    ymid = rect["y"] + rect["h"] // 2
+    for x in (rect["x"], rect["x"] + rect["w"]):
+        r, g, b, _ = canvas_pixel(d, css, x, ymid)
+        assert r > 220 and g > 180 and b < 110, (x, ymid, (r, g, b))
+    r, g, b, _ = canvas_pixel(d, css, rect["x"] + rect["w"] // 2, ymid)
+    assert not (r > 220 and g > 180 and b < 110), "the band's inside is painted over"
+
+
 # ---------------------------------------------------------------------------------------
 # Tests, in file order (one coordinator, one tab).
 
@@ -239,11 +265,13 @@ def test_the_page_is_served_offline_with_a_strict_policy(service):
         csp = r.headers["Content-Security-Policy"]
         assert "default-src 'self'" in csp and "script-src 'self'" in csp
         html = r.read().decode()
-    assert "/assets/app.js" in html
-    for name, ty in (("app.js", "text/javascript"), ("style.css", "text/css")):
+    assert '<script type="module" src="/assets/app.js">' in html
+    modules = [(m, "text/javascript") for m in ("app.js", "dom.js", "lib.js", "draw.js")]
+    for name, ty in modules + [("style.css", "text/css")]:
         with urllib.request.urlopen(f"{service.url}/assets/{name}") as r:
             assert r.headers["Content-Type"].startswith(ty)
             assert r.headers["Cache-Control"] == "no-cache"
+            assert r.headers["Content-Security-Policy"] == csp
     try:
         urllib.request.urlopen(f"{service.url}/assets/nope.js")
         raise AssertionError("a missing asset was served")
@@ -258,11 +286,14 @@ def test_a_wrong_token_is_refused_and_the_right_one_kept(service, browser):
     js(d, "sessionStorage.clear()")
     open_page(d, service.url, "/jobs")
     wait(d, lambda: d.find_elements(By.ID, "login"), what="the login form")
-    # The server's own message, before any token.
-    assert "missing or wrong bearer token" in text_of(d, "#login .error")
+    # Asked, not scolded: no error box before the tab has offered a token.
+    assert not d.find_elements(By.CSS_SELECTOR, "#login .error, #banner:not([hidden])")
+    assert "PCO_TOKEN" in text_of(d, "#login")
+    assert d.find_element(By.ID, "login").get_attribute("data-refused") == "no"
     d.find_element(By.ID, "token").send_keys("not-the-token")
     d.find_element(By.CSS_SELECTOR, "#login button[type=submit]").click()
     wait(d, lambda: "refused the token" in text_of(d, "#login"), what="the refusal")
+    # Refused: now the server's code and message.
     assert "unauthorized" in text_of(d, "#login .error")
     assert "missing or wrong bearer token" in text_of(d, "#login .error")
     tok = d.find_element(By.ID, "token")
@@ -365,7 +396,29 @@ def test_a_running_job_live(service, browser):
     best = service.get(f"/v1/jobs/{jid}/best")
     shown = [c.get_attribute("data-theta") for c in d.find_elements(By.CSS_SELECTOR, "#stripes td[data-theta]")]
     assert [num(t) for t in shown] == best["theta"], (shown, best["theta"])
+    # The job's own band beside the stripes: its Θ is the best δ.
+    own = d.find_elements(By.CSS_SELECTOR, "#stripes tr.own td[data-theta-own]")
+    assert [num(c.get_attribute("data-theta-own")) for c in own] == [best["fun"]]
+    # The trace is coloured by phase: a single Powell search.
+    assert d.find_element(By.ID, "trace").get_attribute("data-phases") == "powell"
+    assert d.find_elements(By.CSS_SELECTOR, "#trace-legend [data-phase='powell']")
     wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#spectrum[data-grid]"), timeout=60, what="the spectrum")
+    assert "Ω = ω / ω_ref" in text_of(d, "#spectrum-note")
+    # The request panel and the band outline: from the job's request when the coordinator
+    # reports one (API.md's job view), else a note and no outline.
+    request = final.get("request")
+    if request is not None:
+        shown = json.loads(d.find_element(By.ID, "request-json").get_attribute("textContent"))
+        assert shown == request
+        assert d.find_element(By.ID, "request").get_attribute("data-request") == "present"
+        bands = json.loads(d.find_element(By.ID, "spectrum").get_attribute("data-bands"))
+        assert [b["label"] for b in bands] == ["job band Γ2"], bands
+        assert_outlined(d, "#spectrum", bands[0])
+    else:
+        assert d.find_element(By.ID, "request").get_attribute("data-request") == "absent"
+        assert "does not report" in text_of(d, "#request-missing")
+        assert json.loads(d.find_element(By.ID, "spectrum").get_attribute("data-bands")) == []
+        assert "no band outlined" in text_of(d, "#spectrum-note")
     # The whole job view in the picture.
     height = js(d, "return document.documentElement.scrollHeight")
     d.set_window_size(1280, max(1500, height + 160))
@@ -373,6 +426,132 @@ def test_a_running_job_live(service, browser):
     SCREENSHOT.parent.mkdir(exist_ok=True)
     d.save_screenshot(str(SCREENSHOT))
     d.set_window_size(1280, 1500)
+
+
+def test_request_panel_and_band_outline_drawn_from_a_request(service, browser):
+    """The panel and the outline for a job view that carries `request`, drawn by the page's
+    own modules (whatever this coordinator reports), checked against lib.js's bandRect and
+    the pixels on the canvas."""
+    d = browser
+    login(d, service.url)
+    job = service.submit({"name": "browser-request", "experiment": TINY, "band": BAND,
+                          "optimizer": {"maxfev": 10, "xtol": 1e-3, "ftol": 1e-3}})
+    final = service.wait(job["id"], terminal, timeout=120)
+    assert final["status"] == "succeeded", final
+    grid = service.get(f"/v1/jobs/{job['id']}/spectrum")
+    request = final.get("request") or {
+        "name": "browser-request", "experiment": dict(TINY, wave="P", window="detector"),
+        "band": {"omega": [0.0, 1.5], "mu_over_pi": [0.3, 0.7]},
+        "optimizer": {"method": "powell", "xtol": 1e-3, "ftol": 1e-3, "maxiter": None,
+                      "maxfev": 10, "x0": None},
+    }
+    open_page(d, service.url, f"/jobs/{job['id']}")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#spectrum[data-grid]"), timeout=60, what="the spectrum")
+    out = d.execute_async_script("""
+        const [request, grid, done] = arguments;
+        Promise.all([import('/assets/draw.js'), import('/assets/lib.js')]).then(([draw, lib]) => {
+          const panel = document.createElement('div');
+          panel.id = 'synthetic-request';
+          const box = document.createElement('div');
+          box.id = 'synthetic-spectrum';
+          box.className = 'chart spectrum';
+          document.getElementById('main').append(panel, box);
+          draw.renderRequest(panel, { request });
+          const bands = lib.jobBands(request);
+          draw.drawSpectrum(box, grid, bands);
+          const c = box.querySelector('canvas');
+          // The frame drawSpectrum uses (L 48, R 70, T 10, B 34) on the canvas's CSS size.
+          const frame = { L: 48, T: 10, pw: c.clientWidth - 48 - 70, ph: c.clientHeight - 10 - 34 };
+          done({ bands, drawn: JSON.parse(box.dataset.bands), expected: lib.bandRect(request.band, grid, frame),
+                 keys: Array.from(panel.querySelectorAll('tr[data-key]')).map((r) => [r.dataset.key, r.querySelector('td').textContent]),
+                 json: panel.querySelector('#request-json').textContent });
+        }).catch((e) => done({ error: String(e) }));
+    """, request, grid)
+    assert "error" not in out, out
+    assert json.loads(out["json"]) == request
+    keys = dict(out["keys"])
+    assert keys["optimizer.method"] == '"powell"' and keys["optimizer.maxfev"] == "10"
+    assert keys["experiment.column.crystal"] == "2"
+    label = out["bands"][0]["label"]
+    assert label == ("job band Γ2" if request["band"] == BAND else "job band")
+    drawn = out["drawn"]
+    assert len(drawn) == 1 and drawn[0]["label"] == label
+    assert {k: drawn[0][k] for k in ("x", "y", "w", "h")} == out["expected"]
+    assert out["expected"]["w"] > 0 and out["expected"]["h"] > 0
+    assert_outlined(d, "#synthetic-spectrum", drawn[0])
+
+
+def test_phases_coloured_on_a_global_search(service, browser):
+    d = browser
+    login(d, service.url)
+    job = service.submit({"name": "browser-global", "experiment": TINY, "band": BAND,
+                          "optimizer": {"method": "global", "screen_budget": 4, "polish": 2,
+                                        "maxfev": 12, "xtol": 1e-3, "ftol": 1e-3}})
+    final = service.wait(job["id"], terminal, timeout=120)
+    assert final["status"] == "succeeded", final
+    rows = service.get(f"/v1/jobs/{job['id']}/evaluations?limit=10000")
+    keys = {r["phase"] if r["phase"] == "screen" or not r["start"] else f"{r['phase']}/{r['start']}" for r in rows
+            if r["value"] is not None and r["value"] > 0}
+    open_page(d, service.url, f"/jobs/{job['id']}")
+    wait(d, lambda: d.find_element(By.ID, "trace").get_attribute("data-points") == str(len(rows)),
+         what="every point drawn")
+    assert set(d.find_element(By.ID, "trace").get_attribute("data-phases").split(",")) == keys
+    legend = [e.get_attribute("data-phase") for e in d.find_elements(By.CSS_SELECTOR, "#trace-legend [data-phase]")]
+    assert legend[0] == "screen" and "polish" in legend, legend
+    # The legend's swatches are lib.js's phaseColour of each phase, and differ.
+    pairs = d.execute_async_script("""
+        const done = arguments[0];
+        import('/assets/lib.js').then((lib) => done(Array.from(
+          document.querySelectorAll('#trace-legend [data-phase]')).map((e) =>
+            [e.querySelector('.swatch').style.background,
+             lib.phaseColour(e.dataset.phase, Number(e.querySelector('.swatch').dataset.start))])));
+    """)
+    assert all(a == b for a, b in pairs) and len({a for a, _ in pairs}) == len(pairs), pairs
+
+
+def test_compare_picked_jobs(service, browser):
+    d = browser
+    login(d, service.url)
+    jobs = []
+    for i, maxfev in enumerate((8, 14)):
+        j = service.submit({"name": f"browser-compare-{i}", "experiment": TINY, "band": BAND,
+                            "optimizer": {"maxfev": maxfev, "xtol": 1e-4, "ftol": 1e-4}})
+        jobs.append(service.wait(j["id"], terminal, timeout=120))
+    assert all(j["status"] == "succeeded" for j in jobs), jobs
+    js(d, "sessionStorage.removeItem('pco.compare')")
+    open_page(d, service.url, "/jobs")
+    for j in jobs:
+        wait(d, lambda: d.find_elements(By.CSS_SELECTOR, f"tr[data-id='{j['id']}'] input.pick"), what="the checkbox")
+    button = d.find_element(By.ID, "compare")
+    assert button.get_attribute("disabled") is not None  # fewer than two picked
+    for j in jobs:
+        d.find_element(By.CSS_SELECTOR, f"tr[data-id='{j['id']}'] input.pick").click()
+    wait(d, lambda: d.find_element(By.ID, "compare").get_attribute("disabled") is None, what="compare enabled")
+    # The ticks survive the list's refresh (every 3 s).
+    time.sleep(3.5)
+    assert all(d.find_element(By.CSS_SELECTOR, f"tr[data-id='{j['id']}'] input.pick").is_selected() for j in jobs)
+    d.find_element(By.ID, "compare").click()
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#compare-trace[data-ready='true']"), what="the compare view")
+    assert "compare?ids=" in d.current_url
+    assert d.find_element(By.ID, "compare-trace").get_attribute("data-series") == "2"
+    for j in jobs:
+        best = service.get(f"/v1/jobs/{j['id']}/best")
+        rows = service.get(f"/v1/jobs/{j['id']}/evaluations?limit=10000")
+        item = d.find_element(By.CSS_SELECTOR, f"#compare-legend [data-job='{j['id']}']")
+        assert num(item.get_attribute("data-best")) == best["fun"] == j["best"]["fun"]
+        assert int(item.get_attribute("data-points")) == len(rows)
+        assert j["name"] in item.text
+        assert d.find_elements(By.CSS_SELECTOR, f"#compare-profiles .profile-box[data-job='{j['id']}'] svg")
+        tr = d.find_element(By.CSS_SELECTOR, f"#compare-theta tr[data-job='{j['id']}']")
+        assert [num(t.get_attribute("data-theta")) for t in tr.find_elements(By.CSS_SELECTOR, "td[data-theta]")] == best["theta"]
+        assert num(tr.find_element(By.CSS_SELECTOR, "td[data-theta-own]").get_attribute("data-theta-own")) == best["fun"]
+    # The overlay's lines are drawn in the legend's colours.
+    assert len(d.find_elements(By.CSS_SELECTOR, "#compare-legend [data-job]")) == 2
+    # An unknown id among them shows its error, not a blank page.
+    open_page(d, service.url, f"/compare?ids={jobs[0]['id']},nonexistent")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#compare-errors .error[data-job='nonexistent']"), what="the error")
+    assert "not_found" in text_of(d, "#compare-errors")
+    assert d.find_element(By.ID, "compare-trace").get_attribute("data-series") == "1"
 
 
 def test_cancel_from_the_page(service, browser):

@@ -1,6 +1,8 @@
-//! The dashboard (API.md "Coordinator": `GET /`): one HTML page, one script and one style
-//! sheet, embedded in the binary with `include_str!` so the coordinator serves it offline
-//! (no CDN, no build step, no external request: the charts are drawn by the page itself on
+//! The dashboard (API.md "Coordinator": `GET /`): one HTML page, its script as a few ES
+//! modules (`app.js` imports `dom.js`, `lib.js` and `draw.js`; `lib.js`, the pure
+//! functions, is also tested by node: `tests/browser/lib.test.mjs`) and one style sheet,
+//! embedded in the binary with `include_str!` so the coordinator serves it offline (no
+//! CDN, no build step, no external request: the charts are drawn by the page itself on
 //! canvas and SVG).
 //!
 //! Routes, both open (no token): `GET /` ([`index`]) and `GET /assets/{name}` ([`asset`]).
@@ -22,7 +24,9 @@
 //!
 //! Every response carries `Cache-Control: no-cache` (a new binary's page is picked up at
 //! once) and a strict `Content-Security-Policy` (`'self'` only: no inline script or style,
-//! no foreign origin), so everything the page runs is in these three files.
+//! no foreign origin), so everything the page runs is in these files. Modules are scripts
+//! of the page's own origin (`script-src 'self'` admits them and their imports) served as
+//! `text/javascript`, the type a browser requires of a module.
 
 use axum::extract::Path;
 use axum::http::{header, HeaderValue};
@@ -33,10 +37,18 @@ use crate::error::Error;
 /// The page: the shell every view is drawn into (hash routes `#/jobs`, `#/jobs/ID`,
 /// `#/campaigns`, `#/campaigns/ID`, `#/workers`).
 const INDEX_HTML: &str = include_str!("index.html");
-/// The page's script: API calls, routing, views, charts.
-const APP_JS: &str = include_str!("app.js");
 /// The page's style sheet.
 const STYLE_CSS: &str = include_str!("style.css");
+
+/// The page's script modules by name: `app.js` (API calls, routing, views) and what it
+/// imports: `dom.js` (element helpers), `lib.js` (the pure functions: formats, bands,
+/// best so far, phase colours), `draw.js` (charts and panels).
+const MODULES: [(&str, &str); 4] = [
+    ("app.js", include_str!("app.js")),
+    ("dom.js", include_str!("dom.js")),
+    ("lib.js", include_str!("lib.js")),
+    ("draw.js", include_str!("draw.js")),
+];
 
 /// The `Content-Security-Policy` of every dashboard response.
 pub const CSP: &str = "default-src 'self'; img-src 'self' data:; style-src 'self'; \
@@ -65,21 +77,24 @@ pub async fn index() -> Response {
     file("text/html; charset=utf-8", INDEX_HTML)
 }
 
-/// `GET /assets/{name}`: `app.js` or `style.css`; anything else 404 (the API's error body).
+/// `GET /assets/{name}`: a script module (`app.js`, `dom.js`, `lib.js`, `draw.js`) or
+/// `style.css`; anything else 404 (the API's error body).
 #[utoipa::path(get, path = "/assets/{name}", tag = "dashboard",
-    params(("name" = String, Path, description = "`app.js` or `style.css`")),
+    params(("name" = String, Path, description = "`app.js`, `dom.js`, `lib.js`, `draw.js` or `style.css`")),
     responses(
-        (status = 200, description = "The page's script or style sheet", content(
+        (status = 200, description = "One of the page's script modules, or its style sheet", content(
             (String = "text/javascript"),
             (String = "text/css"),
         )),
         (status = 404, description = "No such asset", body = proto::ErrorBody),
     ))]
 pub async fn asset(Path(name): Path<String>) -> Response {
-    match name.as_str() {
-        "app.js" => file("text/javascript; charset=utf-8", APP_JS),
-        "style.css" => file("text/css; charset=utf-8", STYLE_CSS),
-        _ => Error::NotFound(format!("no dashboard asset {name:?}")).into_response(),
+    if name == "style.css" {
+        return file("text/css; charset=utf-8", STYLE_CSS);
+    }
+    match MODULES.iter().find(|(n, _)| *n == name) {
+        Some((_, body)) => file("text/javascript; charset=utf-8", body),
+        None => Error::NotFound(format!("no dashboard asset {name:?}")).into_response(),
     }
 }
 
@@ -90,17 +105,20 @@ mod tests {
 
     #[tokio::test]
     async fn serves_the_page_and_its_assets_with_strict_headers() {
-        for (response, ty) in [
+        let mut responses = vec![
             (index().await, "text/html; charset=utf-8"),
-            (
-                asset(Path("app.js".to_owned())).await,
-                "text/javascript; charset=utf-8",
-            ),
             (
                 asset(Path("style.css".to_owned())).await,
                 "text/css; charset=utf-8",
             ),
-        ] {
+        ];
+        for (name, _) in MODULES {
+            responses.push((
+                asset(Path(name.to_owned())).await,
+                "text/javascript; charset=utf-8",
+            ));
+        }
+        for (response, ty) in responses {
             assert_eq!(response.status(), StatusCode::OK);
             let h = response.headers();
             assert_eq!(h[header::CONTENT_TYPE], ty);
@@ -109,19 +127,44 @@ mod tests {
         }
         let missing = asset(Path("secret.txt".to_owned())).await;
         assert_eq!(missing.status(), StatusCode::NOT_FOUND);
+        // Only the listed names: no path into the source folder.
+        let missing = asset(Path("mod.rs".to_owned())).await;
+        assert_eq!(missing.status(), StatusCode::NOT_FOUND);
     }
 
     #[test]
     fn the_page_loads_only_its_own_files() {
         // The CSP forbids inline code: the page must reference its assets and hold no
         // <script> body or style attribute, and nothing may come from another origin.
-        assert!(INDEX_HTML.contains(r#"src="/assets/app.js""#));
+        assert!(INDEX_HTML.contains(r#"<script type="module" src="/assets/app.js">"#));
         assert!(INDEX_HTML.contains(r#"href="/assets/style.css""#));
         assert!(!INDEX_HTML.contains("style="));
-        for text in [INDEX_HTML, APP_JS, STYLE_CSS] {
+        let texts = [INDEX_HTML, STYLE_CSS]
+            .into_iter()
+            .chain(MODULES.iter().map(|(_, t)| *t));
+        for text in texts {
             // The SVG namespace is a name, not a request.
             let text = text.replace("http://www.w3.org/2000/svg", "");
             assert!(!text.contains("http://") && !text.contains("https://"));
+        }
+    }
+
+    #[test]
+    fn every_import_is_a_served_module() {
+        // A module the page imports but the route does not serve would fail in the browser
+        // only; the imports are `from './NAME.js'`.
+        for (name, text) in MODULES {
+            for line in text.lines().filter(|l| l.contains(" from './")) {
+                let target = line
+                    .split(" from './")
+                    .nth(1)
+                    .and_then(|t| t.split('\'').next())
+                    .unwrap_or_default();
+                assert!(
+                    MODULES.iter().any(|(n, _)| *n == target),
+                    "{name} imports {target:?}, which /assets does not serve"
+                );
+            }
         }
     }
 }
