@@ -139,6 +139,13 @@ mod tests {
         assert!(INDEX_HTML.contains(r#"<script type="module" src="/assets/app.js">"#));
         assert!(INDEX_HTML.contains(r#"href="/assets/style.css""#));
         assert!(!INDEX_HTML.contains("style="));
+        // app.js's imports are preloaded beside it (no waterfall before the first paint).
+        for (name, _) in MODULES.iter().filter(|(n, _)| *n != "app.js") {
+            assert!(
+                INDEX_HTML.contains(&format!(r#"<link rel="modulepreload" href="/assets/{name}">"#)),
+                "index.html does not preload {name}"
+            );
+        }
         let texts = [INDEX_HTML, STYLE_CSS]
             .into_iter()
             .chain(MODULES.iter().map(|(_, t)| *t));
