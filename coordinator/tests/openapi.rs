@@ -573,6 +573,7 @@ fn views_have_the_wire_fields() {
             to_json(worker_view()),
             to_json(proto::WorkerView {
                 error: None,
+                quarantine_reason: None,
                 ..worker_view()
             }),
         ),
