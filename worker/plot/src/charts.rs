@@ -4,18 +4,51 @@
 
 use std::path::Path;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::FONT;
+use crate::{Frame, FONT};
 
 /// What drawing a chart gives: nothing, or why it failed.
 pub type Drawn = std::result::Result<(), Box<dyn std::error::Error>>;
 
-/// Figs. 4/5 of the paper for one job, 1600 x 600: (A) the relative density of each of the
-/// `cells` cell layers along z with the crystal (`crystal`, a range of cell layers) shaded
-/// and the cells outside it at 1, `range` the allowed densities; (B) the objective over the
-/// evaluations (`values`, non-finite ones skipped). `densities` are the crystal's (none:
-/// homogeneous).
+/// One evaluation of a job's trace: its objective value and the search that asked for it
+/// (`screen`, `powell`, `polish 1`, `lbfgsb 0`, ...: one colour each).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TracePoint {
+    /// The objective `L / L(X0)`; non-finite or non-positive values are not drawn.
+    pub value: f64,
+    /// The phase or search it belongs to.
+    pub search: String,
+}
+
+/// Size of [`job_figure`], pixels.
+pub const JOB_FIGURE_SIZE: (u32, u32) = (1800, 700);
+/// At most this many searches get a colour and a legend entry of their own; the rest share
+/// grey ("other searches").
+pub const MAX_SEARCHES: usize = 7;
+/// Decades the objective's axis spans at most above its lowest value: what lies higher is
+/// clipped at the frame.
+pub const TRACE_DECADES: i32 = 12;
+
+/// Okabe and Ito's colour-blind-safe palette (without its yellow, faint on white).
+const SEARCH_COLOURS: [RGBColor; MAX_SEARCHES] = [
+    RGBColor(0, 114, 178),
+    RGBColor(230, 159, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(213, 94, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(204, 121, 167),
+    RGBColor(120, 80, 40),
+];
+const OTHER: RGBColor = RGBColor(150, 150, 150);
+
+/// Figs. 4/5 of the paper for one job, [`JOB_FIGURE_SIZE`]: (A) the relative density of each
+/// of the `cells` cell layers along z with the crystal (`crystal`, a range of cell layers)
+/// shaded and the cells outside it at 1, `range` the allowed densities; (B) the objective
+/// over the evaluations in stored order on a log axis (`trace`), one colour per search, the
+/// best so far as a black line, clipped to its frame. `densities` are the crystal's (none:
+/// homogeneous). Returns panel B's frame (`y` in `log10` of the objective).
 pub fn job_figure(
     path: &Path,
     id: &str,
@@ -23,86 +56,293 @@ pub fn job_figure(
     crystal: std::ops::Range<u32>,
     range: [f64; 2],
     densities: Option<&[f64]>,
-    values: &[f64],
-) -> Drawn {
-    let root = BitMapBackend::new(path, (1600, 600)).into_drawing_area();
+    trace: &[TracePoint],
+) -> Result<Frame, Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, JOB_FIGURE_SIZE).into_drawing_area();
+    let frame = draw_job(&root, id, cells, crystal, range, densities, trace)?;
+    root.present()?;
+    Ok(frame)
+}
+
+pub(crate) fn draw_job<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    id: &str,
+    cells: u32,
+    crystal: std::ops::Range<u32>,
+    range: [f64; 2],
+    densities: Option<&[f64]>,
+    trace: &[TracePoint],
+) -> Result<Frame, Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
     root.fill(&WHITE)?;
-    let (a, b) = root.split_horizontally(800);
+    let (a, b) = root.split_horizontally(JOB_FIGURE_SIZE.0 * 4 / 9);
     let n = f64::from(cells);
+    let y_top = range[1].max(1.0) * 1.1;
     let mut chart = ChartBuilder::on(&a)
-        .caption(format!("(A) {}: densities", id), (FONT, 28))
+        .caption(format!("(A) {id}: relative densities"), (FONT, 28))
         .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..n, 0.0..(range[1] * 1.1))?;
+        .margin_right(25)
+        .x_label_area_size(60)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..n, 0.0..y_top)?;
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_desc("cell layer along z")
-        .y_desc("relative density d")
-        .label_style((FONT, 18))
-        .axis_desc_style((FONT, 20))
+        .x_desc("cell layer along z (count from the actuator)")
+        .y_desc("relative density  d = ρ / ρ₀")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.1}"))
+        .label_style((FONT, 20))
+        .axis_desc_style((FONT, 22))
         .draw()?;
     let c0 = f64::from(crystal.start);
     let c1 = f64::from(crystal.end);
-    chart.draw_series(std::iter::once(Rectangle::new(
-        [(c0, 0.0), (c1, range[1] * 1.1)],
-        RGBColor(255, 236, 200).filled(),
-    )))?;
+    chart
+        .draw_series(std::iter::once(Rectangle::new(
+            [(c0, 0.0), (c1, y_top)],
+            RGBColor(255, 236, 200).filled(),
+        )))?
+        .label("crystal")
+        .legend(|(x, y)| {
+            Rectangle::new(
+                [(x, y - 8), (x + 30, y + 8)],
+                RGBColor(255, 236, 200).filled(),
+            )
+        });
     let mut profile = Vec::new();
     for layer in 0..cells {
         let i = f64::from(layer);
         let d = if i >= c0 && i < c1 {
-            densities.map_or(1.0, |ds| ds[(i - c0) as usize])
+            densities
+                .and_then(|ds| ds.get((i - c0) as usize).copied())
+                .unwrap_or(1.0)
         } else {
             1.0
         };
         profile.push(Rectangle::new(
-            [(i + 0.1, 0.0), (i + 0.9, d)],
-            BLUE.mix(0.7).filled(),
+            [(i + 0.1, 0.0), (i + 0.9, d.clamp(0.0, y_top))],
+            SEARCH_COLOURS[0].filled(),
         ));
     }
     chart.draw_series(profile)?;
+    let bounds = range.map(|r| vec![(0.0, r), (n, r)]);
+    for (k, line) in bounds.into_iter().enumerate() {
+        let s = chart.draw_series(LineSeries::new(line, BLACK.stroke_width(1)))?;
+        if k == 0 {
+            s.label(format!("allowed range [{}, {}]", range[0], range[1]))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], BLACK));
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 18))
+        .draw()?;
 
-    let nv = values.len().max(2) as f64;
-    let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
-    let top = finite.iter().copied().fold(1.0f64, f64::max) * 1.05;
-    let mut chart = ChartBuilder::on(&b)
-        .caption(format!("(B) {}: objective", id), (FONT, 28))
+    objective_panel(&b, id, trace)
+}
+
+/// The axis of the objective in `log10`: decades from the lowest positive value to the
+/// highest, at most [`TRACE_DECADES`], at least two, padded by a twentieth.
+fn trace_range(trace: &[TracePoint]) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in trace {
+        if p.value.is_finite() && p.value > 0.0 {
+            lo = lo.min(p.value.log10());
+            hi = hi.max(p.value.log10());
+        }
+    }
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let lo = lo.floor();
+    let hi = hi.ceil().min(lo + f64::from(TRACE_DECADES)).max(lo + 2.0);
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+fn objective_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    id: &str,
+    trace: &[TracePoint],
+) -> Result<Frame, Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let nv = (trace.len().max(2) - 1) as f64;
+    let (y0, y1) = trace_range(trace);
+    let (x0, x1) = (-0.02 * nv, nv * 1.02);
+    let mut chart = ChartBuilder::on(area)
+        .caption(format!("(B) {id}: objective"), (FONT, 28))
         .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..nv, 0.0..top)?;
+        .margin_right(25)
+        .x_label_area_size(60)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    let int_x = |v: &f64| {
+        if (v - v.round()).abs() < 1e-9 {
+            format!("{}", v.round() as i64)
+        } else {
+            String::new()
+        }
+    };
+    let (d0, d1) = (y0.ceil() as i32, y1.floor() as i32);
     chart
         .configure_mesh()
-        .x_desc("evaluation")
-        .y_desc("L / L(X0)")
-        .label_style((FONT, 18))
-        .axis_desc_style((FONT, 20))
+        .light_line_style(WHITE)
+        .bold_line_style(RGBColor(230, 230, 230))
+        .x_desc("evaluation (count, in stored order)")
+        .y_desc("objective  L / L(X0)  (log scale)")
+        .x_label_formatter(&int_x)
+        .y_labels((d1 - d0 + 1).max(2) as usize)
+        .y_label_formatter(&|e| {
+            if (e - e.round()).abs() < 1e-9 {
+                crate::decade_label(e.round() as i32)
+            } else {
+                String::new()
+            }
+        })
+        .label_style((FONT, 20))
+        .axis_desc_style((FONT, 22))
         .draw()?;
-    chart.draw_series(LineSeries::new(
-        values
+
+    // Searches in order of first appearance, each its colour.
+    let mut names: Vec<&str> = Vec::new();
+    for p in trace {
+        if !names.contains(&p.search.as_str()) {
+            names.push(&p.search);
+        }
+    }
+    let colour = |name: &str| {
+        names
+            .iter()
+            .position(|n| *n == name)
+            .filter(|&i| i < MAX_SEARCHES)
+            .map_or(OTHER, |i| SEARCH_COLOURS[i])
+    };
+    let point = |i: usize, v: f64| (i as f64, v.log10());
+    let inside = |(x, y): (f64, f64)| x >= x0 && x <= x1 && y >= y0 && y <= y1;
+    // The best so far: a step line through the running minimum.
+    let mut best = f64::INFINITY;
+    let mut steps: Vec<(f64, f64)> = Vec::new();
+    for (i, p) in trace.iter().enumerate() {
+        if p.value.is_finite() && p.value > 0.0 && p.value < best {
+            if best.is_finite() {
+                steps.push((i as f64, best.log10()));
+            }
+            best = p.value;
+            steps.push(point(i, best));
+        }
+    }
+    if best.is_finite() {
+        steps.push((nv, best.log10()));
+    }
+    let mut first = true;
+    for piece in crate::frame::clip_polyline(&steps, (x0, x1), (y0, y1)) {
+        let s = chart.draw_series(LineSeries::new(piece, BLACK.stroke_width(2)))?;
+        if std::mem::take(&mut first) {
+            s.label("best so far").legend(|(x, y)| {
+                PathElement::new(vec![(x, y), (x + 30, y)], BLACK.stroke_width(2))
+            });
+        }
+    }
+    for (k, name) in names.iter().enumerate().take(MAX_SEARCHES + 1) {
+        let pts: Vec<(f64, f64)> = trace
             .iter()
             .enumerate()
-            .filter(|(_, v)| v.is_finite())
-            .map(|(i, v)| (i as f64, *v)),
-        RED.stroke_width(2),
-    ))?;
+            .filter(|(_, p)| {
+                p.value.is_finite()
+                    && p.value > 0.0
+                    && if k < MAX_SEARCHES {
+                        p.search == *name
+                    } else {
+                        colour(&p.search) == OTHER
+                    }
+            })
+            .map(|(i, p)| point(i, p.value))
+            .filter(|&q| inside(q))
+            .collect();
+        let c = if k < MAX_SEARCHES {
+            colour(name)
+        } else {
+            OTHER
+        };
+        let label = if k < MAX_SEARCHES {
+            (*name).to_owned()
+        } else {
+            "other searches".to_owned()
+        };
+        chart
+            .draw_series(pts.into_iter().map(|q| Circle::new(q, 4, c.filled())))?
+            .label(label)
+            .legend(move |(x, y)| Circle::new((x + 15, y), 5, c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 18))
+        .draw()?;
+    chart
+        .plotting_area()
+        .draw(&Rectangle::new([(x0, y0), (x1, y1)], BLACK.stroke_width(1)))?;
+    Ok(Frame::of(&chart))
+}
+
+/// Width of [`theta_figure`], pixels; its height is `140 + 90` per row.
+pub const THETA_WIDTH: u32 = 1400;
+/// Width of its colour bar, labels included.
+const THETA_BAR_W: u32 = 280;
+
+/// The matrix `Theta_ik = L(X_f^i, Gamma_k) / L(X0, Gamma_k)` of one group of jobs: a row per
+/// job (`rows`: its name and its five values), coloured by `log10 Theta` on viridis with a
+/// colour bar in decades (grey when not measured), each cell's value written in it.
+pub fn theta_figure(path: &Path, group: &str, rows: &[(String, [f64; 5])]) -> Drawn {
+    let h = 140 + 90 * rows.len() as u32;
+    let root = BitMapBackend::new(path, (THETA_WIDTH, h)).into_drawing_area();
+    draw_theta(&root, group, rows)?;
     root.present()?;
     Ok(())
 }
 
-/// The matrix `Theta_ik = L(X_f^i, Gamma_k) / L(X0, Gamma_k)` of one group of jobs: a row per
-/// job (`rows`: its name and its five values), coloured by `log10 Theta` on the diverging
-/// map (blue below 1, red above; grey when not measured).
-pub fn theta_figure(path: &Path, group: &str, rows: &[(String, [f64; 5])]) -> Drawn {
-    let h = 140 + 90 * rows.len() as u32;
-    let root = BitMapBackend::new(path, (1100, h)).into_drawing_area();
+/// The decades of the Θ colour scale: floor and ceiling of `log10 Theta` over the finite
+/// positive values, at least one apart, `(-1, 0)` when none.
+fn theta_decades(rows: &[(String, [f64; 5])]) -> (i32, i32) {
+    let logs = rows
+        .iter()
+        .flat_map(|r| r.1.iter())
+        .filter(|v| v.is_finite() && **v > 0.0)
+        .map(|v| v.log10());
+    let (lo, hi) = logs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| {
+        (a.min(l), b.max(l))
+    });
+    if !lo.is_finite() {
+        return (-1, 0);
+    }
+    let (lo, hi) = (lo.floor() as i32, hi.ceil() as i32);
+    (lo, hi.max(lo + 1))
+}
+
+fn draw_theta<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    group: &str,
+    rows: &[(String, [f64; 5])],
+) -> Drawn
+where
+    DB::ErrorType: 'static,
+{
     root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
+    let (w, _) = root.dim_in_pixel();
+    let (left, bar) = root.split_horizontally(w - THETA_BAR_W);
+    let mut chart = ChartBuilder::on(&left)
         .caption(format!("Θ = L(X_f^i, Γk) / L(X0, Γk), {group}"), (FONT, 26))
         .margin(15)
-        .x_label_area_size(40)
+        .x_label_area_size(60)
         .y_label_area_size(330)
         .build_cartesian_2d(-0.5..4.5, -0.5..(rows.len() as f64 - 0.5))?;
     let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
@@ -112,32 +352,36 @@ pub fn theta_figure(path: &Path, group: &str, rows: &[(String, [f64; 5])]) -> Dr
         .disable_mesh()
         .x_labels(5)
         .y_labels(nr)
+        .x_desc("band Γk: Ω ∈ [0, 2), μ/π ∈ [0.2(k−1), 0.2k)")
         .x_label_formatter(&|v: &f64| format!("Γ{}", v.round() as i64 + 1))
         .y_label_formatter(&|v: &f64| {
             let i = nr.saturating_sub(1 + v.round().max(0.0) as usize);
             names.get(i).cloned().unwrap_or_default()
         })
         .label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
         .draw()?;
+    let (low, high) = theta_decades(rows);
+    let span = f64::from(high - low);
     for (r, (_, t)) in rows.iter().enumerate() {
         let y = (nr - 1 - r) as f64;
         for (k, &v) in t.iter().enumerate() {
             let x = k as f64;
-            // log10 Theta over [-2, 2] onto the diverging map: blue below 1, red above.
-            let s = if v > 0.0 {
-                (0.5 + v.log10() / 4.0).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let [cr, cg, cb] = if v.is_finite() {
-                crate::colormap::seismic(s)
+            let rgb = if v.is_finite() && v > 0.0 {
+                crate::colormap::viridis((v.log10() - f64::from(low)) / span)
             } else {
                 [200, 200, 200]
             };
+            let [cr, cg, cb] = rgb;
             chart.draw_series(std::iter::once(Rectangle::new(
                 [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
                 RGBColor(cr, cg, cb).filled(),
             )))?;
+            let ink = if crate::colormap::is_dark(rgb) {
+                WHITE
+            } else {
+                BLACK
+            };
             chart.draw_series(std::iter::once(Text::new(
                 if v.is_finite() {
                     format!("{v:.3}")
@@ -145,11 +389,11 @@ pub fn theta_figure(path: &Path, group: &str, rows: &[(String, [f64; 5])]) -> Dr
                     "–".into()
                 },
                 (x - 0.15, y + 0.05),
-                (FONT, 20).into_font(),
+                (FONT, 20).into_font().color(&ink),
             )))?;
         }
     }
-    root.present()?;
+    crate::colour_bar(&bar, (low, high), (55, 60), (18, 20), "Θ (log scale)")?;
     Ok(())
 }
 
@@ -222,4 +466,198 @@ pub fn lines_figure(
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn png_size(path: &Path) -> (u32, u32) {
+        let bytes = std::fs::read(path).expect("read");
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+        (be(&bytes[16..20]), be(&bytes[20..24]))
+    }
+
+    fn pixel(buf: &[u8], w: u32, x: i32, y: i32) -> [u8; 3] {
+        let i = 3 * (y as usize * w as usize + x as usize);
+        [buf[i], buf[i + 1], buf[i + 2]]
+    }
+
+    fn trace(values: &[f64]) -> Vec<TracePoint> {
+        values
+            .iter()
+            .enumerate()
+            .map(|(i, &value)| TracePoint {
+                value,
+                search: if i < 4 {
+                    "screen".into()
+                } else {
+                    format!("polish {}", i % 2)
+                },
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_objective_stays_inside_its_frame() {
+        assert!(crate::register_font());
+        // Values far outside any sensible axis: 1e40 above, NaN, infinities and negatives
+        // that a log axis cannot show.
+        let values = [
+            1.0,
+            1e40,
+            0.5,
+            f64::NAN,
+            0.2,
+            f64::INFINITY,
+            -3.0,
+            1e38,
+            0.01,
+            f64::NEG_INFINITY,
+            1e40,
+            0.004,
+        ];
+        let (w, h) = JOB_FIGURE_SIZE;
+        let mut buf = vec![0u8; (w * h * 3) as usize];
+        let frame = {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            let f = draw_job(
+                &root,
+                "clip",
+                10,
+                2..6,
+                [0.4, 1.6],
+                Some(&[0.4, 1.6, 1.0, 0.7]),
+                &trace(&values),
+            )
+            .expect("draw");
+            root.present().expect("present");
+            f
+        };
+        // The axis starts at the lowest value's decade and spans at most TRACE_DECADES.
+        assert!(
+            frame.y.0 < 0.004f64.log10() && frame.y.0 > -4.0,
+            "{:?}",
+            frame.y
+        );
+        assert!(frame.y.1 <= -3.0 + f64::from(TRACE_DECADES) + 1.0);
+        let (px, py) = frame.pixels.clone();
+        // The gap above the frame (under the caption) and right of it: background only.
+        // The frame line itself is 1 px on the area's edge; start 2 px out.
+        for x in px.start..px.end {
+            for y in (py.start - 6)..(py.start - 1) {
+                assert_eq!(
+                    pixel(&buf, w, x, y),
+                    [255, 255, 255],
+                    "drawn above at ({x}, {y})"
+                );
+            }
+        }
+        for x in (px.end + 1)..(w as i32) {
+            for y in py.start..py.end {
+                assert_eq!(
+                    pixel(&buf, w, x, y),
+                    [255, 255, 255],
+                    "drawn right at ({x}, {y})"
+                );
+            }
+        }
+        // The best so far is drawn: black at the last evaluation's best.
+        let (bx, by) = frame.to_pixel(10.0, 0.01f64.log10());
+        let black = (-2..=2).any(|d| pixel(&buf, w, bx, by + d) == [0, 0, 0]);
+        assert!(black, "no best-so-far line at ({bx}, {by})");
+        // A screen point, in the first search colour.
+        let (sx, sy) = frame.to_pixel(2.0, 0.5f64.log10());
+        assert_eq!(pixel(&buf, w, sx, sy), [0, 114, 178]);
+    }
+
+    #[test]
+    fn every_chart_kind_draws_at_its_size() {
+        assert!(crate::register_font());
+        let keep = std::env::var_os("PLOT_TEST_OUT");
+        let dir = keep.clone().map_or_else(
+            || std::env::temp_dir().join(format!("plot-charts-{}", std::process::id())),
+            std::path::PathBuf::from,
+        );
+        std::fs::create_dir_all(&dir).expect("dir");
+        let job = dir.join("job.png");
+        job_figure(
+            &job,
+            "j",
+            12,
+            3..7,
+            [0.4, 1.6],
+            None,
+            &trace(&[1.0, 0.5, 0.7, 0.3, 0.2, 0.25, 0.1]),
+        )
+        .expect("job");
+        assert_eq!(png_size(&job), JOB_FIGURE_SIZE);
+        // An empty trace still draws.
+        job_figure(&job, "j", 12, 3..7, [0.4, 1.6], None, &[]).expect("empty job");
+
+        let theta = dir.join("theta.png");
+        let rows = vec![
+            ("a (Γ1)".to_owned(), [0.05, 1.2, 0.9, 2.0, f64::NAN]),
+            ("b (Γ4)".to_owned(), [1.1, 0.8, 0.3, 0.01, 1.0]),
+        ];
+        theta_figure(&theta, "P", &rows).expect("theta");
+        assert_eq!(png_size(&theta), (THETA_WIDTH, 140 + 90 * 2));
+        assert_eq!(theta_decades(&rows), (-2, 1));
+
+        let lines = dir.join("lines.png");
+        lines_figure(
+            &lines,
+            "t",
+            "x (m)",
+            "y (s)",
+            &[("l".to_owned(), vec![(0.0, 1.0), (1.0, 2.0)])],
+            &[(0.5, 1.5)],
+        )
+        .expect("lines");
+        assert_eq!(png_size(&lines), (1000, 700));
+        let clipped = dir.join("job-clipped.png");
+        let far = [1.0, 1e40, 0.5, f64::NAN, 0.2, -3.0, 1e38, 0.01, 1e40, 0.004];
+        job_figure(
+            &clipped,
+            "far",
+            10,
+            2..6,
+            [0.4, 1.6],
+            Some(&[0.4, 1.6, 1.0, 0.7]),
+            &trace(&far),
+        )
+        .expect("far");
+        if keep.is_none() {
+            std::fs::remove_dir_all(&dir).ok();
+        }
+    }
+
+    #[test]
+    fn the_theta_chart_has_a_colour_bar() {
+        assert!(crate::register_font());
+        let rows = vec![("a".to_owned(), [0.01, 0.1, 1.0, 10.0, 1.0])];
+        let (w, h) = (THETA_WIDTH, 140 + 90);
+        let mut buf = vec![0u8; (w * h * 3) as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            draw_theta(&root, "g", &rows).expect("draw");
+            root.present().expect("present");
+        }
+        // The bar's column, right of the matrix: its top is viridis' top, its bottom the
+        // bottom (within the 2 px frame and a 120 px bar's steps).
+        let x = (w - THETA_BAR_W + 40) as i32;
+        let column: Vec<[u8; 3]> = (0..h as i32).map(|y| pixel(&buf, w, x, y)).collect();
+        let has = |c: [u8; 3]| {
+            column.iter().any(|p| {
+                p.iter()
+                    .zip(c)
+                    .all(|(&a, b)| (i32::from(a) - i32::from(b)).abs() <= 16)
+            })
+        };
+        assert!(
+            has(crate::colormap::viridis(1.0)) && has(crate::colormap::viridis(0.0)),
+            "{column:?}"
+        );
+    }
 }

@@ -24,7 +24,7 @@ use worker::wire::{self, EvaluationInput};
 pub struct Args {
     /// The evaluation request (API.md `POST /v1/evaluate` body).
     request: PathBuf,
-    /// Also draw the forward spectrum as a PNG.
+    /// Also draw the forward spectrum as a PNG, the request's bands outlined.
     #[arg(long, value_name = "FILE")]
     spectrum_png: Option<PathBuf>,
     /// Also write the recorded layer velocities as CSV (`t,v0,...,v{2N-1}`, s and m/s).
@@ -88,7 +88,8 @@ fn evaluate_request(args: &Args) -> Result<String, Failure> {
 
     if let Some(png) = &args.spectrum_png {
         let grid = ev.spectrum.energy(Direction::Forward);
-        spectrum_png(png, &grid, &PlotInfo::of(&prep)).map_err(|e| match e {
+        // The bands of the request, outlined where they are.
+        spectrum_png(png, &grid, &PlotInfo::of(&prep), &input.bands).map_err(|e| match e {
             Error::Invalid { rule, .. } => Failure::Input(format!("--spectrum-png: {rule}")),
             e => Failure::from(e),
         })?;
