@@ -547,14 +547,19 @@ async fn campaign_over_rest_runs_once_and_reports() {
         assert!(md.contains(&format!("({png})")), "{png} not linked:\n{md}");
     }
 
-    // A job's report: the one-job campaign plus the run folder.
+    // A job's report: the folder `coordinator run` writes, titled as the job.
     let (s, content_type, bytes) = api
         .get_bytes(&format!("/v1/jobs/{}/report", job_ids[1]))
         .await;
     assert_eq!((s, content_type.as_str()), (200, "application/x-tar"));
     let files = untar(&bytes);
     let md = String::from_utf8(files["README.md"].clone()).expect("utf-8");
-    assert!(md.contains("| P-G4 |"), "{md}");
+    assert!(md.starts_with("# Job `P-G4`"), "{md}");
+    let mut names: Vec<&String> = files.keys().collect();
+    names.sort();
+    let mut expected: Vec<String> = coordinator::report::job_files("P-G4").into();
+    expected.sort();
+    assert_eq!(names, expected.iter().collect::<Vec<_>>());
     for png in ["job-P-G4.png", "spectrum.png"] {
         assert!(
             files.get(png).is_some_and(|d| d.starts_with(PNG)),
@@ -571,11 +576,11 @@ async fn campaign_over_rest_runs_once_and_reports() {
         csv.lines().count() as u64,
         1 + result["nfev"].as_u64().expect("nfev")
     );
-    // The coordinator never simulates: the best point's spectrum was asked of the worker,
-    // once, and kept; a second report draws the stored answer, the same picture, and asks
-    // the worker nothing.
+    // The coordinator never simulates: the best point's spectrum and the homogeneous
+    // column's were asked of the worker, once each, and kept; a second report draws the
+    // stored answers, the same picture, and asks the worker nothing.
     let after_report = support::simulations(&w.url).await;
-    assert_eq!(after_report, sims + 1);
+    assert_eq!(after_report, sims + 2);
     let (s, _, bytes) = api
         .get_bytes(&format!("/v1/jobs/{}/report", job_ids[1]))
         .await;

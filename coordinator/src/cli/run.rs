@@ -296,7 +296,7 @@ async fn finish(app: &App, id: &str, report_dir: &Path, json: bool) -> ExitCode 
         );
         return ExitCode::from(1);
     }
-    match coordinator::report::write(app.store(), Some(app.pool()), id, report_dir).await {
+    match coordinator::report::write(app.store(), Some(app.pool()), id, report_dir, "").await {
         Ok(r) => {
             if !json {
                 let spec = JobSpec::from_stored(&job.spec).ok();

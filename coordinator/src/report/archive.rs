@@ -12,7 +12,6 @@ use tokio::sync::Semaphore;
 use crate::campaign::Campaign;
 use crate::error::{Error, Result};
 use crate::pool::Pool;
-use crate::spec::JobSpec;
 use crate::store::Store;
 
 /// Reports (`GET .../report`) generated at once; more wait for a turn.
@@ -64,13 +63,18 @@ pub fn tar_dir(dir: &Path) -> Result<Vec<u8>> {
     Ok(builder.into_inner()?)
 }
 
-/// What one archive holds: the report of `campaign` with these jobs, and for a job's
-/// archive also that job's `coordinator run` folder.
-struct Plan {
-    campaign: Campaign,
-    found: Vec<Option<crate::store::JobRecord>>,
-    origin: String,
-    job: Option<String>,
+/// What one archive holds: the report of `campaign` with these jobs, or a job's report
+/// (the folder `coordinator run` writes, [`super::write`]).
+enum Plan {
+    Campaign {
+        campaign: Campaign,
+        found: Vec<Option<crate::store::JobRecord>>,
+        origin: String,
+    },
+    Job {
+        id: String,
+        origin: String,
+    },
 }
 
 impl Reports {
@@ -97,19 +101,22 @@ impl Reports {
         tokio::spawn(async move {
             let _permit = permit;
             let dir = tempfile::tempdir()?;
-            let w = super::campaign::write_jobs(
-                &store,
-                &plan.campaign,
-                plan.found,
-                dir.path(),
-                &plan.origin,
-            )
-            .await?;
-            for (file, why) in &w.failed {
-                tracing::warn!(%file, error = %why, "report figure not drawn");
-            }
-            if let Some(id) = &plan.job {
-                super::write(&store, Some(&pool), id, dir.path()).await?;
+            match plan {
+                Plan::Job { id, origin } => {
+                    super::write(&store, Some(&pool), &id, dir.path(), &origin).await?;
+                }
+                Plan::Campaign {
+                    campaign,
+                    found,
+                    origin,
+                } => {
+                    let w =
+                        super::campaign::write_jobs(&store, &campaign, found, dir.path(), &origin)
+                            .await?;
+                    for (file, why) in &w.failed {
+                        tracing::warn!(%file, error = %why, "report figure not drawn");
+                    }
+                }
             }
             let path = dir.path().to_owned();
             let bytes = tokio::task::spawn_blocking(move || tar_dir(&path))
@@ -148,22 +155,19 @@ impl Reports {
             super::campaign::sanitize(&rec.name)
         );
         let bytes = self
-            .archive(Plan {
+            .archive(Plan::Campaign {
                 campaign,
                 found,
                 origin,
-                job: None,
             })
             .await?;
         Ok(Archive { file_name, bytes })
     }
 
-    /// `GET /v1/jobs/{id}/report`: job `id` reported as a one-job campaign plus its
-    /// `coordinator run` folder (`result.json`, `evaluations.csv`, `spectrum.png` once it has
-    /// a best point), whatever its state.
+    /// `GET /v1/jobs/{id}/report`: job `id`'s report, the files `coordinator run` writes
+    /// ([`super::job_files`]), whatever its state.
     pub async fn job_archive(&self, id: &str) -> Result<Archive> {
         let job = self.store.existing_job(id).await?;
-        let campaign = Campaign::single(job.name.clone(), JobSpec::from_stored(&job.spec)?);
         let origin = format!(
             "Job `{}` of the coordinator; report made {}.",
             job.id,
@@ -171,11 +175,9 @@ impl Reports {
         );
         let file_name = format!("job-{}-report.tar", super::campaign::sanitize(&job.id));
         let bytes = self
-            .archive(Plan {
-                campaign,
-                found: vec![Some(job)],
+            .archive(Plan::Job {
+                id: job.id.clone(),
                 origin,
-                job: Some(id.to_owned()),
             })
             .await?;
         Ok(Archive { file_name, bytes })

@@ -55,7 +55,7 @@ struct JobData {
     paper_delta: Option<f64>,
     spec: JobSpec,
     view: Option<proto::Job>,
-    values: Vec<f64>,
+    trace: Vec<plot::charts::TracePoint>,
     worker_s: f64,
     wall_s: Option<f64>,
     /// `L(X_f, Gamma_k) / L(X0, Gamma_k)`, k = 1..5, when stored.
@@ -76,7 +76,7 @@ async fn job_data(
         paper_delta: c.paper_delta,
         spec: c.spec.clone(),
         view: None,
-        values: Vec::new(),
+        trace: Vec::new(),
         worker_s: 0.0,
         wall_s: None,
         theta: None,
@@ -92,10 +92,10 @@ async fn job_data(
         let Some(last) = page.last() else { break };
         after = Some(last.seq);
         for r in &page {
-            d.values.push(r.value);
             d.worker_s += r.elapsed_s;
         }
     }
+    d.trace = super::trace(store, &rec.id).await?;
     if let (Some(a), Some(b)) = (
         proto::timestamp::epoch_seconds(&rec.created_at),
         proto::timestamp::epoch_seconds(&rec.updated_at),
@@ -301,9 +301,9 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
             crystal,
             j.spec.request.experiment.density_range,
             j.final_densities.as_deref(),
-            &j.values,
+            &j.trace,
         ) {
-            Ok(()) => {
+            Ok(_) => {
                 let _ = writeln!(md, "### {}\n\n![{}]({file})\n", j.entry, j.entry);
                 w.figures.push(path);
             }
@@ -369,7 +369,7 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
 
 /// `s` with every character but ASCII letters, digits, `-`, `_` and `.` replaced by `_`
 /// (file names of figures and archives).
-pub(crate) fn sanitize(s: &str) -> String {
+pub fn sanitize(s: &str) -> String {
     s.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
@@ -432,6 +432,14 @@ fn fixed_sections(
         return;
     }
     let _ = writeln!(md, "## Spectra\n");
+    // The searches' bands, outlined on every spectrum (each once).
+    let mut search_bands: Vec<proto::Band> = Vec::new();
+    for j in &campaign.jobs {
+        let b = j.spec.request.band;
+        if !search_bands.iter().any(|s| crate::spec::same_band(s, &b)) {
+            search_bands.push(b);
+        }
+    }
     for (f, r) in &loaded {
         let Some((answer, spec)) = r.as_ref().and_then(|r| r.spectrum.as_ref().map(|s| (r, s)))
         else {
@@ -439,7 +447,7 @@ fn fixed_sections(
         };
         let file = format!("spectrum-{}.png", sanitize(&f.id));
         let path = out.join(&file);
-        match super::spectrum_png(&path, &f.experiment, answer) {
+        match super::spectrum_png(&path, &f.experiment, answer, &search_bands) {
             Ok(()) => {
                 let (lo, hi) = plot::decades(&super::grid_of(spec));
                 let _ = writeln!(
@@ -625,8 +633,8 @@ fn fig6(
         match plot::charts::lines_figure(
             &path,
             &format!("Suppression depth vs {}", rf.id),
-            "Ω = ω / ω_ref",
-            "decades",
+            "frequency Ω = ω / ω_ref",
+            "suppression depth (decades)",
             &curves,
             &[],
         ) {
@@ -722,10 +730,12 @@ fn fig2(
                 vec![(x0, b + s * x0), (x1, b + s * x1)],
             ));
         }
-        let xlabel = if p == "poisson" {
-            "log10 1/(1-ν²)".to_string()
-        } else {
-            format!("log10 {p}")
+        let xlabel = match p {
+            "poisson" => "log10 1/(1 − ν²)  (ν dimensionless)".to_string(),
+            "density" => "log10 density ρ  (kg/m³)".to_string(),
+            "young" => "log10 Young's modulus E  (Pa)".to_string(),
+            "stress" => "log10 confining stress σ  (Pa)".to_string(),
+            _ => format!("log10 {p}"),
         };
         let file = format!("fig2-{}.png", sanitize(p));
         let path = out.join(&file);

@@ -3,7 +3,12 @@
 //! simulation, a job's best point's spectrum, is asked of the worker pool
 //! (`"spectrum": true`) the first time a report needs it and kept in the `spectra` table.
 //!
-//! - This file: the folder `coordinator run` writes for a finished job ([`write`]):
+//! - This file: the report of one job ([`write`]), the same folder whoever asks
+//!   (`coordinator run` when its job ends, `coordinator report JOB-FILE|--job ID`,
+//!   `GET /v1/jobs/{id}/report`), its files named by [`job_files`]:
+//!   - `README.md`: the job titled as a job: what it was asked (experiment, band, search),
+//!     what it found (baseline, δ, the suppression in the band in dB, densities), the
+//!     figures;
 //!   - `result.json`: the job as `GET /v1/jobs/{id}` shows it (result included);
 //!   - `evaluations.csv`: every evaluation, header
 //!     `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},created_at,phase,start,step,g0..g{n-1}`
@@ -12,8 +17,9 @@
 //!     when none was computed);
 //!   - `job-NAME.png`: the density profile and the objective trace, as the campaign report
 //!     draws a job (Figs. 4/5 A, B);
-//!   - `spectrum.png`: the forward spectrum of the best point found (`best.densities`),
-//!     drawn from the stored answer ([`best_spectrum`]).
+//!   - `spectrum.png`: the forward spectrum of the best point found (`best.densities`)
+//!     beside the homogeneous column's, on one colour scale, the job's band outlined and
+//!     the suppression in it stated, drawn from stored answers ([`best_spectrum`]).
 //! - [`campaign`]: the campaign report (`coordinator report`): Markdown and PNG figures.
 //! - [`archive`]: the report archives of the REST API, one tar each, made by [`Reports`].
 //!
@@ -42,15 +48,41 @@ pub const SPECTRUM_WAIT: Duration = Duration::from_secs(300);
 pub struct Report {
     /// The folder.
     pub dir: PathBuf,
+    /// `README.md`.
+    pub markdown: PathBuf,
     /// `result.json`.
     pub result: PathBuf,
     /// `evaluations.csv`.
     pub evaluations: PathBuf,
-    /// `spectrum.png`, when a best point exists and it could be drawn.
+    /// `spectrum.png`, when a best point exists and its spectrum could be drawn.
     pub spectrum: Option<PathBuf>,
     /// `job-NAME.png`: the density profile and the objective trace (Figs. 4/5 A, B, as
     /// `coordinator report` draws them), when it could be drawn.
     pub figure: Option<PathBuf>,
+}
+
+/// The files of a job's report, [`write`]'s whoever asks: `README.md`, `result.json`,
+/// `evaluations.csv`, `job-NAME.png` and `spectrum.png` (the last once the job has a best
+/// point whose spectrum is stored or can be asked of the pool).
+pub fn job_files(job_name: &str) -> [String; 5] {
+    [
+        "README.md".to_owned(),
+        "result.json".to_owned(),
+        "evaluations.csv".to_owned(),
+        job_figure_name(job_name),
+        "spectrum.png".to_owned(),
+    ]
+}
+
+fn job_figure_name(job_name: &str) -> String {
+    format!("job-{}.png", campaign::sanitize(job_name))
+}
+
+/// The suppression in the band in decibels: `10 log10(L_best / L_homogeneous)`, from the
+/// stored band energies (the job's best value is `delta = L_best / L(X0)`). `None` when
+/// `delta` is not finite and positive.
+pub fn suppression_db(delta: f64) -> Option<f64> {
+    (delta.is_finite() && delta > 0.0).then(|| 10.0 * delta.log10())
 }
 
 /// The job's evaluations as CSV ([`csv::Columns`] without the stripes).
@@ -72,9 +104,17 @@ pub async fn evaluations_csv(store: &Store, job_id: &str, dimension: usize) -> R
     Ok(out)
 }
 
-/// Writes the report of job `job_id` into `dir` (created if needed). `pool`: where to ask
-/// for the best point's spectrum when it is not stored (none: draw it only if stored).
-pub async fn write(store: &Store, pool: Option<&Pool>, job_id: &str, dir: &Path) -> Result<Report> {
+/// Writes the report of job `job_id` into `dir` (created if needed): the files of
+/// [`job_files`]. `pool`: where to ask for the best point's and the homogeneous column's
+/// spectra when they are not stored (none: draw them only if stored). `origin`: a line of
+/// Markdown under the title saying where the data comes from (empty: none).
+pub async fn write(
+    store: &Store,
+    pool: Option<&Pool>,
+    job_id: &str,
+    dir: &Path,
+    origin: &str,
+) -> Result<Report> {
     let job = store.existing_job(job_id).await?;
     let spec = JobSpec::from_stored(&job.spec)?;
     let view = crate::jobs::view::stored_view(store, &job).await?;
@@ -92,21 +132,48 @@ pub async fn write(store: &Store, pool: Option<&Pool>, job_id: &str, dir: &Path)
     let mut spectrum = None;
     if let Some(best) = &view.best {
         if let Some(answer) = best_spectrum(store, pool, job_id, &spec, &best.densities).await? {
+            let ones = vec![1.0; spec.dimension];
+            let homogeneous = if best.densities == ones {
+                None
+            } else {
+                best_spectrum(store, pool, job_id, &spec, &ones).await?
+            };
             let path = dir.join("spectrum.png");
             let experiment = spec.request.experiment.clone();
+            let band = spec.request.band;
             let target = path.clone();
-            let drawn =
-                tokio::task::spawn_blocking(move || spectrum_png(&target, &experiment, &answer))
-                    .await
-                    .map_err(|e| Error::Internal(format!("spectrum thread: {e}")))?;
+            let delta = best.fun;
+            let drawn = tokio::task::spawn_blocking(move || {
+                job_spectrum_png(
+                    &target,
+                    &experiment,
+                    &band,
+                    &answer,
+                    homogeneous.as_ref(),
+                    delta,
+                )
+            })
+            .await
+            .map_err(|e| Error::Internal(format!("spectrum thread: {e}")))?;
             match drawn {
                 Ok(()) => spectrum = Some(path),
                 Err(e) => tracing::warn!(error = %e, "spectrum.png not written"),
             }
         }
     }
+    let markdown = dir.join("README.md");
+    let md = job_markdown(
+        &job,
+        &spec,
+        &view,
+        origin,
+        figure.is_some(),
+        spectrum.is_some(),
+    );
+    std::fs::write(&markdown, md)?;
     Ok(Report {
         dir: dir.to_owned(),
+        markdown,
         result,
         evaluations,
         spectrum,
@@ -114,8 +181,146 @@ pub async fn write(store: &Store, pool: Option<&Pool>, job_id: &str, dir: &Path)
     })
 }
 
+/// `README.md` of a job's report.
+fn job_markdown(
+    job: &crate::store::JobRecord,
+    spec: &JobSpec,
+    view: &proto::Job,
+    origin: &str,
+    figure: bool,
+    spectrum: bool,
+) -> String {
+    use std::fmt::Write as _;
+    let mut md = String::new();
+    let _ = writeln!(md, "# Job `{}`\n", job.name);
+    let _ = writeln!(
+        md,
+        "Id `{}`, {}; created {}, last changed {}.\n",
+        job.id, view.status, view.created_at, view.updated_at
+    );
+    if !origin.is_empty() {
+        let _ = writeln!(md, "{origin}\n");
+    }
+    let r = &spec.request;
+    let e = &r.experiment;
+    let c = e.column;
+    let band = &r.band;
+    let _ = writeln!(md, "## What it was asked\n");
+    let _ = writeln!(md, "| | |\n|---|---|");
+    let _ = writeln!(
+        md,
+        "| column | K × K × N = {} × {} × {} cells, buffer {}, crystal {}, detector {} |",
+        c.k, c.k, c.n, c.buffer, c.crystal, c.detector
+    );
+    let _ = writeln!(
+        md,
+        "| wave, window, direction, taper | {}, {}, {}, {} |",
+        wire(&e.wave),
+        wire(&e.window),
+        wire(&e.direction),
+        wire(&e.taper)
+    );
+    let _ = writeln!(
+        md,
+        "| band (`Ω = ω / ω_ref`, μ in units of π) | Ω ∈ [{}, {}), μ/π ∈ [{}, {}) |",
+        band.omega[0], band.omega[1], band.mu_over_pi[0], band.mu_over_pi[1]
+    );
+    let _ = writeln!(
+        md,
+        "| relative densities allowed | [{}, {}] |",
+        e.density_range[0], e.density_range[1]
+    );
+    let _ = writeln!(md, "| search | `{}` |", wire(&r.optimizer));
+    let _ = writeln!(md, "| experiment fingerprint | `{}` |\n", spec.fingerprint);
+
+    let _ = writeln!(md, "## What it found\n");
+    let _ = writeln!(md, "| | |\n|---|---|");
+    let fmt = |v: Option<f64>| v.map_or_else(|| "–".to_owned(), |x| format!("{x:.6e}"));
+    let _ = writeln!(
+        md,
+        "| `L(X0, band)`, the homogeneous column's band energy | {} |",
+        fmt(view.baseline)
+    );
+    if let Some(b) = &view.best {
+        let _ = writeln!(md, "| best δ = `L / L(X0)` | {:.6} |", b.fun);
+        let db = suppression_db(b.fun);
+        let _ = writeln!(
+            md,
+            "| suppression in the band, `10 log10 δ` | {} |",
+            db.map_or_else(|| "–".to_owned(), |d| format!("{d:.2} dB"))
+        );
+        let dens: Vec<String> = b.densities.iter().map(|d| format!("{d:.3}")).collect();
+        let _ = writeln!(md, "| best densities | {} |", dens.join(" "));
+    }
+    if let Some(res) = &view.result {
+        let _ = writeln!(md, "| final δ (the result's point) | {:.6} |", res.fun);
+        let dens: Vec<String> = spec
+            .map
+            .densities(&res.x)
+            .iter()
+            .map(|d| format!("{d:.3}"))
+            .collect();
+        let _ = writeln!(
+            md,
+            "| final densities (drawn in panel A) | {} |",
+            dens.join(" ")
+        );
+    }
+    let _ = writeln!(md, "| evaluations | {} |", view.nfev);
+    if let Some(err) = &view.error {
+        let _ = writeln!(md, "| error | {} |", err.replace('|', "\\|"));
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "## Figures\n");
+    if spectrum {
+        let _ = writeln!(
+            md,
+            "Forward spectrum of the best crystal beside the homogeneous column's, one colour \
+             scale, the band outlined:\n\n![spectrum](spectrum.png)\n"
+        );
+    } else {
+        let _ = writeln!(
+            md,
+            "No spectrum: no best point yet, or its spectrum is not stored and no worker was \
+             asked (`coordinator run` and `GET /v1/jobs/{{id}}/report` ask one).\n"
+        );
+    }
+    if figure {
+        let f = job_figure_name(&job.name);
+        let _ = writeln!(
+            md,
+            "(A) the densities along the column, (B) the objective of every evaluation, one \
+             colour per search, the best so far in black:\n\n![{}]({f})\n",
+            job.name
+        );
+    }
+    let _ = writeln!(
+        md,
+        "Files: `result.json` (the job as the API shows it), `evaluations.csv` (every \
+         evaluation)."
+    );
+    md
+}
+
+/// A wire value as its JSON text without quotes (`"P"` is `P`), for the Markdown.
+fn wire<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v)
+        .map(|s| s.trim_matches('"').to_owned())
+        .unwrap_or_default()
+}
+
+/// The label of a trace point's search: `screen`, or the phase with its start when the
+/// phase ran several (`polish 2`).
+fn search_label(phase: proto::Phase, start: u64, several: bool) -> String {
+    if several {
+        format!("{} {start}", phase.as_str())
+    } else {
+        phase.as_str().to_owned()
+    }
+}
+
 /// Draws `job-NAME.png` into `dir`: the result's densities (else the best so far's) and
-/// every value in seq order.
+/// every value in seq order, coloured by search.
 async fn job_figure(
     store: &Store,
     job: &crate::store::JobRecord,
@@ -123,20 +328,13 @@ async fn job_figure(
     view: &proto::Job,
     dir: &Path,
 ) -> Result<Option<PathBuf>> {
-    let mut values = Vec::new();
-    let mut after = None;
-    loop {
-        let page = store.evaluations(&job.id, after, MAX_PAGE).await?;
-        let Some(last) = page.last() else { break };
-        after = Some(last.seq);
-        values.extend(page.iter().map(|r| r.value));
-    }
+    let trace = trace(store, &job.id).await?;
     let densities = match (&view.result, &view.best) {
         (Some(r), _) => Some(spec.map.densities(&r.x)),
         (None, Some(b)) => Some(b.densities.clone()),
         (None, None) => None,
     };
-    let path = dir.join(format!("job-{}.png", campaign::sanitize(&job.name)));
+    let path = dir.join(job_figure_name(&job.name));
     let experiment = &spec.request.experiment;
     let c = experiment.column;
     let range = experiment.density_range;
@@ -152,8 +350,9 @@ async fn job_figure(
             (1 + c.buffer)..(1 + c.buffer + c.crystal),
             range,
             densities.as_deref(),
-            &values,
+            &trace,
         )
+        .map(|_| ())
         .map_err(|e| e.to_string())
     })
     .await
@@ -165,6 +364,34 @@ async fn job_figure(
             None
         }
     })
+}
+
+/// Every value of job `job_id` in seq order with the search that asked for it.
+pub(crate) async fn trace(store: &Store, job_id: &str) -> Result<Vec<plot::charts::TracePoint>> {
+    let mut rows = Vec::new();
+    let mut after = None;
+    loop {
+        let page = store.evaluations(job_id, after, MAX_PAGE).await?;
+        let Some(last) = page.last() else { break };
+        after = Some(last.seq);
+        rows.extend(page.iter().map(|r| (r.value, r.phase, r.start)));
+    }
+    let several = |phase: proto::Phase| {
+        let mut starts = rows.iter().filter(|r| r.1 == phase).map(|r| r.2);
+        let first = starts.next();
+        starts.any(|s| Some(s) != first)
+    };
+    let many: Vec<proto::Phase> = proto::Phase::ALL
+        .into_iter()
+        .filter(|&p| several(p))
+        .collect();
+    Ok(rows
+        .iter()
+        .map(|&(value, phase, start)| plot::charts::TracePoint {
+            value,
+            search: search_label(phase, start, many.contains(&phase)),
+        })
+        .collect())
 }
 
 /// The worker's full answer (spectrum included) for `densities` of job `job_id`'s
@@ -223,11 +450,13 @@ pub async fn best_spectrum(
 }
 
 /// Draws the forward spectrum of a worker's `answer` for `experiment` to `path`, with the
-/// homogeneous branch at the answer's `equilibrium_overlap` (nothing simulated here).
+/// homogeneous branch at the answer's `equilibrium_overlap` and `bands` outlined (nothing
+/// simulated here).
 pub fn spectrum_png(
     path: &Path,
     experiment: &proto::Experiment,
     answer: &proto::EvaluationResponse,
+    bands: &[proto::Band],
 ) -> std::result::Result<(), String> {
     let grid = answer
         .spectrum
@@ -235,7 +464,64 @@ pub fn spectrum_png(
         .map(grid_of)
         .ok_or("the answer carries no spectrum")?;
     let info = plot_info(experiment, answer.equilibrium_overlap)?;
-    plot::spectrum_png(path, &grid, &info).map_err(|e| e.to_string())
+    let bands: Vec<physics::spectrum::Band> = bands.iter().map(band_of).collect();
+    plot::spectrum_png(path, &grid, &info, &bands)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+/// A job's `spectrum.png`: the best crystal's spectrum (`best`) beside the homogeneous
+/// column's (`homogeneous`, when stored) on one colour scale, `band` outlined on both, and
+/// the suppression in the band, `10 log10 delta` dB, under the title.
+pub fn job_spectrum_png(
+    path: &Path,
+    experiment: &proto::Experiment,
+    band: &proto::Band,
+    best: &proto::EvaluationResponse,
+    homogeneous: Option<&proto::EvaluationResponse>,
+    delta: f64,
+) -> std::result::Result<(), String> {
+    let grid = |a: &proto::EvaluationResponse| {
+        a.spectrum
+            .as_ref()
+            .map(grid_of)
+            .ok_or("the answer carries no spectrum")
+    };
+    let best_grid = grid(best)?;
+    let homogeneous_grid = homogeneous.map(grid).transpose()?;
+    let info = plot_info(experiment, best.equilibrium_overlap)?;
+    let best_caption = format!("best crystal, δ = L / L(X0) = {delta:.4}");
+    let mut panels = vec![plot::Panel {
+        grid: &best_grid,
+        caption: &best_caption,
+    }];
+    if let Some(g) = &homogeneous_grid {
+        panels.push(plot::Panel {
+            grid: g,
+            caption: "homogeneous column (all densities 1)",
+        });
+    }
+    let note = vec![match suppression_db(delta) {
+        Some(db) => format!(
+            "suppression in the {}: 10 log₁₀(L_best / L_homogeneous) = {db:.1} dB",
+            plot::band_label(&band_of(band))
+        ),
+        None => format!(
+            "{}: no finite suppression",
+            plot::band_label(&band_of(band))
+        ),
+    }];
+    plot::spectra_png(path, &panels, &info, &[band_of(band)], &note)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+/// A wire band as the plot's.
+fn band_of(b: &proto::Band) -> physics::spectrum::Band {
+    physics::spectrum::Band {
+        omega: (b.omega[0], b.omega[1]),
+        mu_over_pi: (b.mu_over_pi[0], b.mu_over_pi[1]),
+    }
 }
 
 /// The wire grid as the plot's: the spacings from the axes themselves.
