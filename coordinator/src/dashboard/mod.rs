@@ -142,7 +142,9 @@ mod tests {
         // app.js's imports are preloaded beside it (no waterfall before the first paint).
         for (name, _) in MODULES.iter().filter(|(n, _)| *n != "app.js") {
             assert!(
-                INDEX_HTML.contains(&format!(r#"<link rel="modulepreload" href="/assets/{name}">"#)),
+                INDEX_HTML.contains(&format!(
+                    r#"<link rel="modulepreload" href="/assets/{name}">"#
+                )),
                 "index.html does not preload {name}"
             );
         }
