@@ -542,28 +542,9 @@ impl Drop for FakeWorker {
 fn serve_fake(mut conn: TcpStream, fault: Fault, n: &AtomicU64, held: &Mutex<Vec<TcpStream>>) {
     let _ = conn.set_read_timeout(Some(Duration::from_secs(30)));
     loop {
-        // Head.
-        let mut head = Vec::new();
-        let mut byte = [0u8; 1];
-        while !head.ends_with(b"\r\n\r\n") {
-            match conn.read(&mut byte) {
-                Ok(1) => head.push(byte[0]),
-                _ => return,
-            }
-        }
-        let head = String::from_utf8_lossy(&head).to_string();
-        let len: usize = head
-            .lines()
-            .find_map(|l| {
-                let (k, v) = l.split_once(':')?;
-                k.eq_ignore_ascii_case("content-length")
-                    .then(|| v.trim().parse().ok())?
-            })
-            .unwrap_or(0);
-        let mut body = vec![0u8; len];
-        if conn.read_exact(&mut body).is_err() {
+        let Some((head, _body)) = read_message(&mut conn) else {
             return;
-        }
+        };
         let path = head.split_whitespace().nth(1).unwrap_or("").to_owned();
         let (status, text) = if path == "/v1/evaluate" {
             n.fetch_add(1, Ordering::Relaxed);
