@@ -951,6 +951,22 @@ fn operations_carry_the_wire_bodies() {
         .map(|k| (k, false))
         .collect()
     );
+    // The spectrum's query: `point`, optional, best (default) or homogeneous.
+    let params = &doc["paths"]["/v1/jobs/{id}/spectrum"]["get"]["parameters"];
+    let point: Vec<&Value> = params
+        .as_array()
+        .expect("parameters")
+        .iter()
+        .filter(|p| p["in"] == "query")
+        .collect();
+    assert_eq!(point.len(), 1, "{params}");
+    assert_eq!(point[0]["name"], "point", "{params}");
+    assert_ne!(point[0]["required"], true, "{params}");
+    assert_eq!(
+        names(&point[0]["schema"]["enum"]),
+        ["best", "homogeneous"].map(str::to_owned).into(),
+        "{params}"
+    );
 }
 
 /// The bounds the services check and JSON Schema can state are in both documents, so that

@@ -253,6 +253,53 @@ async fn csv_best_and_spectrum_read_the_stored_rows() {
     let (_, again) = t.api.get(&format!("/v1/jobs/{id}/spectrum")).await;
     assert_eq!(again, grid);
     assert_eq!(support::simulations(&w.url).await, before + 1);
+    // `?point=best` is the default; `?point=homogeneous` is the homogeneous column's
+    // spectrum, asked once and stored too (the same grid, other energies).
+    let (_, explicit) = t
+        .api
+        .get(&format!("/v1/jobs/{id}/spectrum?point=best"))
+        .await;
+    assert_eq!(explicit, grid);
+    assert_eq!(support::simulations(&w.url).await, before + 1);
+    let (s, homogeneous) = t
+        .api
+        .get(&format!("/v1/jobs/{id}/spectrum?point=homogeneous"))
+        .await;
+    assert_eq!(s, 200, "{homogeneous}");
+    assert_eq!(homogeneous["mu"], grid["mu"]);
+    assert_eq!(homogeneous["omega"], grid["omega"]);
+    assert_eq!(
+        homogeneous["energy"].as_array().map(Vec::len),
+        Some(nm * no)
+    );
+    // One more simulation, unless the best point is the homogeneous column itself (then
+    // it is the stored best spectrum).
+    let same = best["densities"] == json!([1.0, 1.0]);
+    assert_eq!(homogeneous["energy"] == grid["energy"], same);
+    let asked = support::simulations(&w.url).await;
+    assert_eq!(asked, before + if same { 1 } else { 2 });
+    let (_, again) = t
+        .api
+        .get(&format!("/v1/jobs/{id}/spectrum?point=homogeneous"))
+        .await;
+    assert_eq!(again, homogeneous);
+    assert_eq!(support::simulations(&w.url).await, asked);
+    // A strict query: an unknown point or field is a 400 naming it.
+    for q in ["point=x", "point=Best", "points=best", "point=best&x=1"] {
+        let (s, v) = t.api.get(&format!("/v1/jobs/{id}/spectrum?{q}")).await;
+        assert_eq!(
+            (s, v["error"]["code"].as_str()),
+            (400, Some("invalid_request")),
+            "{q}: {v}"
+        );
+        let message = v["error"]["message"].as_str().unwrap_or("");
+        let named = if q.starts_with("point=") {
+            "point"
+        } else {
+            "unknown field"
+        };
+        assert!(message.contains(named), "{q}: {message}");
+    }
 
     // A job with no finite value yet: 404 for both; an unknown job: 404 for all three.
     for path in ["best", "spectrum", "evaluations.csv"] {

@@ -117,3 +117,22 @@ test('numbers are shown with four digits, exponents outside [1e-3, 1e5)', () => 
   assert.equal(lib.fmt(null), '—');
   assert.equal(lib.fmt(Infinity), '∞');
 });
+
+test('the suppression in the band is 10 log10 delta dB, printed with two decimals', () => {
+  assert.equal(lib.suppressionDb(1), 0);
+  assert.equal(lib.suppressionDb(0.01), -20);
+  assert.ok(Math.abs(lib.suppressionDb(0.5) - 10 * Math.log10(0.5)) < 1e-12);
+  assert.equal(lib.suppressionDb(10), 10);
+  for (const bad of [0, -1, NaN, Infinity, null, undefined, '0.5']) assert.equal(lib.suppressionDb(bad), null, String(bad));
+  assert.equal(lib.suppressionText(0.01), 'suppression in the band: -20.00 dB (δ = 0.01)');
+  assert.equal(lib.suppressionText(0.123456789), 'suppression in the band: -9.08 dB (δ = 0.123457)');
+  assert.equal(lib.suppressionText(1), 'suppression in the band: 0.00 dB (δ = 1)');
+  assert.equal(lib.suppressionText(0.99999), 'suppression in the band: -0.00 dB (δ = 0.99999)');
+  assert.equal(lib.suppressionText(null), null);
+});
+
+test('one colour scale: the largest energy over every grid', () => {
+  assert.equal(lib.maxEnergy({ energy: [1, 3, 2] }, { energy: [0, 5] }), 5);
+  assert.equal(lib.maxEnergy({ energy: [0, -1] }, null), 0);
+  assert.equal(lib.maxEnergy(), 0);
+});

@@ -19,7 +19,9 @@ CHROMEDRIVER (default: chromedriver on PATH), PCO_BROWSER_BIG=0 skips the 10,000
 """
 
 import json
+import math
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -404,6 +406,21 @@ def test_a_running_job_live(service, browser):
     assert d.find_elements(By.CSS_SELECTOR, "#trace-legend [data-phase='powell']")
     wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#spectrum[data-grid]"), timeout=60, what="the spectrum")
     assert "Ω = ω / ω_ref" in text_of(d, "#spectrum-note")
+    # Beside it the homogeneous column's, on the same colour scale (the larger maximum of
+    # the two grids the API serves), titled; the suppression in the band is 10 log10 δ dB.
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#spectrum-homogeneous[data-grid]"), timeout=60,
+         what="the homogeneous spectrum")
+    assert text_of(d, "#spectrum-best-panel h4") == "best crystal"
+    assert text_of(d, "#spectrum-homogeneous-panel h4") == "homogeneous column"
+    grid = service.get(f"/v1/jobs/{jid}/spectrum")
+    homogeneous = service.get(f"/v1/jobs/{jid}/spectrum?point=homogeneous")
+    top = max(max(grid["energy"]), max(homogeneous["energy"]))
+    for css in ("#spectrum", "#spectrum-homogeneous"):
+        assert float(d.find_element(By.CSS_SELECTOR, css).get_attribute("data-max")) == top, css
+    line = text_of(d, "#spectrum-suppression")
+    m = re.fullmatch(r"suppression in the band: (-?\d+\.\d\d) dB \(δ = (.+)\)", line)
+    assert m, line
+    assert m.group(1) == f"{10 * math.log10(best['fun']):.2f}", (line, best["fun"])
     # The request panel and the band outline: from the job's request when the coordinator
     # reports one (API.md's job view), else a note and no outline.
     request = final.get("request")
@@ -414,10 +431,14 @@ def test_a_running_job_live(service, browser):
         bands = json.loads(d.find_element(By.ID, "spectrum").get_attribute("data-bands"))
         assert [b["label"] for b in bands] == ["job band Γ2"], bands
         assert_outlined(d, "#spectrum", bands[0])
+        on_homogeneous = json.loads(d.find_element(By.ID, "spectrum-homogeneous").get_attribute("data-bands"))
+        assert on_homogeneous == bands, (on_homogeneous, bands)
+        assert_outlined(d, "#spectrum-homogeneous", on_homogeneous[0])
     else:
         assert d.find_element(By.ID, "request").get_attribute("data-request") == "absent"
         assert "does not report" in text_of(d, "#request-missing")
         assert json.loads(d.find_element(By.ID, "spectrum").get_attribute("data-bands")) == []
+        assert json.loads(d.find_element(By.ID, "spectrum-homogeneous").get_attribute("data-bands")) == []
         assert "no band outlined" in text_of(d, "#spectrum-note")
     # The whole job view in the picture.
     height = js(d, "return document.documentElement.scrollHeight")

@@ -389,26 +389,57 @@ pub(super) async fn job_best(
     Ok(Json(view))
 }
 
-/// The best point's forward spectrum, asked of the pool the first time and kept.
+/// Which point `GET /v1/jobs/{id}/spectrum` draws.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, serde::Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SpectrumPoint {
+    /// The job's best point.
+    #[default]
+    Best,
+    /// The homogeneous column (every relative density 1.0), the reference of the job's
+    /// `delta`.
+    Homogeneous,
+}
+
+/// Query of `GET /v1/jobs/{id}/spectrum`.
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[serde(default, deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct SpectrumQuery {
+    /// `best` (default): the best point's spectrum; `homogeneous`: the homogeneous
+    /// column's (all relative densities 1.0), the reference the job's `delta` divides by.
+    #[param(inline)]
+    pub point: SpectrumPoint,
+}
+
+/// The forward spectrum of the job's best point, or of the homogeneous column
+/// (`?point=homogeneous`), asked of the pool the first time and kept (the report's
+/// `spectrum.png` reads the same stored answers).
 #[utoipa::path(get, path = "/v1/jobs/{id}/spectrum", tag = "jobs",
-    params(("id" = String, Path, description = "Job id")),
+    params(("id" = String, Path, description = "Job id"), SpectrumQuery),
     responses(
-        (status = 200, description = "The best point's forward spectrum", body = proto::SpectrumGrid),
+        (status = 200, description = "The forward spectrum of the point asked", body = proto::SpectrumGrid),
+        (status = 400, description = "Bad query", body = proto::ErrorBody),
         (status = 404, description = "No such job, or no finite value yet", body = proto::ErrorBody),
         (status = 503, description = "No worker answered", body = proto::ErrorBody),
     ))]
 pub(super) async fn job_spectrum(
     State(app): State<App>,
     Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<SpectrumQuery>,
 ) -> Result<Json<proto::SpectrumGrid>> {
     let (spec, best) = best_of(&app, &id).await?;
+    let (densities, what) = match q.point {
+        SpectrumPoint::Best => (best.densities, "best point"),
+        SpectrumPoint::Homogeneous => (spec.homogeneous(), "homogeneous column"),
+    };
     let answer =
-        crate::report::best_spectrum(app.store(), Some(app.pool()), &id, &spec, &best.densities)
+        crate::report::best_spectrum(app.store(), Some(app.pool()), &id, &spec, &densities)
             .await?
             .and_then(|a| a.spectrum)
             .ok_or_else(|| {
                 Error::Unavailable(format!(
-                    "no worker answered for the spectrum of job {id}'s best point"
+                    "no worker answered for the spectrum of job {id}'s {what}"
                 ))
             })?;
     Ok(Json(answer))

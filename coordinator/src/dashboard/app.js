@@ -14,7 +14,7 @@
 import { el, $, badge } from './dom.js';
 import {
   TERMINAL, fmt, fmtTime, methodOf, phaseOf, progressOf, nextBest, jobBands, ownBandRows,
-  seriesColour,
+  seriesColour, maxEnergy, suppressionText,
 } from './lib.js';
 import {
   traceChart, drawProfile, drawStripes, drawSpectrum, thetaCell, renderRequest,
@@ -517,8 +517,10 @@ function jobSkeleton(view, st, base) {
   ui.profile = el('div', { id: 'profile' });
   ui.stripes = el('div', { id: 'stripes' });
   ui.spectrumBox = el('div', { class: 'chart spectrum', id: 'spectrum' });
+  ui.homogeneousBox = el('div', { class: 'chart spectrum', id: 'spectrum-homogeneous' });
+  ui.suppression = el('p', { id: 'spectrum-suppression' });
   ui.spectrumNote = el('p', { class: 'muted small', id: 'spectrum-note' });
-  ui.spectrumButton = el('button', { type: 'button', id: 'spectrum-load', text: 'Draw the best point\'s spectrum' });
+  ui.spectrumButton = el('button', { type: 'button', id: 'spectrum-load', text: 'Draw the spectra' });
 
   ui.cancel.addEventListener('click', () => act(view, ui, st, `${base}/cancel`, ui.cancel));
   ui.resume.addEventListener('click', () => act(view, ui, st, `${base}/resume`, ui.resume).then(() => {
@@ -552,9 +554,12 @@ function jobSkeleton(view, st, base) {
       el('div', { class: 'card' }, el('h3', { text: 'Best crystal: density profile' }), ui.profile),
       el('div', { class: 'card' }, el('h3', { text: 'Best crystal: Θ of its band and the five stripes' }), ui.stripes)),
     el('div', { class: 'card', id: 'spectrum-card' },
-      el('h3', { text: 'Spectrum of the best point (forward), the job\'s band outlined' }),
-      ui.spectrumBox, ui.spectrumNote, ui.spectrumButton));
-  const onResize = () => { ui.trace.draw(); if (st.spectrum) drawSpectrum(ui.spectrumBox, st.spectrum, jobBands(st.job && st.job.request)); };
+      el('h3', { text: 'Spectrum of the best crystal beside the homogeneous column\'s (forward), one colour scale, the job\'s band outlined' }),
+      el('div', { class: 'spectra' },
+        el('div', { class: 'panel', id: 'spectrum-best-panel' }, el('h4', { text: 'best crystal' }), ui.spectrumBox),
+        el('div', { class: 'panel', id: 'spectrum-homogeneous-panel' }, el('h4', { text: 'homogeneous column' }), ui.homogeneousBox)),
+      ui.suppression, ui.spectrumNote, ui.spectrumButton));
+  const onResize = () => { ui.trace.draw(); if (st.spectrum) drawSpectra(ui, st); };
   window.addEventListener('resize', onResize);
   view.onDispose(() => window.removeEventListener('resize', onResize));
   return ui;
@@ -767,20 +772,40 @@ function refreshBest(view, ui, st, base) {
   });
 }
 
+// The best crystal's spectrum and the homogeneous column's, side by side on one colour
+// scale (the largest energy over both), the job's band outlined on both.
+function drawSpectra(ui, st) {
+  const { best, homogeneous } = st.spectrum;
+  const bands = jobBands(st.job && st.job.request);
+  const max = maxEnergy(best, homogeneous);
+  drawSpectrum(ui.spectrumBox, best, bands, max);
+  if (homogeneous) drawSpectrum(ui.homogeneousBox, homogeneous, bands, max);
+}
+
 async function loadSpectrum(view, ui, st, base) {
   ui.spectrumButton.disabled = true;
-  ui.spectrumNote.textContent = 'Asking a worker for the spectrum of the best point (a few seconds the first time)…';
+  ui.spectrumNote.textContent = 'Asking a worker for the spectra of the best point and the homogeneous column (a few seconds the first time)…';
   try {
-    const s = await view.get(`${base}/spectrum`);
+    const [s, h] = await Promise.all([
+      view.get(`${base}/spectrum`),
+      view.get(`${base}/spectrum?point=homogeneous`).catch((e) => {
+        if (isAbort(e) || (e instanceof ApiError && e.status === 401)) throw e;
+        return e;
+      }),
+    ]);
     if (view.dead) return;
-    st.spectrum = s;
-    drawSpectrum(ui.spectrumBox, s, jobBands(st.job && st.job.request));
+    const homogeneous = h instanceof Error ? null : h;
+    st.spectrum = { best: s, homogeneous };
+    drawSpectra(ui, st);
+    if (!homogeneous) ui.homogeneousBox.replaceChildren(errorBox(h));
     const fun = st.job && st.job.best ? st.job.best.fun : null;
+    const line = suppressionText(fun);
+    ui.suppression.textContent = line || 'suppression in the band: — (no finite positive δ)';
     const bands = jobBands(st.job && st.job.request);
     const outline = bands.length
       ? `outlined: ${bands.map((b) => b.label).join(', ')} (the cells its energy sums)`
       : 'no band outlined: this coordinator does not report the job\'s request';
-    ui.spectrumNote.textContent = `E(μ, Ω) of the best point${fun !== null ? ` (δ = ${fmt(fun, 6)})` : ''}, Ω = ω / ω_ref, log colour scale over 6 decades; ${s.mu.length} × ${s.omega.length} grid; ${outline}; dashed: the homogeneous branch.`;
+    ui.spectrumNote.textContent = `E(μ, Ω) of the best point${fun !== null ? ` (δ = ${fmt(fun, 6)})` : ''} and of the homogeneous column (all relative densities 1.0), Ω = ω / ω_ref, one log colour scale over 6 decades below the larger maximum; ${s.mu.length} × ${s.omega.length} grid; ${outline}; dashed: the homogeneous branch.`;
   } catch (e) {
     if (isAbort(e) || view.dead) return;
     if (e instanceof ApiError && e.status === 401) { showLogin(e); return; }

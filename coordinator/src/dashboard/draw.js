@@ -4,7 +4,7 @@
 
 import { el, svg } from './dom.js';
 import {
-  fmt, niceStep, colour, STRIPES, bandText, bandName, bandRect, spectrumAxes,
+  fmt, niceStep, colour, STRIPES, bandText, bandName, bandRect, spectrumAxes, maxEnergy,
   phaseColour, phaseKey, PHASES, flatten, seriesColour,
 } from './lib.js';
 
@@ -257,16 +257,16 @@ export const BAND_PASS = '#ff6b6b';
 
 // The spectrum as a heat map: mu/pi on x, Omega = w / w_ref on y (SPEC section 4), log
 // colour over 6 decades below the grid's maximum; `bands` (lib.js jobBands: {band, goal,
-// label}) outlined with their labels.
-export function drawSpectrum(box, s, bands) {
+// label}) outlined with their labels. `max`: the top of the colour scale (default the
+// grid's own maximum; lib.js maxEnergy over several grids to draw them on one scale).
+export function drawSpectrum(box, s, bands, max) {
   const P = s.mu.length, Q = s.omega.length;
   if (!P || !Q || s.energy.length !== P * Q) {
     box.replaceChildren(el('p', { class: 'error', text: `spectrum: ${P} × ${Q} grid with ${s.energy.length} values` }));
     return;
   }
   const { g, w, h } = canvasFor(box);
-  let max = 0;
-  for (const e of s.energy) if (e > max) max = e;
+  if (!(max > 0)) max = maxEnergy(s);
   const hiL = max > 0 ? Math.log10(max) : 0, loL = hiL - 6;
   const off = document.createElement('canvas');
   off.width = P; off.height = Q;
@@ -352,6 +352,7 @@ export function drawSpectrum(box, s, bands) {
     g.fillText(`1e${Math.round(hiL - d)}`, cx + cw + 4, y);
   }
   box.dataset.grid = `${P}x${Q}`;
+  box.dataset.max = String(max);
 }
 
 export function thetaCell(t, err) {

@@ -178,6 +178,29 @@ export function bandCells(band, grid) {
   return { p0: p[0], p1: p[1], q0: q[0], q1: q[1] };
 }
 
+// The suppression in the band in decibels, 10 log10 delta (delta = the job's best value,
+// L_best / L_homogeneous; coordinator/src/report suppression_db): null unless delta is
+// finite and positive.
+export function suppressionDb(delta) {
+  return typeof delta === 'number' && Number.isFinite(delta) && delta > 0 ? 10 * Math.log10(delta) : null;
+}
+
+// The line under the two spectra: "suppression in the band: X dB (delta = ...)", X with
+// two decimals; null when suppressionDb is.
+export function suppressionText(delta) {
+  const db = suppressionDb(delta);
+  if (db === null) return null;
+  return `suppression in the band: ${(db === 0 ? 0 : db).toFixed(2)} dB (δ = ${fmt(delta, 6)})`;
+}
+
+// The largest energy over several spectrum grids (the top of one shared colour scale), 0
+// when none is positive.
+export function maxEnergy(...grids) {
+  let max = 0;
+  for (const s of grids) for (const e of (s && s.energy) || []) if (e > max) max = e;
+  return max;
+}
+
 // The spectrum plot's axes for a grid drawn in the frame {L, T, pw, ph} (pixels): cells
 // centred on the grid values, mu/pi from 0 to 1 across, Omega upwards from 0 (or the first
 // cell's lower edge) to the last cell's upper edge. X(mu/pi) and Y(Omega) give pixels.

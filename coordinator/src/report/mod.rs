@@ -132,7 +132,7 @@ pub async fn write(
     let mut spectrum = None;
     if let Some(best) = &view.best {
         if let Some(answer) = best_spectrum(store, pool, job_id, &spec, &best.densities).await? {
-            let ones = vec![1.0; spec.dimension];
+            let ones = spec.homogeneous();
             let homogeneous = if best.densities == ones {
                 None
             } else {
