@@ -39,11 +39,22 @@ pub struct Column {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ColumnDe {
+    #[serde(default, deserialize_with = "present")]
     k: Option<u32>,
+    #[serde(default, deserialize_with = "present")]
     n: Option<u32>,
+    #[serde(default, deserialize_with = "present")]
     buffer: Option<u32>,
+    #[serde(default, deserialize_with = "present")]
     crystal: Option<u32>,
+    #[serde(default, deserialize_with = "present")]
     detector: Option<u32>,
+}
+
+/// A count that may be omitted but, when present, is a number (`null` is refused, as the
+/// schema says).
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<u32>, D::Error> {
+    u32::deserialize(d).map(Some)
 }
 
 impl From<ColumnDe> for Column {
@@ -361,6 +372,7 @@ mod tests {
             serde_json::from_value::<Column>(serde_json::json!({"crystal": 4, "x": 1})).is_err()
         );
         assert!(serde_json::from_value::<Column>(serde_json::json!([3, 50, 2, 8, 38])).is_err());
+        assert!(serde_json::from_value::<Column>(serde_json::json!({"detector": null})).is_err());
     }
     use serde_json::json;
 
