@@ -538,8 +538,11 @@ async fn cancel_then_resume_is_exact() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn registered_workers_heartbeat_and_expire() {
+    // Registered workers taken as trusted: this test is about heartbeats and expiry; with
+    // one registered worker alone nothing could check its values (tests/tests/forgery.rs).
     let t = TestApp::spawn(&[], |c| {
         c.pool.worker_expiry = Duration::from_millis(600);
+        c.pool.trust_registered = true;
     })
     .await;
     // A real worker registering itself.

@@ -55,6 +55,9 @@ async fn netns_hosts_or_skip() {
         "2",
         "--health-interval",
         "0.2",
+        // Registered workers taken as trusted: once host 0 is cut off one worker is left,
+        // and nothing could check its values (tests/tests/forgery.rs tests the checks).
+        "--trust-registered",
     ])
     .env("PCO_TOKEN", "api-secret")
     .env("PCO_REGISTER_TOKEN", "join-secret")

@@ -20,7 +20,9 @@ async fn coordinator_and_worker_over_tls() {
     let mut c = Command::new(bin("coordinator"));
     c.args(["serve", "--listen", "127.0.0.1:0", "--db"])
         .arg(dir.path().join("c.db"))
-        .args(["--health-interval", "0.2"])
+        // One registered worker: taken as trusted (this test is about TLS; checking values
+        // needs a second worker, tests/tests/forgery.rs).
+        .args(["--health-interval", "0.2", "--trust-registered"])
         .env("PCO_TOKEN", "api-secret")
         .env("PCO_REGISTER_TOKEN", "join-secret")
         .env("PCO_WORKER_TOKEN", "worker-secret");
