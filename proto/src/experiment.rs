@@ -32,10 +32,11 @@ pub struct Column {
 }
 
 /// The wire form of a column: every count optional. Omitted counts take SPEC's defaults,
-/// except the one the others fix: `detector = n - 2 - buffer - crystal` when `detector` is
-/// omitted, else `n = 2 + buffer + crystal + detector` when `n` is. So `{"crystal": 10}`
-/// alone is the default column with ten crystal layers (detector 36), and the stored,
-/// canonical request shows the derived count.
+/// except the one the others fix: an omitted `detector` is `n - 2 - buffer - crystal`. So
+/// `{"crystal": 10}` alone is the default column with ten crystal layers (detector 36), and
+/// the stored, canonical request shows the derived count. (`n` is never derived: a given
+/// `detector` that does not fit the default `n` is an error naming the rule, not a longer
+/// column.)
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ColumnDe {
@@ -61,25 +62,14 @@ impl From<ColumnDe> for Column {
     fn from(c: ColumnDe) -> Column {
         let d = Column::default();
         let (buffer, crystal) = (c.buffer.unwrap_or(d.buffer), c.crystal.unwrap_or(d.crystal));
-        let (n, detector) = match (c.n, c.detector) {
-            (Some(n), Some(detector)) => (n, detector),
-            (None, Some(detector)) => (
-                2u32.saturating_add(buffer)
-                    .saturating_add(crystal)
-                    .saturating_add(detector),
-                detector,
-            ),
-            (n, None) => {
-                let n = n.unwrap_or(d.n);
-                // Too few layers for the others: 0, and validation names the rule.
-                let detector = n
-                    .checked_sub(2)
-                    .and_then(|r| r.checked_sub(buffer))
-                    .and_then(|r| r.checked_sub(crystal))
-                    .unwrap_or(0);
-                (n, detector)
-            }
-        };
+        let n = c.n.unwrap_or(d.n);
+        // Too few layers for the others: 0, and validation names the rule.
+        let detector = c.detector.unwrap_or_else(|| {
+            n.checked_sub(2)
+                .and_then(|r| r.checked_sub(buffer))
+                .and_then(|r| r.checked_sub(crystal))
+                .unwrap_or(0)
+        });
         Column {
             k: c.k.unwrap_or(d.k),
             n,
@@ -361,8 +351,9 @@ mod tests {
         assert_eq!((ten.n, ten.detector), (50, 36));
         let short = c(serde_json::json!({"n": 20, "buffer": 1, "crystal": 4}));
         assert_eq!(short.detector, 13);
+        // n is not derived: the default stays, and validation names the sum.
         let by_n = c(serde_json::json!({"crystal": 4, "detector": 10}));
-        assert_eq!(by_n.n, 2 + 2 + 4 + 10);
+        assert_eq!((by_n.n, by_n.detector), (50, 10));
         // Given counts are kept as given (validation checks their sum).
         let given = c(serde_json::json!({"n": 50, "crystal": 4, "detector": 10}));
         assert_eq!((given.n, given.detector), (50, 10));
