@@ -1,4 +1,4 @@
-//! Registration limits (issue 24): addresses that are never workers, the allowed ranges,
+//! Registration limits (a registrant holds only the registration credential and must not reach the metadata service or take over a real worker): addresses that are never workers, the allowed ranges,
 //! the worker's own slots, identity, and registered workers that stop answering.
 
 mod support;

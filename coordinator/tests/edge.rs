@@ -1,4 +1,4 @@
-//! The services' edge against untrusted input (issue 24): a campaign over the caps is
+//! The services' edge against untrusted input (nothing a caller sends may grow memory or leave half-stored rows): a campaign over the caps is
 //! refused before anything is stored; a worker's reply larger than its request allows is
 //! refused without being read whole; a band outside the spectrum is refused by both
 //! services, naming the field; and every answer of both services says `nosniff`.

@@ -1,4 +1,4 @@
-"""numpy views of what the services answer (issue 25): a job's best spectrum, a worker's
+"""numpy views of what the services answer, so a researcher gets arrays, not JSON lists: a job's best spectrum, a worker's
 own evaluation (with and without the gradient), and the five stripes' energies on every
 evaluation row, against the real release binaries."""
 

@@ -290,14 +290,6 @@ impl Pool {
             .map_or(proto::Trust::Untrusted, |m| m.trust)
     }
 
-    /// Whether the pool has a trusted worker (healthy or not).
-    pub fn has_trusted(&self) -> bool {
-        lock(&self.inner.state)
-            .members
-            .iter()
-            .any(|m| m.trust == proto::Trust::Trusted)
-    }
-
     /// Gives member `url` the trust and counts the store keeps for it (at start, and when a
     /// known worker registers again). A static member stays trusted.
     pub fn restore(&self, w: &crate::store::StoredWorker) {

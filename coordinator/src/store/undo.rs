@@ -35,7 +35,6 @@ impl Store {
         .fetch_all(&mut *tx)
         .await?;
         let mut keys = PurgedKeys::new();
-        let mut n = 0u64;
         for r in &rows {
             let worker: String = r.try_get("worker")?;
             let workers: Option<String> = r.try_get("workers")?;
@@ -53,7 +52,6 @@ impl Store {
                 .bind(&densities)
                 .execute(&mut *tx)
                 .await?;
-            n += 1;
             keys.entry(fingerprint).or_default().insert(densities);
         }
         sqlx::query("DELETE FROM spectra WHERE worker = ?")
@@ -75,7 +73,6 @@ impl Store {
         for f in keys.keys() {
             known.remove(f);
         }
-        debug_assert!(n as usize == keys.values().map(HashSet::len).sum::<usize>());
         Ok((keys, fixed))
     }
 
