@@ -449,7 +449,7 @@ async fn openapi() -> Json<utoipa::openapi::OpenApi> {
         jobs::EventFrame, proto::BestView, proto::SpectrumGrid,
         proto::JobRequest, proto::Experiment, proto::Column, proto::Material, proto::Wave,
         proto::Pulse, proto::Window, proto::Direction, proto::Taper, proto::Lateral,
-        proto::Band, proto::OptimizerOptions, proto::OptimizerMethod, proto::PolishMethod,
+        proto::Band, proto::Objective, proto::Goal, proto::Term, proto::OptimizerOptions, proto::OptimizerMethod, proto::PolishMethod,
         proto::Starts,
         proto::Job, proto::JobStatus, proto::Best, proto::JobResult, proto::Phases,
         proto::ScreenSummary, proto::StartSummary, proto::Phase, proto::JobProgress,

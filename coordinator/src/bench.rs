@@ -172,7 +172,8 @@ fn screen_job(name: &str, crystal: u32) -> proto::JobRequest {
             },
             ..proto::Experiment::default()
         },
-        band: crate::spec::stripes()[1],
+        band: Some(crate::spec::stripes()[1]),
+        objective: None,
         optimizer: proto::OptimizerOptions {
             method: proto::OptimizerMethod::Global,
             screen_budget: Some(1u64 << crystal),
@@ -252,7 +253,8 @@ pub async fn run(evaluations: usize, synchronous_full: bool) -> Result<BenchRepo
     let request = proto::JobRequest {
         name: Some("bench".into()),
         experiment: tiny_experiment(),
-        band: crate::spec::stripes()[1],
+        band: Some(crate::spec::stripes()[1]),
+        objective: None,
         optimizer: proto::OptimizerOptions {
             ftol: Some(0.0),
             maxfev: Some(evaluations.max(1) as u64),

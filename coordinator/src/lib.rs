@@ -9,6 +9,8 @@
 //! - [`powell`]: SciPy's Powell method, point by point, bit-faithful (a finished port).
 //! - [`spec::JobSpec`]: a job request validated once at the door, the `X -> d(X)` map and
 //!   the bands every evaluation asks for.
+//! - [`objective::Objective`]: what a job minimises (a band's `L^` or a filter's `F`), its
+//!   value and gradient from a simulation's band energies and the job's baselines.
 //! - [`store::Store`]: SQLite (sqlx): jobs, evaluation rows, the shared simulation cache,
 //!   workers. Only this module speaks SQL; exact numbers are kept as bits ([`bits`]).
 //! - [`pool::Pool`]: the workers, their slots, the queue fair across jobs, retries and
@@ -50,6 +52,7 @@ pub mod jobs;
 pub mod lbfgsb;
 pub mod local;
 pub mod metrics;
+pub mod objective;
 pub mod pool;
 pub mod powell;
 pub mod report;

@@ -10,6 +10,7 @@ use std::f64::consts::FRAC_PI_2;
 
 use crate::error::{Error, Result};
 use crate::lbfgsb::LbfgsbOptions;
+use crate::objective::Objective;
 use crate::powell::{PowellError, PowellOptions};
 use crate::search::{
     screen, seeds, Local, Method, DEFAULT_POLISH, DEFAULT_SCREEN_BUDGET, MAX_SCREEN_BUDGET,
@@ -49,11 +50,12 @@ pub fn band_values(b: &proto::Band) -> [f64; 4] {
     [b.omega[0], b.omega[1], b.mu_over_pi[0], b.mu_over_pi[1]]
 }
 
-/// The bands every evaluation asks for: the job's band first, then the five stripes,
-/// without exact duplicates. Asking for them all costs the worker nothing (one simulation
-/// yields the whole spectrum) and lets the store serve the other stripes' searches.
-pub fn evaluation_bands(job_band: &proto::Band) -> Vec<proto::Band> {
-    let mut out = vec![*job_band];
+/// The bands every evaluation asks for: the objective's bands first (a band job's band; a
+/// filter's stop, then pass bands), then the five stripes, without exact duplicates. Asking
+/// for them all costs the worker nothing (one simulation yields the whole spectrum) and
+/// lets the store serve the other stripes' searches.
+pub fn evaluation_bands(objective_bands: &[proto::Band]) -> Vec<proto::Band> {
+    let mut out = objective_bands.to_vec();
     for s in stripes() {
         if !out.iter().any(|b| same_band(b, &s)) {
             out.push(s);
@@ -427,7 +429,9 @@ pub struct JobSpec {
     pub dimension: usize,
     /// The starting point.
     pub x0: Vec<f64>,
-    /// Bands asked for in every evaluation ([`evaluation_bands`]); `bands[0]` is the job's.
+    /// What the job minimises: its band's `L^`, or a filter's `F`.
+    pub objective: Objective,
+    /// Bands asked for in every evaluation ([`evaluation_bands`]): the objective's first.
     pub bands: Vec<proto::Band>,
     /// The mapping from unknowns to densities.
     pub map: DensityMap,
@@ -457,8 +461,7 @@ impl JobSpec {
                  normalised by the homogeneous column), got [{lo}, {hi}]"
             )));
         }
-        worker::wire::validate_band("band", &request.band)
-            .map_err(|e| Error::InvalidRequest(e.to_string()))?;
+        let objective = Objective::new(request.band.as_ref(), request.objective.as_ref())?;
         if let Some(name) = &request.name {
             if name.len() > MAX_NAME_LEN || name.chars().any(char::is_control) {
                 return Err(Error::InvalidRequest(format!(
@@ -538,13 +541,14 @@ impl JobSpec {
             request.optimizer.x0 = Some(x0.clone());
         }
         let fingerprint = request.experiment.fingerprint();
-        let bands = evaluation_bands(&request.band);
+        let bands = evaluation_bands(objective.bands());
         let map = DensityMap::new(request.experiment.density_range);
         Ok(JobSpec {
             request,
             fingerprint,
             dimension,
             x0,
+            objective,
             bands,
             bounds: map.bounds(dimension),
             map,
@@ -566,11 +570,6 @@ impl JobSpec {
     /// The canonical request as stored (`jobs.spec`).
     pub fn canonical_json(&self) -> Result<String> {
         serde_json::to_string(&self.request).map_err(|e| Error::Internal(format!("spec: {e}")))
-    }
-
-    /// The job's band.
-    pub fn band(&self) -> &proto::Band {
-        &self.request.band
     }
 
     /// The homogeneous column: every crystal density exactly `1.0` (= `d0`).

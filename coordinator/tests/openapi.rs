@@ -387,14 +387,49 @@ fn result(full: bool) -> proto::JobResult {
         jac: full.then(|| vec![-0.5, 0.25]),
         njev: full.then_some(80),
         phases: full.then(|| phases(true)),
+        terms: full.then(terms),
     }
 }
 
-fn best() -> proto::Best {
+/// A filter's terms: a stop band and a pass band under its floor.
+fn terms() -> Vec<proto::Term> {
+    vec![
+        proto::Term {
+            band: band(),
+            goal: proto::Goal::Stop,
+            theta: Some(0.01),
+            floor_holds: None,
+        },
+        proto::Term {
+            band: pass_band(),
+            goal: proto::Goal::Pass,
+            theta: None,
+            floor_holds: Some(false),
+        },
+    ]
+}
+
+fn pass_band() -> proto::Band {
+    proto::Band {
+        omega: [0.0, 2.0],
+        mu_over_pi: [0.2, 0.4],
+    }
+}
+
+fn objective() -> proto::Objective {
+    proto::Objective {
+        stop: vec![band()],
+        pass: vec![pass_band()],
+        pass_at_least: 0.3,
+    }
+}
+
+fn best(full: bool) -> proto::Best {
     proto::Best {
         fun: 0.25,
         x: vec![0.5, 1.5],
         densities: vec![0.9, 1.1],
+        terms: full.then(terms),
     }
 }
 
@@ -424,7 +459,8 @@ fn job(full: bool) -> proto::Job {
         nfev: 80,
         nit: 2,
         baseline: full.then_some(1.2e-9),
-        best: full.then(best),
+        baselines: full.then(|| vec![1.2e-9, 3.4e-9]),
+        best: full.then(|| best(true)),
         result: full.then(|| result(true)),
         error: full.then(|| "evaluation 3: unstable".to_owned()),
         progress: full.then(progress),
@@ -438,6 +474,7 @@ fn row(source: proto::EvaluationSource, value: f64) -> proto::EvaluationRow {
         x: vec![0.5, 1.5],
         densities: vec![0.9, 1.1],
         band_energy: value * 1e-9,
+        band_energies: (source == proto::EvaluationSource::Worker).then(|| vec![1.5e-9, 2e-9]),
         value,
         gradient: (source == proto::EvaluationSource::Worker).then(|| vec![-0.5, 0.25]),
         source,
@@ -534,7 +571,8 @@ fn job_request() -> proto::JobRequest {
     proto::JobRequest {
         name: Some("run-04".into()),
         experiment: proto::Experiment::default(),
-        band: band(),
+        band: Some(band()),
+        objective: Some(objective()),
         optimizer: options(),
     }
 }
@@ -549,7 +587,15 @@ fn views_have_the_wire_fields() {
     let doc = doc();
     let cases: Vec<(&str, Value, Value)> = vec![
         ("Job", to_json(job(true)), to_json(job(false))),
-        ("Best", to_json(best()), to_json(best())),
+        ("Best", to_json(best(true)), to_json(best(false))),
+        (
+            "Term",
+            to_json(&terms()[0]),
+            to_json(proto::Term {
+                theta: None,
+                ..terms()[0].clone()
+            }),
+        ),
         ("JobResult", to_json(result(true)), to_json(result(false))),
         ("Phases", to_json(phases(true)), to_json(phases(false))),
         ("ScreenSummary", to_json(screen()), to_json(screen())),
@@ -705,6 +751,7 @@ fn requests_have_the_wire_fields() {
     request(&doc, "Material", &experiment.material);
     request(&doc, "Pulse", &experiment.pulse);
     request(&doc, "Band", &band());
+    request(&doc, "Objective", &objective());
     request(&doc, "OptimizerOptions", &options());
     request(
         &doc,
@@ -723,6 +770,11 @@ fn requests_have_the_wire_fields() {
         assert_eq!(p["default"], defaults[k], "Experiment.{k}");
     }
     admits(&doc, "JobRequest", &json!({"band": to_json(band())}));
+    admits(
+        &doc,
+        "JobRequest",
+        &json!({"objective": {"stop": [to_json(band())]}}),
+    );
     admits(&doc, "Experiment", &json!({}));
     admits(&doc, "OptimizerOptions", &json!({}));
     // Both forms of `starts`, and the method's wire names.
@@ -788,6 +840,7 @@ fn enums_are_the_wire_names() {
         "PolishMethod",
         variants!(PolishMethod: Powell, Lbfgsb),
     );
+    enum_is(&doc, "Goal", variants!(Goal: Stop, Pass));
     enum_is(
         &doc,
         "JobStatus",

@@ -366,6 +366,7 @@ async fn concurrent_rows_are_committed_together_and_numbered_without_gaps() {
         densities: vec![1.0],
         bands: Vec::new(),
         band_energy: 1.0,
+        objective_energies: None,
         value: step as f64,
         gradient: None,
         source: proto::EvaluationSource::Worker,
@@ -963,4 +964,229 @@ async fn a_ranked_screen_asks_gradients_at_its_walkers_and_resumes_bit_identical
     assert_eq!(done["result"], reference.0["result"]);
     assert_eq!(given(&t.api.evaluations(&id).await), given(&reference.1));
     t.stop().await;
+}
+
+/// SPEC section 6's filter, written here apart from the coordinator's own code:
+/// `F = mean_s log10 Theta_s + 100 sum_p max(0, log10 tau - log10 Theta_p)^2`.
+fn filter_value(l: &[f64], l0: &[f64], stops: usize, tau: f64) -> f64 {
+    let log_theta: Vec<f64> = l.iter().zip(l0).map(|(a, b)| (a / b).log10()).collect();
+    let mut stop = 0.0;
+    for t in &log_theta[..stops] {
+        stop += t;
+    }
+    let mut penalty = 0.0;
+    for t in &log_theta[stops..] {
+        let short = (tau.log10() - t).max(0.0);
+        penalty += short * short;
+    }
+    stop / stops as f64 + 100.0 * penalty
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
+}
+
+/// A filter's global search on a real worker: the baselines are the homogeneous column's
+/// energies of its bands, every stored value is SPEC's `F` of the row's stored band
+/// energies and those baselines, the result's terms are its point's `Theta`s with the
+/// floors checked, and the view's best carries the same terms.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_filter_stores_spec_f_of_its_band_energies() {
+    let w = support::worker().await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let tau = 0.7;
+    let objective = json!({"stop": [stripe(4)], "pass": [stripe(1), stripe(2)],
+                           "pass_at_least": tau});
+    let spec = json!({"name": "filter", "experiment": column4(), "objective": objective,
+                      "optimizer": {"method": "global", "polish": 1, "maxfev": 20,
+                                    "xtol": 1e-3, "ftol": 1e-3}});
+    let id = t.api.create_job(&spec).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["request"]["objective"], objective, "{done}");
+    assert!(done["request"].get("band").is_none(), "{done}");
+
+    // The baselines: the homogeneous column's L of each band, asked of the worker directly.
+    let bands = [stripe(4), stripe(1), stripe(2)];
+    let (s, homogeneous) = support::Api::new(&w.url)
+        .post(
+            "/v1/evaluate",
+            &json!({"experiment": column4(), "densities": [1.0, 1.0, 1.0, 1.0], "bands": bands}),
+        )
+        .await;
+    assert_eq!(s, 200, "{homogeneous}");
+    let l0 = floats(&homogeneous["band_energy"]);
+    assert_eq!(bits(&floats(&done["baselines"])), bits(&l0));
+    assert_eq!(
+        done["baseline"].as_f64().map(f64::to_bits),
+        Some(l0[0].to_bits())
+    );
+
+    let rows = t.api.evaluations(&id).await;
+    assert!(
+        rows.len() > 16,
+        "the screen's 16 layouts and a polish: {}",
+        rows.len()
+    );
+    for row in &rows {
+        let l = floats(&row["band_energies"]);
+        assert_eq!(l.len(), 3, "{row}");
+        assert_eq!(
+            row["band_energy"].as_f64().map(f64::to_bits),
+            Some(l[0].to_bits())
+        );
+        let want = filter_value(&l, &l0, 1, tau);
+        let got = row["value"].as_f64().expect("value");
+        assert!(close(got, want), "{row}: stored {got}, formula {want}");
+    }
+    // Some layout pays the pass penalty and some does not: the rows tell the terms apart.
+    let penalised = rows
+        .iter()
+        .filter(|r| {
+            let l = floats(&r["band_energies"]);
+            (1..3).any(|i| l[i] / l0[i] < tau)
+        })
+        .count();
+    assert!(
+        penalised > 0 && penalised < rows.len(),
+        "{penalised} of {}",
+        rows.len()
+    );
+
+    let r = &done["result"];
+    let at = rows
+        .iter()
+        .find(|row| row["densities"] == r["densities"])
+        .expect("the result's point was evaluated");
+    assert_eq!(r["fun"], at["value"]);
+    let l = floats(&at["band_energies"]);
+    let terms = r["terms"].as_array().expect("terms");
+    assert_eq!(terms.len(), 3, "{r}");
+    for (i, term) in terms.iter().enumerate() {
+        assert_eq!(term["band"], bands[i], "{term}");
+        assert_eq!(term["goal"], if i == 0 { "stop" } else { "pass" });
+        let theta = l[i] / l0[i];
+        assert!(
+            close(term["theta"].as_f64().expect("theta"), theta),
+            "{term}"
+        );
+        if i == 0 {
+            assert!(term["floor_holds"].is_null(), "{term}");
+        } else {
+            assert_eq!(term["floor_holds"], json!(theta >= tau), "{term}");
+        }
+    }
+    assert_eq!(done["best"]["fun"], r["fun"]);
+    assert_eq!(done["best"]["terms"], r["terms"]);
+    t.stop().await;
+    w.stop().await;
+}
+
+/// `F` of one stop band alone is `log10` of the band job's value, a monotone transform:
+/// the global screen ranks the layouts alike and picks the same best layout, and the
+/// polished designs end within 1 % of each other's delta.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_one_band_filter_screens_like_the_band_job() {
+    let w = support::worker().await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let optimizer = json!({"method": "global", "polish": 2, "maxfev": 40,
+                           "xtol": 1e-4, "ftol": 1e-4});
+    let band = t
+        .api
+        .create_job(
+            &json!({"name": "band", "experiment": column4(), "band": stripe(2),
+                            "optimizer": optimizer}),
+        )
+        .await;
+    let filter = t
+        .api
+        .create_job(&json!({"name": "filter", "experiment": column4(),
+                            "objective": {"stop": [stripe(2)]}, "optimizer": optimizer}))
+        .await;
+    let band = t.api.wait_done(&band, LONG).await;
+    let filter = t.api.wait_done(&filter, LONG).await;
+    assert_eq!(band["status"], "succeeded", "{band}");
+    assert_eq!(filter["status"], "succeeded", "{filter}");
+    let (b, f) = (&band["result"], &filter["result"]);
+    assert_eq!(
+        b["phases"]["screen"]["x"], f["phases"]["screen"]["x"],
+        "the same best layout"
+    );
+    let screened = b["phases"]["screen"]["fun"].as_f64().expect("fun");
+    let screened_f = f["phases"]["screen"]["fun"].as_f64().expect("fun");
+    assert!(
+        close(screened.log10(), screened_f),
+        "{screened} {screened_f}"
+    );
+    let delta = b["fun"].as_f64().expect("delta");
+    let delta_f = 10f64.powf(f["fun"].as_f64().expect("F"));
+    assert!(
+        (delta_f - delta).abs() <= 0.01 * delta,
+        "band job delta {delta}, filter's 10^F {delta_f}"
+    );
+    // Its term is the band's Theta: 10^F.
+    let theta = f["terms"][0]["theta"].as_f64().expect("theta");
+    assert!(close(theta, delta_f), "{theta} {delta_f}");
+    t.stop().await;
+    w.stop().await;
+}
+
+/// L-BFGS-B on a filter: every row's gradient is `dF / dd` by the chain rule from the
+/// worker's band gradients of every objective band, asked again directly here.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_lbfgsb_filter_takes_the_chain_rule_of_the_band_gradients() {
+    let w = support::worker().await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let tau: f64 = 0.9;
+    let spec = json!({"name": "filter-lbfgsb", "experiment": column4(),
+                      "objective": {"stop": [stripe(2)], "pass": [stripe(1)],
+                                    "pass_at_least": tau},
+                      "optimizer": {"method": "lbfgsb", "maxfun": 5}});
+    let id = t.api.create_job(&spec).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let l0 = floats(&done["baselines"]);
+    let rows = t.api.evaluations(&id).await;
+    assert!(rows.len() >= 2, "{}", rows.len());
+    let worker = support::Api::new(&w.url);
+    let mut penalised = 0;
+    for row in &rows {
+        let (s, answer) = worker
+            .post(
+                "/v1/evaluate",
+                &json!({"experiment": column4(), "densities": row["densities"],
+                        "bands": [stripe(2), stripe(1)], "gradient": true}),
+            )
+            .await;
+        assert_eq!(s, 200, "{answer}");
+        let l = floats(&answer["band_energy"]);
+        assert_eq!(bits(&floats(&row["band_energies"])), bits(&l));
+        let g: Vec<Vec<f64>> = (0..2)
+            .map(|b| floats(&answer["band_gradient"][b]))
+            .collect();
+        // dF/dd_i = g_s / (L_s ln 10) - 200 shortfall g_p / (L_p ln 10).
+        let ln10 = std::f64::consts::LN_10;
+        let short = (tau.log10() - (l[1] / l0[1]).log10()).max(0.0);
+        penalised += usize::from(short > 0.0);
+        let want: Vec<f64> = (0..4)
+            .map(|i| g[0][i] / (l[0] * ln10) - 200.0 * short * g[1][i] / (l[1] * ln10))
+            .collect();
+        let got = floats(&row["gradient"]);
+        let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for i in 0..4 {
+            assert!(
+                (got[i] - want[i]).abs() <= 1e-12 * scale,
+                "{row}: gradient[{i}] {} against the chain rule {}",
+                got[i],
+                want[i]
+            );
+        }
+    }
+    // The pass band's penalty term took part (its Theta fell under the floor somewhere).
+    assert!(
+        penalised > 0,
+        "no row under the floor: the test would not see that term"
+    );
+    t.stop().await;
+    w.stop().await;
 }

@@ -101,7 +101,56 @@ async fn bad_input_gets_4xx_and_stores_nothing() {
             r#"{"experiment": {}}"#,
             400,
             "invalid_request",
-            "missing field `band`",
+            "band: required",
+        ),
+        // Filters (SPEC section 6): each rule named with its field.
+        (
+            r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "objective": {"stop": [{"omega": [0, 2], "mu_over_pi": [0, 1]}]}}"#,
+            400,
+            "invalid_request",
+            "band, objective: give exactly one",
+        ),
+        (
+            r#"{"objective": {"stop": []}}"#,
+            400,
+            "invalid_request",
+            "objective.stop: at least one",
+        ),
+        (
+            r#"{"objective": {"pass": [{"omega": [0, 2], "mu_over_pi": [0, 1]}]}}"#,
+            400,
+            "invalid_request",
+            "missing field `stop`",
+        ),
+        (
+            r#"{"objective": {"stop": [{"omega": [0, 2], "mu_over_pi": [0.6, 0.8]}], "pass": [{"omega": [0, 2], "mu_over_pi": [0.6, 0.8]}]}}"#,
+            400,
+            "invalid_request",
+            "objective.pass[0]: the same band as objective.stop[0]",
+        ),
+        (
+            r#"{"objective": {"stop": [{"omega": [0, 2], "mu_over_pi": [0.6, 0.8]}], "pass_at_least": 0}}"#,
+            400,
+            "invalid_request",
+            "objective.pass_at_least: must be in (0, 1]",
+        ),
+        (
+            r#"{"objective": {"stop": [{"omega": [0, 2], "mu_over_pi": [0.6, 0.8]}], "pass_at_least": 1.5}}"#,
+            400,
+            "invalid_request",
+            "objective.pass_at_least",
+        ),
+        (
+            r#"{"objective": {"stop": [{"omega": [0, 5], "mu_over_pi": [0.6, 0.8]}]}}"#,
+            400,
+            "invalid_request",
+            "objective.stop[0].omega[1]",
+        ),
+        (
+            r#"{"objective": {"stop": [{"omega": [0, 2], "mu_over_pi": [0.6, 0.8]}], "gain": 2}}"#,
+            400,
+            "invalid_request",
+            "unknown field `gain`",
         ),
         (
             r#"{"band": {"omega": [0, 2], "mu_over_pi": [0, 1]}, "bnad": 1}"#,

@@ -26,8 +26,16 @@ pub struct JobRequest {
     /// The experiment searched over; omitted means the default experiment.
     #[cfg_attr(feature = "openapi", schema(required = false))]
     pub experiment: Experiment,
-    /// The band whose normalised energy `L^` is minimised. Required.
-    pub band: Band,
+    /// The band whose normalised energy `L^` is minimised. Exactly one of `band` and
+    /// `objective`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(required = false))]
+    pub band: Option<Band>,
+    /// A filter (SPEC section 6): bands to stop and bands to keep passing, minimising `F`.
+    /// Exactly one of `band` and `objective`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(required = false))]
+    pub objective: Option<Objective>,
     /// Optimizer options; omitted means all defaults.
     #[cfg_attr(feature = "openapi", schema(required = false))]
     pub optimizer: OptimizerOptions,
@@ -40,12 +48,88 @@ struct JobRequestDe {
     name: Option<String>,
     #[serde(default)]
     experiment: Experiment,
-    band: Band,
+    #[serde(default)]
+    band: Option<Band>,
+    #[serde(default)]
+    objective: Option<Objective>,
     #[serde(default)]
     optimizer: OptimizerOptions,
 }
 
 map_only!(JobRequest, JobRequestDe);
+
+/// The floor of a filter's pass bands when `pass_at_least` is omitted (SPEC section 6).
+pub const DEFAULT_PASS_AT_LEAST: f64 = 0.5;
+
+/// A filter (SPEC section 6, "Filters"): the job minimises
+/// `F = mean over stop bands of log10 Theta_s
+///    + 100 * sum over pass bands of max(0, log10 pass_at_least - log10 Theta_p)^2`,
+/// `Theta_b = L(X, b) / L(X0, b)`. At least one stop band, no band twice,
+/// `pass_at_least` in `(0, 1]` (checked by the coordinator, naming the field).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(
+    feature = "openapi",
+    derive(utoipa::ToSchema),
+    serde(deny_unknown_fields)
+)]
+pub struct Objective {
+    /// The bands to suppress (at least one): their mean `log10 Theta` is minimised.
+    pub stop: Vec<Band>,
+    /// The bands to keep: each pays a penalty once its `Theta` falls under the floor.
+    /// Omitted: none.
+    #[cfg_attr(feature = "openapi", schema(required = false))]
+    pub pass: Vec<Band>,
+    /// The floor `tau` of every pass band's `Theta`, in `(0, 1]`; omitted: 0.5.
+    #[cfg_attr(feature = "openapi", schema(required = false, default = 0.5))]
+    pub pass_at_least: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(remote = "Objective", deny_unknown_fields)]
+struct ObjectiveDe {
+    stop: Vec<Band>,
+    #[serde(default)]
+    pass: Vec<Band>,
+    #[serde(default = "default_pass_at_least")]
+    pass_at_least: f64,
+}
+
+fn default_pass_at_least() -> f64 {
+    DEFAULT_PASS_AT_LEAST
+}
+
+map_only!(Objective, ObjectiveDe);
+
+/// What a filter asks of a band.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub enum Goal {
+    /// Suppress it.
+    Stop,
+    /// Keep it at or above the floor.
+    Pass,
+}
+
+/// One band of a filter at a point: its `Theta` against the homogeneous column and, for a
+/// pass band, whether `Theta >= pass_at_least` holds there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct Term {
+    /// The band.
+    pub band: Band,
+    /// `"stop"` or `"pass"`.
+    pub goal: Goal,
+    /// `Theta_b = L(X, b) / L(X0, b)`; `null` when not finite.
+    #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
+    pub theta: Option<f64>,
+    /// A pass band: `Theta_p >= pass_at_least` (strictly, no tolerance); `null` for a stop
+    /// band.
+    #[serde(default)]
+    #[cfg_attr(feature = "openapi", schema(required = true))]
+    pub floor_holds: Option<bool>,
+}
 
 /// The search method (SPEC section 7): `"powell"` (`"Powell"`, SciPy's spelling, is
 /// accepted too), `"lbfgsb"` (`"L-BFGS-B"` too) or `"global"`.
@@ -268,12 +352,17 @@ crate::names::wire_names!(JobStatus, "job status");
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Best {
-    /// Normalised objective `L^` at `x`.
+    /// Normalised objective `L^` at `x` (a filter's `F`).
     pub fun: f64,
     /// Unknowns `X`.
     pub x: Vec<f64>,
     /// Relative densities `d(X)`.
     pub densities: Vec<f64>,
+    /// A filter job: each band's `Theta` at this point and whether each pass floor holds;
+    /// absent for a `band` job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = Vec<Term>))]
+    pub terms: Option<Vec<Term>>,
 }
 
 /// The outcome of a finished search, as SciPy's `OptimizeResult` names it; `fun` is `delta`.
@@ -320,6 +409,12 @@ pub struct JobResult {
     // Absent, never `null`: not required, and not nullable either.
     #[cfg_attr(feature = "openapi", schema(value_type = Phases))]
     pub phases: Option<Phases>,
+    /// A filter job: each band's `Theta` at the result (stop bands first, then pass bands,
+    /// as the objective lists them) and whether each pass floor holds; `fun` is then `F`.
+    /// Absent for a `band` job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = Vec<Term>))]
+    pub terms: Option<Vec<Term>>,
 }
 
 /// Which part of a search an evaluation belongs to.
@@ -453,6 +548,11 @@ pub struct Job {
     #[serde(default)]
     #[cfg_attr(feature = "openapi", schema(required = true))]
     pub baseline: Option<f64>,
+    /// A filter job: `L(X0, b)` of each objective band (stop bands, then pass bands), the
+    /// normalisers of its `Theta`s; `baseline` is the first. Absent for a `band` job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = Vec<f64>))]
+    pub baselines: Option<Vec<f64>>,
     /// Best point so far; `null` before the first evaluation.
     #[serde(default)]
     #[cfg_attr(feature = "openapi", schema(required = true))]
@@ -502,10 +602,15 @@ pub struct EvaluationRow {
     pub x: Vec<f64>,
     /// Relative densities `d(X)`.
     pub densities: Vec<f64>,
-    /// `L(X, band)` for the job's band (not normalised); `null` when the simulation
-    /// failed (a NaN: JSON has none).
+    /// `L(X, band)` for the job's band (not normalised; a filter's first stop band);
+    /// `null` when the simulation failed (a NaN: JSON has none).
     #[cfg_attr(feature = "openapi", schema(nullable))]
     pub band_energy: f64,
+    /// A filter job: `L(X, b)` of every objective band (stop bands, then pass bands), from
+    /// which `value` is computed with the job's `baselines`; absent for a `band` job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "openapi", schema(value_type = Vec<f64>))]
+    pub band_energies: Option<Vec<f64>>,
     /// Normalised objective `L^ = band_energy / baseline`; `null` when not finite.
     #[cfg_attr(feature = "openapi", schema(nullable))]
     pub value: f64,
@@ -620,7 +725,8 @@ mod tests {
         .expect("parse");
         assert_eq!(r.name.as_deref(), Some("run-04"));
         assert_eq!(r.experiment, Experiment::default());
-        assert_eq!(r.band.mu_over_pi, [0.6, 0.8]);
+        assert_eq!(r.band.map(|b| b.mu_over_pi), Some([0.6, 0.8]));
+        assert_eq!(r.objective, None);
         assert_eq!(
             r.optimizer,
             OptimizerOptions {
@@ -643,10 +749,50 @@ mod tests {
         assert_eq!((o.maxiter, o.maxfev), (None, None));
         assert_eq!((o.x0, o.direc), (None, None));
 
-        let err = serde_json::from_value::<JobRequest>(json!({"name": "x"}))
-            .expect_err("band required")
-            .to_string();
-        assert!(err.contains("missing field `band`"), "{err}");
+        // Neither `band` nor `objective` parses (the coordinator then refuses it, naming
+        // both); a filter's omitted fields take SPEC's defaults.
+        let r: JobRequest = serde_json::from_value(json!({"name": "x"})).expect("parse");
+        assert_eq!((r.band, r.objective), (None, None));
+        let r: JobRequest =
+            serde_json::from_value(json!({"objective": {"stop": [band()]}})).expect("parse");
+        let o = r.objective.expect("objective");
+        assert_eq!(o.stop.len(), 1);
+        assert!(o.pass.is_empty());
+        assert_eq!(o.pass_at_least.to_bits(), DEFAULT_PASS_AT_LEAST.to_bits());
+        for (v, what) in [
+            (
+                json!({"objective": {"pass": [band()]}}),
+                "missing field `stop`",
+            ),
+            (
+                json!({"objective": {"stop": [band()], "floor": 0.5}}),
+                "unknown field `floor`",
+            ),
+            (json!({"objective": [[band()]]}), "an object"),
+        ] {
+            let err = serde_json::from_value::<JobRequest>(v)
+                .expect_err("refused")
+                .to_string();
+            assert!(err.contains(what), "{err}");
+        }
+    }
+
+    #[test]
+    fn band_request_serialises_without_objective() {
+        // A `band` job's stored form is what it was before filters existed.
+        let r: JobRequest = serde_json::from_value(json!({"band": band()})).expect("parse");
+        let v = serde_json::to_value(&r).expect("serialize");
+        assert!(v.get("objective").is_none(), "{v}");
+        let t = Term {
+            band: r.band.expect("band"),
+            goal: Goal::Pass,
+            theta: Some(0.4),
+            floor_holds: Some(false),
+        };
+        assert_eq!(
+            serde_json::to_value(&t).expect("serialize"),
+            json!({"band": band(), "goal": "pass", "theta": 0.4, "floor_holds": false})
+        );
     }
 
     #[test]
@@ -704,10 +850,11 @@ mod tests {
         let r = JobRequest {
             name: Some("run-04".into()),
             experiment: Experiment::default(),
-            band: Band {
+            band: Some(Band {
                 omega: [0.0, 2.0],
                 mu_over_pi: [0.2, 0.4],
-            },
+            }),
+            objective: None,
             optimizer: OptimizerOptions {
                 maxfev: Some(500),
                 x0: Some(vec![1.5; 8]),
@@ -748,6 +895,7 @@ mod tests {
                 jac: None,
                 njev: None,
                 phases: None,
+                terms: None,
             }),
             ..j
         };
@@ -765,7 +913,7 @@ mod tests {
         ] {
             assert!(v["result"].get(k).is_some(), "result.{k}");
         }
-        for k in ["jac", "njev", "phases"] {
+        for k in ["jac", "njev", "phases", "terms"] {
             assert!(v["result"].get(k).is_none(), "result.{k}");
         }
         assert_eq!(
@@ -932,6 +1080,7 @@ mod tests {
                 x: vec![std::f64::consts::FRAC_PI_2; 2],
                 densities: vec![1.0; 2],
                 band_energy: 1.23e-9,
+                band_energies: None,
                 value: 1.0,
                 gradient: Some(vec![-2.5e-3, 0.0]),
                 source: EvaluationSource::Worker,
@@ -947,6 +1096,7 @@ mod tests {
                 x: vec![0.0; 2],
                 densities: vec![0.4; 2],
                 band_energy: 2.0e-10,
+                band_energies: Some(vec![2.0e-10, 3.0e-10]),
                 value: 0.16,
                 gradient: None,
                 source: EvaluationSource::Cache,

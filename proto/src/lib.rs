@@ -58,8 +58,8 @@ pub use experiment::{
 };
 pub use fingerprint::FINGERPRINT_VERSION;
 pub use job::{
-    Best, BestView, EvaluationRow, EvaluationSource, EvaluationsQuery, Job, JobProgress,
-    JobRequest, JobResult, JobStatus, ListQuery, OptimizerMethod, OptimizerOptions, Phase, Phases,
-    PolishMethod, ScreenSummary, StartSummary, Starts,
+    Best, BestView, EvaluationRow, EvaluationSource, EvaluationsQuery, Goal, Job, JobProgress,
+    JobRequest, JobResult, JobStatus, ListQuery, Objective, OptimizerMethod, OptimizerOptions,
+    Phase, Phases, PolishMethod, ScreenSummary, StartSummary, Starts, Term, DEFAULT_PASS_AT_LEAST,
 };
 pub use workers::{Trust, WorkerInfo, WorkerRegistration, WorkerRemoval, WorkerView};

@@ -311,7 +311,8 @@ impl Campaign {
             let spec = JobSpec::new(proto::JobRequest {
                 name: Some(j.id.clone()),
                 experiment,
-                band,
+                band: Some(band),
+                objective: None,
                 optimizer,
             })
             .map_err(|e| e.prefixed(&format!("job {}", j.id)))?;
@@ -423,7 +424,7 @@ densities = [0.4, 1.0]
         assert_eq!(c.jobs[0].spec.request.experiment.column.k, 2);
         assert_eq!(c.jobs[1].spec.request.experiment.column.crystal, 2);
         assert_eq!(c.jobs[0].spec.request.optimizer.maxfev, Some(5));
-        assert_eq!(c.jobs[0].spec.request.band, stripes()[1]);
+        assert_eq!(c.jobs[0].spec.request.band, Some(stripes()[1]));
         assert_eq!(c.fixed[0].densities, vec![0.4, 1.0]);
         assert!(is_campaign(
             "name = \"x\"\n[[job]]\nid = \"a\"\nband = \"G1\"\n"

@@ -36,7 +36,8 @@
 //! its own; the job fails only when none ends with a finite value, or when the screen
 //! cannot be completed.
 //!
-//! Normalisation: `value = L(d(X), band) / baseline` with `baseline = L(d = 1, band)`, the
+//! Normalisation: `value = L(d(X), band) / baseline` with `baseline = L(d = 1, band)` (a
+//! filter: `F` of every objective band's `Theta = L / L(d = 1)`, [`crate::objective`]), the
 //! homogeneous column. A single Powell search whose `d(x0)` is exactly the homogeneous
 //! column (the default `x0 = pi/2` over a range centred on 1) measures it as its first
 //! evaluation, whose value is 1; every other job measures it first (through the same cache
@@ -455,15 +456,21 @@ async fn stopped(stop: &mut watch::Receiver<Stop>) -> Error {
     }
 }
 
-fn check_baseline(b: f64) -> Result<f64> {
-    if b.is_finite() && b > 0.0 {
-        Ok(b)
-    } else {
-        Err(Error::Baseline(format!(
-            "L(d = 1, band) = {b}: the homogeneous column has no finite, positive energy in \
-             the band, so the objective cannot be normalised"
-        )))
+/// The job's baselines from the homogeneous column's simulation: `L(d = 1, b)` of every
+/// objective band, each finite and positive (else nothing can be normalised by it).
+fn check_baseline(spec: &JobSpec, energies: Option<Vec<f64>>) -> Result<Vec<f64>> {
+    let bands = spec.objective.bands();
+    let energies = energies.unwrap_or_else(|| vec![f64::NAN; bands.len()]);
+    for (band, &b) in bands.iter().zip(&energies) {
+        if !(b.is_finite() && b > 0.0) {
+            return Err(Error::Baseline(format!(
+                "L(d = 1, band omega {:?} mu/pi {:?}) = {b}: the homogeneous column has no \
+                 finite, positive energy in the band, so the objective cannot be normalised",
+                band.omega, band.mu_over_pi
+            )));
+        }
     }
+    Ok(energies)
 }
 
 impl Inner {
@@ -502,6 +509,15 @@ impl Inner {
         }
         let mut replay = Replays::new(self.store.replay(id).await?)?;
         let mut baseline = job.baseline;
+        if let Some(b) = &baseline {
+            if b.len() != spec.objective.bands().len() {
+                return Err(Error::Corrupt(format!(
+                    "jobs.baseline_bits: {} values for the objective's {} bands",
+                    b.len(),
+                    spec.objective.bands().len()
+                )));
+            }
+        }
         // A single search from the homogeneous column measures the baseline as its first
         // evaluation; every other search needs it before its first value.
         let first_is_baseline = matches!(spec.method, Method::Single(_))
@@ -597,7 +613,33 @@ impl Inner {
                 run.conclude(*local, Some(summary), starts).await
             }
         };
-        result
+        let mut result = result?;
+        result.terms = self.terms_at(&spec, &run, &result.densities).await?;
+        Ok(result)
+    }
+
+    /// A filter's terms at `densities` (the result), from the point's stored simulation and
+    /// the job's baselines; `None` for a band job.
+    async fn terms_at(
+        &self,
+        spec: &JobSpec,
+        run: &Run,
+        densities: &[f64],
+    ) -> Result<Option<Vec<proto::Term>>> {
+        if !spec.objective.is_filter() {
+            return Ok(None);
+        }
+        let Some(baseline) = lock(&run.baseline).clone() else {
+            return Ok(None);
+        };
+        let sim = self.store.simulation(&spec.fingerprint, densities).await?;
+        let energies: Vec<Option<f64>> = spec
+            .objective
+            .bands()
+            .iter()
+            .map(|b| sim.as_ref().and_then(|s| s.energy(b)))
+            .collect();
+        Ok(spec.objective.terms(&energies, &baseline))
     }
 
     /// Records how the search ended.
@@ -633,26 +675,30 @@ impl Inner {
     /// Measures and stores `L(d = 1, band)` for a job whose search does not start at the
     /// homogeneous column (with the gradient when `gradient`, for a search that starts
     /// there).
-    async fn measure_baseline(&self, id: &str, spec: &JobSpec, gradient: bool) -> Result<f64> {
+    async fn measure_baseline(&self, id: &str, spec: &JobSpec, gradient: bool) -> Result<Vec<f64>> {
         let what = "baseline (d = 1)";
         let densities = spec.homogeneous();
         let (point, _flight) = self
             .point(id, spec, &densities, gradient, what, Check::BASELINE)
             .await?;
         let (b, source, sim) = match point {
-            Point::Cached(s) => (s.energy(spec.band()), EvaluationSource::Cache, None),
-            Point::Simulated(s) => (s.energy(spec.band()), EvaluationSource::Worker, Some(s)),
+            Point::Cached(s) => (spec.objective.energies(&s), EvaluationSource::Cache, None),
+            Point::Simulated(s) => (
+                spec.objective.energies(&s),
+                EvaluationSource::Worker,
+                Some(s),
+            ),
             Point::Unstable { message, worker } => {
                 return Err(Error::Baseline(format!(
                     "the homogeneous column's simulation failed on {worker}: {message}"
                 )))
             }
         };
-        let b = check_baseline(b.unwrap_or(f64::NAN))?;
+        let b = check_baseline(spec, b)?;
         self.store
             .record_baseline(
                 id,
-                b,
+                &b,
                 source,
                 sim.as_ref()
                     .map(|s| (spec.fingerprint.as_str(), &densities[..], s)),

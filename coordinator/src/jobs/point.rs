@@ -60,10 +60,10 @@ enum Seat<'a> {
 }
 
 /// What the caller knows that decides whether an untrusted worker's value is checked now.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(super) struct Check {
-    /// The job's baseline, once known (without it the value is the baseline: checked).
-    pub(super) baseline: Option<f64>,
+    /// The job's baselines, once known (without them the value is the baseline: checked).
+    pub(super) baseline: Option<Vec<f64>>,
     /// The lowest value the job's searches have been given so far (a lower one is checked).
     pub(super) best: f64,
 }
@@ -150,7 +150,7 @@ impl Inner {
         let key: FlightKey = (spec.fingerprint.clone(), bits::encode(densities));
         let flight = loop {
             if let Some(sim) = self.store.simulation(&spec.fingerprint, densities).await? {
-                if sim.answers(spec.band(), gradient) {
+                if spec.objective.answered_by(&sim, gradient) {
                     let sim = self
                         .checked_cache(job_id, spec, densities, gradient, what, sim)
                         .await?;
@@ -168,7 +168,7 @@ impl Inner {
                     match sim {
                         // The same bits a simulation of our own would give (workers are
                         // deterministic); served like a cache hit.
-                        Some(sim) if sim.answers(spec.band(), gradient) => {
+                        Some(sim) if spec.objective.answered_by(&sim, gradient) => {
                             let sim = self
                                 .checked_cache(job_id, spec, densities, gradient, what, sim)
                                 .await?;
@@ -204,11 +204,12 @@ impl Inner {
     /// Whether an untrusted worker's `answer` is checked before the search sees it: it
     /// would be the baseline or the job's best value, or it is in the seeded sample.
     fn must_check(&self, spec: &JobSpec, densities: &[f64], answer: &Answer, check: Check) -> bool {
-        let new_best = match (answer, check.baseline) {
+        let new_best = match (answer, &check.baseline) {
             (_, None) => true,
-            (Answer::Sim(sim), Some(b)) => {
-                sim.energy(spec.band()).is_none_or(|l| l / b < check.best)
-            }
+            (Answer::Sim(sim), Some(b)) => spec
+                .objective
+                .energies(sim)
+                .is_none_or(|l| spec.objective.value(&l, b) < check.best),
             (Answer::Unstable { .. }, Some(_)) => false,
         };
         new_best || self.pool.sampled(&spec.fingerprint, densities)
@@ -351,16 +352,16 @@ impl Inner {
     }
 }
 
-/// The worker request for `densities`. With the gradient, the job's band alone: each
-/// band's gradient is one more reverse pass (about 2.4 values, BENCHMARKS.md), and a search
-/// needs only its own. The other bands of a point come with its value-only evaluations (the
-/// cache merges).
+/// The worker request for `densities`. With the gradient, the objective's bands alone
+/// (a band job's one, a filter's stop and pass bands): each band's gradient is one more
+/// reverse pass (about 2.4 values, BENCHMARKS.md), and a search needs only its own. The
+/// other bands of a point come with its value-only evaluations (the cache merges).
 fn request(spec: &JobSpec, densities: &[f64], gradient: bool) -> proto::EvaluationRequest {
     proto::EvaluationRequest {
         experiment: spec.request.experiment.clone(),
         densities: densities.to_vec(),
         bands: if gradient {
-            vec![*spec.band()]
+            spec.objective.bands().to_vec()
         } else {
             spec.bands.clone()
         },

@@ -133,6 +133,7 @@ impl LocalResult {
             jac: self.jac,
             njev: self.njev,
             phases: None,
+            terms: None,
         }
     }
 }
@@ -160,7 +161,7 @@ pub(super) struct Run {
     pub(super) job_id: String,
     pub(super) spec: Arc<JobSpec>,
     /// `None` only before a single Powell search's first evaluation (see `drive`).
-    pub(super) baseline: Mutex<Option<f64>>,
+    pub(super) baseline: Mutex<Option<Vec<f64>>>,
     /// The lowest value stored for the job so far: an untrusted worker's value below it is
     /// checked before the search sees it (`point::Check`).
     pub(super) best: Mutex<f64>,
@@ -522,6 +523,7 @@ impl Run {
                 screen,
                 starts: summaries,
             }),
+            terms: None,
         })
     }
 
@@ -582,6 +584,7 @@ impl Run {
             densities: densities.clone(),
             bands: Vec::new(),
             band_energy: f64::NAN,
+            objective_energies: None,
             value: f64::NAN,
             gradient: None,
             source: EvaluationSource::Worker,
@@ -592,15 +595,16 @@ impl Run {
             failure: None,
         };
         let mut to_cache = None;
-        // `dL / dd` of the job's band, when the simulation has it.
-        let mut band_gradient: Option<Vec<f64>> = None;
+        // `L` of every objective band, and their `dL / dd` when the simulation has them.
+        let mut energies: Option<Vec<f64>> = None;
+        let mut gradients: Option<Vec<Vec<f64>>> = None;
         // Held until the row (and its simulation) is stored.
         let mut _flight = None;
         if densities.iter().any(|d| !d.is_finite()) {
             row.failure = Some("x is not finite: nothing was simulated".to_owned());
         } else {
             let check = Check {
-                baseline: *lock(&self.baseline),
+                baseline: lock(&self.baseline).clone(),
                 best: *lock(&self.best),
             };
             let (point, flight) = self
@@ -611,15 +615,13 @@ impl Run {
             match point {
                 Point::Cached(sim) => {
                     row.source = EvaluationSource::Cache;
-                    row.band_energy = sim.energy(spec.band()).unwrap_or(f64::NAN);
-                    band_gradient = sim.gradient(spec.band()).map(<[f64]>::to_vec);
+                    (energies, gradients) = objective_of(spec, &sim);
                     row.bands = sim.bands;
                     row.time_step = Some(sim.time_step);
                     row.steps = Some(sim.steps);
                 }
                 Point::Simulated(sim) => {
-                    row.band_energy = sim.energy(spec.band()).unwrap_or(f64::NAN);
-                    band_gradient = sim.gradient(spec.band()).map(<[f64]>::to_vec);
+                    (energies, gradients) = objective_of(spec, &sim);
                     row.bands = sim.bands.clone();
                     row.worker = Some(sim.worker.clone());
                     row.elapsed_s = sim.elapsed_s;
@@ -633,7 +635,13 @@ impl Run {
                 }
             }
         }
-        let known = *lock(&self.baseline);
+        let energies = energies.unwrap_or_else(|| vec![f64::NAN; spec.objective.bands().len()]);
+        row.band_energy = energies[0];
+        // JSON has no NaN: a row's energies are all finite or not shown.
+        if spec.objective.is_filter() && energies.iter().all(|e| e.is_finite()) {
+            row.objective_energies = Some(energies.clone());
+        }
+        let known = lock(&self.baseline).clone();
         let mut new_baseline = None;
         let baseline = match known {
             Some(b) => b,
@@ -650,21 +658,23 @@ impl Run {
                         "the homogeneous column's simulation failed: {f}"
                     )));
                 }
-                let b = check_baseline(row.band_energy)?;
-                new_baseline = Some(b);
+                let b = check_baseline(spec, Some(energies.clone()))?;
+                new_baseline = Some(b.clone());
                 b
             }
         };
-        row.value = row.band_energy / baseline;
-        // value = L / baseline with a constant baseline: its gradient is dL/dd / baseline.
-        row.gradient = band_gradient.map(|g| g.iter().map(|v| v / baseline).collect());
+        row.value = spec.objective.value(&energies, &baseline);
+        row.gradient = gradients.map(|g| {
+            let rows: Vec<&[f64]> = g.iter().map(Vec::as_slice).collect();
+            spec.objective.gradient(&energies, &rows, &baseline)
+        });
         let seq = self
             .inner
             .store
             .record(
                 &row,
                 to_cache.as_ref().map(|s| (spec.fingerprint.as_str(), s)),
-                new_baseline,
+                new_baseline.clone(),
             )
             .await?;
         if new_baseline.is_some() {
@@ -684,6 +694,20 @@ impl Run {
             row.elapsed_s,
         ))
     }
+}
+
+/// `L` of every objective band of a simulation, and their gradients when it has all of them
+/// (`None` where a band is missing, which the point lookup never lets through).
+fn objective_of(
+    spec: &JobSpec,
+    sim: &crate::store::Simulation,
+) -> (Option<Vec<f64>>, Option<Vec<Vec<f64>>>) {
+    let energies = spec.objective.energies(sim);
+    let gradients = spec
+        .objective
+        .gradients(sim)
+        .map(|rows| rows.into_iter().map(<[f64]>::to_vec).collect());
+    (energies, gradients)
 }
 
 /// The objective of one Powell search (runs on the search's blocking thread): stored rows

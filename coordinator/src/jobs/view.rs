@@ -4,6 +4,7 @@
 
 use super::Jobs;
 use crate::error::Result;
+use crate::objective::Objective;
 use crate::spec::DensityMap;
 use crate::store::{EvaluationSummary, JobFilter, JobRecord, Store};
 
@@ -18,6 +19,18 @@ pub fn view_of(job: &JobRecord, summary: EvaluationSummary) -> proto::Job {
         Some(r) => (r.nfev, r.nit),
         None => (summary.rows, 0),
     };
+    let request: Option<proto::JobRequest> = serde_json::from_str(&job.spec).ok();
+    let objective = request
+        .as_ref()
+        .and_then(|r| Objective::new(r.band.as_ref(), r.objective.as_ref()).ok());
+    let filter = objective.as_ref().filter(|o| o.is_filter());
+    let mut best = summary.best;
+    if let (Some(o), Some(b), Some(l), Some(l0)) =
+        (filter, best.as_mut(), &summary.best_energies, &job.baseline)
+    {
+        let l: Vec<Option<f64>> = l.iter().map(|&v| Some(v)).collect();
+        b.terms = o.terms(&l, l0);
+    }
     proto::Job {
         id: job.id.clone(),
         name: job.name.clone(),
@@ -30,12 +43,13 @@ pub fn view_of(job: &JobRecord, summary: EvaluationSummary) -> proto::Job {
         },
         nfev,
         nit,
-        baseline: job.baseline,
-        best: summary.best,
+        baseline: job.baseline.as_ref().and_then(|b| b.first().copied()),
+        baselines: filter.and(job.baseline.clone()),
+        best,
         result: job.result.clone().map(|r| with_densities(job, r)),
         error: job.error.clone(),
         progress: None,
-        request: serde_json::from_str(&job.spec).ok().map(shown),
+        request: request.map(shown),
     }
 }
 

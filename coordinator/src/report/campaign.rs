@@ -273,7 +273,7 @@ fn table1(md: &mut String, jobs: &[JobData]) {
             e.column.buffer,
             e.column.crystal,
             e.column.detector,
-            band_name(&j.spec.request.band),
+            band_name(j.spec.objective.primary()),
             fmt_opt(j.paper_delta, 3),
             fmt_opt(delta, 3),
             fmt_opt(best, 3),
@@ -330,7 +330,7 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
             .filter_map(|j| {
                 j.theta.map(|t| {
                     (
-                        format!("{} ({})", j.entry, band_name(&j.spec.request.band)),
+                        format!("{} ({})", j.entry, band_name(j.spec.objective.primary())),
                         t,
                     )
                 })
@@ -435,7 +435,7 @@ fn fixed_sections(
     // The searches' bands, outlined on every spectrum (each once).
     let mut search_bands: Vec<proto::Band> = Vec::new();
     for j in &campaign.jobs {
-        let b = j.spec.request.band;
+        let b = *j.spec.objective.primary();
         if !search_bands.iter().any(|s| crate::spec::same_band(s, &b)) {
             search_bands.push(b);
         }

@@ -98,6 +98,7 @@ mod tests {
             x: vec![0.1 + 0.2, -0.0],
             densities: vec![1.5, f64::NAN],
             band_energy: 1.25e-9,
+            band_energies: None,
             value: f64::INFINITY,
             gradient: None,
             source: proto::EvaluationSource::Cache,

@@ -140,7 +140,7 @@ pub async fn write(
             };
             let path = dir.join("spectrum.png");
             let experiment = spec.request.experiment.clone();
-            let band = spec.request.band;
+            let band = *spec.objective.primary();
             let target = path.clone();
             let delta = best.fun;
             let drawn = tokio::task::spawn_blocking(move || {
@@ -204,7 +204,7 @@ fn job_markdown(
     let r = &spec.request;
     let e = &r.experiment;
     let c = e.column;
-    let band = &r.band;
+    let band = spec.objective.primary();
     let _ = writeln!(md, "## What it was asked\n");
     let _ = writeln!(md, "| | |\n|---|---|");
     let _ = writeln!(

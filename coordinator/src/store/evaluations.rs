@@ -41,8 +41,11 @@ pub struct NewEvaluation {
     pub densities: Vec<f64>,
     /// Every band's energy (empty when the simulation failed).
     pub bands: Vec<(proto::Band, f64)>,
-    /// `L` for the job's band; NaN when the simulation failed.
+    /// `L` for the job's band (a filter's first stop band); NaN when the simulation failed.
     pub band_energy: f64,
+    /// A filter job's `L` of every objective band (stop bands, then pass bands); `None` for
+    /// a band job's row and a failed simulation.
+    pub objective_energies: Option<Vec<f64>>,
     /// The normalised value given to the search.
     pub value: f64,
     /// `d value / d densities` (the job band's `band_gradient` row over the baseline);
@@ -67,7 +70,7 @@ pub struct NewEvaluation {
 pub(super) struct PendingRow {
     row: NewEvaluation,
     simulation: Option<(String, Simulation)>,
-    baseline: Option<f64>,
+    baseline: Option<Vec<f64>>,
     reply: tokio::sync::oneshot::Sender<Result<u64>>,
 }
 
@@ -125,7 +128,7 @@ impl Store {
         &self,
         e: &NewEvaluation,
         simulation: Option<(&str, &Simulation)>,
-        baseline: Option<f64>,
+        baseline: Option<Vec<f64>>,
     ) -> Result<u64> {
         let (tx, rx) = tokio::sync::oneshot::channel();
         lock_vec(&self.pending).push(PendingRow {
@@ -184,7 +187,14 @@ impl Store {
         let mut seqs = Vec::with_capacity(batch.len());
         for p in batch {
             seqs.push(
-                Self::insert_row(&mut tx, &p.row, p.simulation.as_ref(), p.baseline, &now).await?,
+                Self::insert_row(
+                    &mut tx,
+                    &p.row,
+                    p.simulation.as_ref(),
+                    p.baseline.as_deref(),
+                    &now,
+                )
+                .await?,
             );
         }
         tx.commit().await?;
@@ -195,7 +205,7 @@ impl Store {
         tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
         e: &NewEvaluation,
         simulation: Option<&(String, Simulation)>,
-        baseline: Option<f64>,
+        baseline: Option<&[f64]>,
         now: &str,
     ) -> Result<u64> {
         let seq: i64 = sqlx::query_scalar(
@@ -212,8 +222,8 @@ impl Store {
                 "UPDATE jobs SET baseline_bits = ?, baseline = ?, baseline_source = ?,
                      updated_at = ? WHERE id = ?",
             )
-            .bind(bits::encode(&[b]))
-            .bind(bits::readable(b))
+            .bind(bits::encode(b))
+            .bind(b.first().and_then(|&v| bits::readable(v)))
             .bind(source_name(e.source))
             .bind(now)
             .bind(&e.job_id)
@@ -224,8 +234,8 @@ impl Store {
             "INSERT INTO evaluations (job_id, seq, phase, start, step, x, x_json, densities,
                  densities_json, band_energy, band_energies, value_bits, value, gradient,
                  gradient_json, source, worker, elapsed_s, time_step, steps, failure,
-                 created_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                 created_at, objective_energies)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&e.job_id)
         .bind(seq)
@@ -249,6 +259,7 @@ impl Store {
         .bind(e.steps.map(|s| i64_of(s, "steps")).transpose()?)
         .bind(&e.failure)
         .bind(now)
+        .bind(e.objective_energies.as_deref().map(bits::encode))
         .execute(&mut **tx)
         .await?;
         u64_of(seq, "evaluations.seq")
@@ -301,7 +312,7 @@ impl Store {
         };
         Ok(sqlx::query(
             "SELECT seq, x, densities, band_energy, band_energies, value_bits, gradient, source,
-                 worker, elapsed_s, created_at, phase, start, step
+                 worker, elapsed_s, created_at, phase, start, step, objective_energies
              FROM evaluations WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?",
         )
         .bind(job_id)
@@ -352,6 +363,10 @@ fn row_of(r: &SqliteRow) -> Result<EvaluationRow> {
         band_energy: r
             .try_get::<Option<f64>, _>("band_energy")?
             .unwrap_or(f64::NAN),
+        band_energies: r
+            .try_get::<Option<Vec<u8>>, _>("objective_energies")?
+            .map(|b| bits::decode(&b, "evaluations.objective_energies"))
+            .transpose()?,
         value: bits::decode_one(
             &r.try_get::<Vec<u8>, _>("value_bits")?,
             "evaluations.value_bits",

@@ -25,6 +25,8 @@ pub struct EvaluationSummary {
     pub last_created_at: Option<String>,
     /// The lowest finite value and its point.
     pub best: Option<Best>,
+    /// A filter job's best row: `L` of every objective band (its `objective_energies`).
+    pub best_energies: Option<Vec<f64>>,
 }
 
 /// A job as stored.
@@ -44,8 +46,8 @@ pub struct JobRecord {
     pub created_at: String,
     /// RFC 3339 time of the last change.
     pub updated_at: String,
-    /// `L(d = 1, band)` once measured, exact.
-    pub baseline: Option<f64>,
+    /// `L(d = 1, b)` of every objective band once measured (a band job: one), exact.
+    pub baseline: Option<Vec<f64>>,
     /// The result once succeeded.
     pub result: Option<JobResult>,
     /// Why it failed.
@@ -71,7 +73,13 @@ impl Store {
         let status =
             JobStatus::from_str(&status).map_err(|e| corrupt("jobs.status", e.to_string()))?;
         let baseline = match row.try_get::<Option<Vec<u8>>, _>("baseline_bits")? {
-            Some(b) => Some(bits::decode_one(&b, "jobs.baseline_bits")?),
+            Some(b) => {
+                let all = bits::decode(&b, "jobs.baseline_bits")?;
+                if all.is_empty() {
+                    return Err(corrupt("jobs.baseline_bits", "empty"));
+                }
+                Some(all)
+            }
             None => None,
         };
         let result = match row.try_get::<Option<Vec<u8>>, _>("result_x")? {
@@ -131,6 +139,11 @@ impl Store {
                         .map(|p| serde_json::from_str(&p))
                         .transpose()
                         .map_err(|e| corrupt("jobs.result_phases", e))?,
+                    terms: row
+                        .try_get::<Option<String>, _>("result_terms")?
+                        .map(|p| serde_json::from_str(&p))
+                        .transpose()
+                        .map_err(|e| corrupt("jobs.result_terms", e))?,
                     x,
                 })
             }
@@ -192,7 +205,8 @@ impl Store {
                  (SELECT COUNT(*) FROM evaluations e WHERE e.job_id = page.id) AS summary_rows,
                  (SELECT MAX(created_at) FROM evaluations e WHERE e.job_id = page.id)
                      AS summary_last,
-                 b.x AS best_x, b.densities AS best_densities, b.value_bits AS best_value
+                 b.x AS best_x, b.densities AS best_densities, b.value_bits AS best_value,
+                 b.objective_energies AS best_energies
              FROM page LEFT JOIN evaluations b ON b.job_id = page.id AND b.seq = (
                  SELECT seq FROM evaluations e WHERE e.job_id = page.id AND e.value IS NOT NULL
                  ORDER BY e.value ASC, e.seq ASC LIMIT 1)
@@ -215,12 +229,17 @@ impl Store {
                             &r.try_get::<Vec<u8>, _>("best_densities")?,
                             "evaluations.densities",
                         )?,
+                        terms: None,
                     }),
                 };
                 let summary = EvaluationSummary {
                     rows: u64_of(r.try_get("summary_rows")?, "count")?,
                     last_created_at: r.try_get("summary_last")?,
                     best,
+                    best_energies: r
+                        .try_get::<Option<Vec<u8>>, _>("best_energies")?
+                        .map(|b| bits::decode(&b, "evaluations.objective_energies"))
+                        .transpose()?,
                 };
                 Ok((Self::job_of(r)?, summary))
             })
@@ -283,11 +302,17 @@ impl Store {
             .map(serde_json::to_string)
             .transpose()
             .map_err(|e| Error::Internal(format!("result.phases: {e}")))?;
+        let terms = r
+            .terms
+            .as_ref()
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(|e| Error::Internal(format!("result.terms: {e}")))?;
         let done = sqlx::query(
             "UPDATE jobs SET status = 'succeeded', updated_at = ?, error = NULL,
                 result_x = ?, result_fun = ?, result_nfev = ?, result_nit = ?,
                 result_status = ?, result_message = ?, result_direc = ?, result_phases = ?,
-                result_densities = ?, result_jac = ?, result_njev = ?
+                result_densities = ?, result_jac = ?, result_njev = ?, result_terms = ?
              WHERE id = ? AND status = 'running'",
         )
         .bind(proto::timestamp::now())
@@ -302,6 +327,7 @@ impl Store {
         .bind(bits::encode(&r.densities))
         .bind(r.jac.as_deref().map(bits::encode))
         .bind(r.njev.map(|n| i64_of(n, "njev")).transpose()?)
+        .bind(terms)
         .bind(id)
         .execute(&self.pool)
         .await?;
@@ -320,12 +346,19 @@ impl Store {
                 .fetch_one(&self.pool)
                 .await?;
         let best_row = sqlx::query(
-            "SELECT x, densities, value_bits FROM evaluations
+            "SELECT x, densities, value_bits, objective_energies FROM evaluations
              WHERE job_id = ? AND value IS NOT NULL ORDER BY value ASC, seq ASC LIMIT 1",
         )
         .bind(job_id)
         .fetch_optional(&self.pool)
         .await?;
+        let best_energies = match &best_row {
+            None => None,
+            Some(r) => r
+                .try_get::<Option<Vec<u8>>, _>("objective_energies")?
+                .map(|b| bits::decode(&b, "evaluations.objective_energies"))
+                .transpose()?,
+        };
         let best = match best_row {
             None => None,
             Some(r) => Some(Best {
@@ -335,12 +368,14 @@ impl Store {
                     &r.try_get::<Vec<u8>, _>("densities")?,
                     "evaluations.densities",
                 )?,
+                terms: None,
             }),
         };
         Ok(EvaluationSummary {
             rows: u64_of(rows, "count")?,
             last_created_at: last,
             best,
+            best_energies,
         })
     }
 
@@ -413,7 +448,8 @@ pub(super) async fn transition_in(
             result_phases = CASE WHEN ?4 THEN NULL ELSE result_phases END,
             result_densities = CASE WHEN ?4 THEN NULL ELSE result_densities END,
             result_jac = CASE WHEN ?4 THEN NULL ELSE result_jac END,
-            result_njev = CASE WHEN ?4 THEN NULL ELSE result_njev END
+            result_njev = CASE WHEN ?4 THEN NULL ELSE result_njev END,
+            result_terms = CASE WHEN ?4 THEN NULL ELSE result_terms END
          WHERE id = ?5",
     )
     .bind(to.as_str())

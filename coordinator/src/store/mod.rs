@@ -179,6 +179,7 @@ mod tests {
             densities: vec![1.0, 0.4],
             bands: Vec::new(),
             band_energy: value,
+            objective_energies: None,
             value,
             gradient: None,
             source: EvaluationSource::Worker,
@@ -232,6 +233,12 @@ mod tests {
             direc: Some(vec![vec![1.0, 0.0], vec![0.0, -0.0]]),
             jac: None,
             njev: None,
+            terms: Some(vec![proto::Term {
+                band: crate::spec::stripes()[3],
+                goal: proto::Goal::Pass,
+                theta: Some(0.3),
+                floor_holds: Some(false),
+            }]),
             phases: Some(Phases {
                 screen: Some(ScreenSummary {
                     evaluations: 4,
@@ -280,6 +287,7 @@ mod tests {
             jac: Some(vec![-0.0, 1.0 / 3.0]),
             njev: Some(7),
             phases: None,
+            terms: None,
             ..result
         };
         assert!(s.finish("j", &lbfgsb).await.expect("finish"));

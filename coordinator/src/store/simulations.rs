@@ -304,7 +304,7 @@ impl Store {
     pub async fn record_baseline(
         &self,
         id: &str,
-        baseline: f64,
+        baseline: &[f64],
         source: EvaluationSource,
         simulation: Option<(&str, &[f64], &Simulation)>,
     ) -> Result<()> {
@@ -318,8 +318,8 @@ impl Store {
             "UPDATE jobs SET baseline_bits = ?, baseline = ?, baseline_source = ?, updated_at = ?
              WHERE id = ?",
         )
-        .bind(bits::encode(&[baseline]))
-        .bind(bits::readable(baseline))
+        .bind(bits::encode(baseline))
+        .bind(baseline.first().and_then(|&b| bits::readable(b)))
         .bind(source_name(source))
         .bind(&now)
         .bind(id)

@@ -152,7 +152,7 @@ impl Store {
                 result_x = NULL, result_fun = NULL, result_nfev = NULL, result_nit = NULL,
                 result_status = NULL, result_message = NULL, result_direc = NULL,
                 result_phases = NULL, result_densities = NULL, result_jac = NULL,
-                result_njev = NULL,
+                result_njev = NULL, result_terms = NULL,
                 baseline_bits = CASE WHEN ?2 THEN NULL ELSE baseline_bits END,
                 baseline = CASE WHEN ?2 THEN NULL ELSE baseline END,
                 baseline_source = CASE WHEN ?2 THEN NULL ELSE baseline_source END
