@@ -11,8 +11,6 @@ use std::f64::consts::LN_10;
 use proto::{Band, Goal, Term};
 
 use crate::error::{Error, Result};
-use crate::spec::same_band;
-use crate::store::Simulation;
 
 /// The weight of a pass band's squared shortfall in decades (SPEC section 6: a shortfall
 /// of 0.1 decade costs one decade of stop suppression).
@@ -21,6 +19,17 @@ pub const PASS_PENALTY: f64 = 100.0;
 /// Most bands a filter may name (stop and pass together): every band's gradient is one
 /// more reverse pass of the workers' adjoint, so the count bounds what a job can cost.
 pub const MAX_FILTER_BANDS: usize = 16;
+
+/// Whether two bands are equal bit for bit (how a job's bands are found among those a
+/// simulation answered, and what "no band twice" means).
+pub fn same_band(a: &Band, b: &Band) -> bool {
+    crate::bits::same_bits(&band_values(a), &band_values(b))
+}
+
+/// A band's four edges: `omega[0], omega[1], mu_over_pi[0], mu_over_pi[1]`.
+pub fn band_values(b: &Band) -> [f64; 4] {
+    [b.omega[0], b.omega[1], b.mu_over_pi[0], b.mu_over_pi[1]]
+}
 
 /// A job's objective over the bands it reads.
 #[derive(Debug, Clone, PartialEq)]
@@ -145,22 +154,6 @@ impl Objective {
         }
     }
 
-    /// `L` of every band it reads, from one simulation; `None` when one is missing.
-    pub fn energies(&self, sim: &Simulation) -> Option<Vec<f64>> {
-        self.bands.iter().map(|b| sim.energy(b)).collect()
-    }
-
-    /// `dL_b / dd` of every band it reads; `None` when one is missing.
-    pub fn gradients<'a>(&self, sim: &'a Simulation) -> Option<Vec<&'a [f64]>> {
-        self.bands.iter().map(|b| sim.gradient(b)).collect()
-    }
-
-    /// Whether `sim` answers an evaluation of this objective: every band's energy, and its
-    /// gradient too when `gradient`.
-    pub fn answered_by(&self, sim: &Simulation, gradient: bool) -> bool {
-        self.bands.iter().all(|b| sim.answers(b, gradient))
-    }
-
     /// The value the search minimises from the bands' energies `l` and baselines `l0`
     /// (SPEC section 6): `l[0] / l0[0]` for a band job; for a filter
     /// `F = mean_s log10 Theta_s + 100 sum_p max(0, log10 tau - log10 Theta_p)^2`.
@@ -247,7 +240,16 @@ fn shortfall(floor: f64, log_theta: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spec::stripes;
+
+    /// SPEC's stripes, written out (the coordinator's own are in `spec`, which depends on
+    /// this module).
+    fn stripes() -> [Band; 5] {
+        let e = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
+        std::array::from_fn(|i| Band {
+            omega: [0.0, 2.0],
+            mu_over_pi: [e[i], e[i + 1]],
+        })
+    }
 
     fn filter(stop: &[usize], pass: &[usize], tau: f64) -> proto::Objective {
         let s = stripes();

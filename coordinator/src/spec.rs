@@ -10,7 +10,7 @@ use std::f64::consts::FRAC_PI_2;
 
 use crate::error::{Error, Result};
 use crate::lbfgsb::LbfgsbOptions;
-use crate::objective::Objective;
+use crate::objective::{same_band, Objective};
 use crate::powell::{PowellError, PowellOptions};
 use crate::search::{
     screen, seeds, Local, Method, DEFAULT_POLISH, DEFAULT_SCREEN_BUDGET, MAX_SCREEN_BUDGET,
@@ -38,16 +38,6 @@ pub fn stripes() -> [proto::Band; 5] {
         omega: [0.0, 2.0],
         mu_over_pi: [EDGES[i], EDGES[i + 1]],
     })
-}
-
-/// Whether two bands are equal bit for bit.
-pub fn same_band(a: &proto::Band, b: &proto::Band) -> bool {
-    crate::bits::same_bits(&band_values(a), &band_values(b))
-}
-
-/// A band's four edges: `omega[0], omega[1], mu_over_pi[0], mu_over_pi[1]`.
-pub fn band_values(b: &proto::Band) -> [f64; 4] {
-    [b.omega[0], b.omega[1], b.mu_over_pi[0], b.mu_over_pi[1]]
 }
 
 /// The bands every evaluation asks for: the objective's bands first (a band job's band; a

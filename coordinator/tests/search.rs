@@ -698,18 +698,24 @@ async fn an_lbfgsb_job_searches_the_densities_with_the_workers_gradient() {
 /// Cancel an L-BFGS-B job in the middle, then resume: the same rows (values and gradients)
 /// and result as an uninterrupted run, bit for bit, no stored point asked of the worker
 /// again. A single search (whose first point is the baseline) and a multi-start one
-/// (whose baseline, measured first with the gradient, serves start 0's first point).
+/// (whose baseline, measured first with the gradient, serves start 0's first point),
+/// and a filter (its baselines, one per band, and its chain-rule gradients).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_cancelled_lbfgsb_search_resumes_bit_identically() {
     let options = json!({"method": "lbfgsb", "maxfun": 12, "ftol": 0.0, "gtol": 0.0});
     let mut multi = options.clone();
     multi["starts"] = json!(2);
     multi["seed"] = json!(7);
-    for (name, optimizer, searches) in [("single", options, 1), ("multi", multi, 2)] {
+    for (name, optimizer, searches) in [("single", options.clone(), 1), ("multi", multi, 2)] {
         let spec = json!({"name": name, "experiment": column4(), "band": stripe(2),
                           "optimizer": optimizer});
         cancel_and_resume(&spec, searches).await;
     }
+    let filter = json!({"name": "filter", "experiment": column4(),
+                        "objective": {"stop": [stripe(2)], "pass": [stripe(1)],
+                                      "pass_at_least": 1.0},
+                        "optimizer": options});
+    cancel_and_resume(&filter, 1).await;
 }
 
 async fn cancel_and_resume(spec: &Value, searches: usize) {

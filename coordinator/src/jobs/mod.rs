@@ -682,9 +682,13 @@ impl Inner {
             .point(id, spec, &densities, gradient, what, Check::BASELINE)
             .await?;
         let (b, source, sim) = match point {
-            Point::Cached(s) => (spec.objective.energies(&s), EvaluationSource::Cache, None),
+            Point::Cached(s) => (
+                s.energies(spec.objective.bands()),
+                EvaluationSource::Cache,
+                None,
+            ),
             Point::Simulated(s) => (
-                spec.objective.energies(&s),
+                s.energies(spec.objective.bands()),
                 EvaluationSource::Worker,
                 Some(s),
             ),

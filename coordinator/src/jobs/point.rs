@@ -150,7 +150,7 @@ impl Inner {
         let key: FlightKey = (spec.fingerprint.clone(), bits::encode(densities));
         let flight = loop {
             if let Some(sim) = self.store.simulation(&spec.fingerprint, densities).await? {
-                if spec.objective.answered_by(&sim, gradient) {
+                if sim.answers_all(spec.objective.bands(), gradient) {
                     let sim = self
                         .checked_cache(job_id, spec, densities, gradient, what, sim)
                         .await?;
@@ -168,7 +168,7 @@ impl Inner {
                     match sim {
                         // The same bits a simulation of our own would give (workers are
                         // deterministic); served like a cache hit.
-                        Some(sim) if spec.objective.answered_by(&sim, gradient) => {
+                        Some(sim) if sim.answers_all(spec.objective.bands(), gradient) => {
                             let sim = self
                                 .checked_cache(job_id, spec, densities, gradient, what, sim)
                                 .await?;
@@ -206,9 +206,8 @@ impl Inner {
     fn must_check(&self, spec: &JobSpec, densities: &[f64], answer: &Answer, check: Check) -> bool {
         let new_best = match (answer, &check.baseline) {
             (_, None) => true,
-            (Answer::Sim(sim), Some(b)) => spec
-                .objective
-                .energies(sim)
+            (Answer::Sim(sim), Some(b)) => sim
+                .energies(spec.objective.bands())
                 .is_none_or(|l| spec.objective.value(&l, b) < check.best),
             (Answer::Unstable { .. }, Some(_)) => false,
         };

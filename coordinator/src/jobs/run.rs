@@ -702,10 +702,10 @@ fn objective_of(
     spec: &JobSpec,
     sim: &crate::store::Simulation,
 ) -> (Option<Vec<f64>>, Option<Vec<Vec<f64>>>) {
-    let energies = spec.objective.energies(sim);
-    let gradients = spec
-        .objective
-        .gradients(sim)
+    let bands = spec.objective.bands();
+    let energies = sim.energies(bands);
+    let gradients = sim
+        .gradients(bands)
         .map(|rows| rows.into_iter().map(<[f64]>::to_vec).collect());
     (energies, gradients)
 }

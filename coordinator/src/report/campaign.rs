@@ -132,7 +132,7 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 
 fn band_name(b: &proto::Band) -> String {
     for (i, s) in stripes().iter().enumerate() {
-        if crate::spec::same_band(b, s) {
+        if crate::objective::same_band(b, s) {
             return format!("Γ{}", i + 1);
         }
     }
@@ -436,7 +436,10 @@ fn fixed_sections(
     let mut search_bands: Vec<proto::Band> = Vec::new();
     for j in &campaign.jobs {
         let b = *j.spec.objective.primary();
-        if !search_bands.iter().any(|s| crate::spec::same_band(s, &b)) {
+        if !search_bands
+            .iter()
+            .any(|s| crate::objective::same_band(s, &b))
+        {
             search_bands.push(b);
         }
     }

@@ -4,7 +4,8 @@
 
 use std::fmt::Write as _;
 
-use crate::spec::{same_band, stripes};
+use crate::objective::same_band;
+use crate::spec::stripes;
 
 /// The columns: `seq,source,worker,elapsed_s,band_energy,value,x0..x{n-1},d0..d{n-1},
 /// created_at,phase,start,step`, with `stripes` `L_Gamma_1..L_Gamma_5` after them (each

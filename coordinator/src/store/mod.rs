@@ -28,7 +28,7 @@ use sqlx::Row;
 
 use crate::bits;
 use crate::error::{Error, Result};
-use crate::spec::{band_values, same_band};
+use crate::objective::{band_values, same_band};
 
 mod campaigns;
 mod evaluations;

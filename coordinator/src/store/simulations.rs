@@ -47,6 +47,22 @@ impl Simulation {
             .map(|(_, g)| g.as_slice())
     }
 
+    /// `L` of every one of `bands`; `None` when one is missing.
+    pub fn energies(&self, bands: &[proto::Band]) -> Option<Vec<f64>> {
+        bands.iter().map(|b| self.energy(b)).collect()
+    }
+
+    /// `dL_b / dd` of every one of `bands`; `None` when one is missing.
+    pub fn gradients(&self, bands: &[proto::Band]) -> Option<Vec<&[f64]>> {
+        bands.iter().map(|b| self.gradient(b)).collect()
+    }
+
+    /// Whether this simulation answers an evaluation of every one of `bands` (an
+    /// objective's): [`Simulation::answers`] for each.
+    pub fn answers_all(&self, bands: &[proto::Band], gradient: bool) -> bool {
+        bands.iter().all(|b| self.answers(b, gradient))
+    }
+
     /// Whether this simulation answers an evaluation of `band`: it has the band's energy,
     /// and its gradient too when `gradient` (a search that needs one is never answered by
     /// a simulation without it; one with it answers both kinds).
