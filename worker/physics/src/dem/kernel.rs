@@ -158,7 +158,7 @@ pub(super) fn gather(kin: &[Kin], idx: &[u32; LANES]) -> [[f64x4; 3]; 3] {
 /// Lanes of three rows (x, y, z) as four padded vectors `[x, y, z, 0]`, one per lane: with
 /// AVX a 4x4 transpose in eight shuffles.
 #[inline(always)]
-fn columns(rows: [f64x4; 3]) -> [[f64; 4]; LANES] {
+pub(super) fn columns(rows: [f64x4; 3]) -> [[f64; 4]; LANES] {
     #[cfg(target_feature = "avx")]
     {
         use safe_arch::{m256d, permute2z_m256d, unpack_hi_m256d, unpack_lo_m256d};

@@ -7,7 +7,9 @@ use nalgebra::Vector3;
 use wide::f64x4;
 
 use crate::dem::contact::HertzMindlin;
-use crate::dem::kernel::{gather, load, store, ContactBlock, Kin, MomentBlock, LANES};
+use crate::dem::kernel::{
+    self, columns, gather, load, store, ContactBlock, Kin, MomentBlock, LANES,
+};
 
 type V3 = Vector3<f64>;
 type Rows = [[f64; LANES]; 3];
@@ -226,59 +228,162 @@ fn select(mask: f64x4, t: W, f: W) -> W {
 }
 
 /// The adjoint variables of one sphere: the bars of its displacement `d`, velocity `v`
-/// and spin `w` (between passes: of the half-step `vh`, `wh`), of the force `f` and torque
-/// `t` on it, and the accumulated `dL/da`, `dL/db` of its `a = half / m`, `b = half / I`.
+/// and spin `w` (between passes: of the half-step `vh`, `wh`), and the accumulated
+/// `dL/da`, `dL/db` of its `a = half / m`, `b = half / I`. The bars of the force and torque
+/// on it are a [`Load`] beside it.
 #[derive(Debug, Clone, Copy, Default)]
 pub(in crate::dem) struct SphereAdjoint {
     pub(in crate::dem) d: V3,
     pub(in crate::dem) v: V3,
     pub(in crate::dem) w: V3,
-    pub(in crate::dem) f: V3,
-    pub(in crate::dem) t: V3,
     pub(in crate::dem) ga: f64,
     pub(in crate::dem) gb: f64,
 }
 
-/// The displacements of the four spheres `idx`, as lanes.
+/// The bars of the force `f` and torque `t` on one sphere, each padded to four values (the
+/// fourth always 0) in one cache line: what the contacts' reverse reads of a sphere, four
+/// spheres at a time with two 4x4 transposes.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(64))]
+pub(in crate::dem) struct Load {
+    pub(in crate::dem) f: [f64; 4],
+    pub(in crate::dem) t: [f64; 4],
+}
+
+/// What one contact's reverse hands to its two spheres, padded vectors in two cache lines
+/// (written with 4x4 transposes, read as SIMD registers by the per-sphere sums): the bars
+/// of `d = d_j - d_i` and `dv = vh_j - vh_i`, and the bar of the spin of `i`
+/// (`ws - wr`, from the bars of `ws = wh_i + wh_j` and `wr = wh_j - wh_i`) and of `j`
+/// (`ws + wr`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(64))]
+pub(super) struct ContactBars {
+    pub(super) d: [f64; 4],
+    pub(super) v: [f64; 4],
+    pub(super) wi: [f64; 4],
+    pub(super) wj: [f64; 4],
+}
+
+/// What a block's four contacts hand to their spheres.
+pub(super) type BlockBar = [ContactBars; LANES];
+
+/// Four padded vectors `[x, y, z, 0]` as three rows of lanes: with AVX a 4x4 transpose.
 #[inline(always)]
-fn disp(kin: &[Kin], idx: &[u32; LANES]) -> W {
-    let k = idx.map(|i| &kin[i as usize].disp);
-    [0, 1, 2].map(|a| f64x4::new([k[0][a], k[1][a], k[2][a], k[3][a]]))
+fn rows(c: [&[f64; 4]; LANES]) -> W {
+    #[cfg(target_feature = "avx")]
+    {
+        use safe_arch::{m256d, permute2z_m256d, unpack_hi_m256d, unpack_lo_m256d};
+        let [a0, a1, a2, a3] = c.map(|v| m256d::from_array(*v));
+        // lo01 = [x0 x1 | z0 z1], hi01 = [y0 y1 | 0 0].
+        let (lo01, hi01) = (unpack_lo_m256d(a0, a1), unpack_hi_m256d(a0, a1));
+        let (lo23, hi23) = (unpack_lo_m256d(a2, a3), unpack_hi_m256d(a2, a3));
+        [
+            permute2z_m256d::<0x20>(lo01, lo23),
+            permute2z_m256d::<0x20>(hi01, hi23),
+            permute2z_m256d::<0x31>(lo01, lo23),
+        ]
+        .map(|v| f64x4::new(v.to_array()))
+    }
+    #[cfg(not(target_feature = "avx"))]
+    {
+        [0, 1, 2].map(|a| f64x4::new([c[0][a], c[1][a], c[2][a], c[3][a]]))
+    }
 }
 
 /// The force and torque bars of the four spheres `idx`, as lanes.
 #[inline(always)]
-fn gather_bars(s: &[SphereAdjoint], idx: &[u32; LANES]) -> (W, W) {
-    let k = idx.map(|i| &s[i as usize]);
+fn gather_loads(loads: &[Load], idx: &[u32; LANES]) -> (W, W) {
+    let k = idx.map(|i| &loads[i as usize]);
     (
-        [0, 1, 2].map(|a| f64x4::new([k[0].f[a], k[1].f[a], k[2].f[a], k[3].f[a]])),
-        [0, 1, 2].map(|a| f64x4::new([k[0].t[a], k[1].t[a], k[2].t[a], k[3].t[a]])),
+        rows([&k[0].f, &k[1].f, &k[2].f, &k[3].f]),
+        rows([&k[0].t, &k[1].t, &k[2].t, &k[3].t]),
     )
 }
 
-/// What a block's four contacts hand to their spheres ([`ContactBar`] as lanes: `d`, `dv`,
-/// `ws`, `wr` rows).
-pub(super) type BlockBar = [Rows; 4];
+/// A 64-byte-aligned local: its presence makes the compiler align the stack frame of the
+/// function it lives in to 64 bytes (as the forward kernel's `evaluate`: no 32-byte spill
+/// slot then straddles two cache lines).
+#[repr(C, align(64))]
+struct FrameAlign([u64; 8]);
 
-/// [`contact_vjp`] on the four lanes of block `b` (the same statements; lanes that do not
-/// touch give zero bars). `kin` is the step's kinematics, `prev` the previous step's (whose
-/// overlap and normal the block stored: recomputed here from the displacements instead of
-/// kept, which halves what a step keeps), `shear` and `moment` the block's state before the
-/// step, `state` the bars of its stored state after the step (on
-/// return: before it). Returns false when a lane was not differentiable.
+/// [`block_vjp`] on a run of blocks in order (`moments` empty when rolling resistance is
+/// off; `shear` and `moments` the run's state before the step). Returns false when a lane
+/// was not differentiable.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-pub(super) fn block_vjp(
+pub(super) fn blocks_vjp(
+    law: &HertzMindlin,
+    blocks: &[ContactBlock],
+    kin: &[Kin],
+    (before, after): (&[Rows], &[Rows]),
+    (shear, moments): (&[Rows], &[MomentBlock]),
+    loads: &[Load],
+    state: &mut [[Rows; 3]],
+    out: &mut [BlockBar],
+    dt: f64,
+) -> bool {
+    let frame = FrameAlign([0; 8]);
+    std::hint::black_box(&frame);
+    let mut ok = true;
+    for (c, (b, (st, o))) in blocks.iter().zip(state.iter_mut().zip(out)).enumerate() {
+        let m = moments.get(c);
+        let normals = (&before[c], &after[c]);
+        ok &= block_vjp(law, b, kin, normals, (&shear[c], m), loads, st, o, dt);
+    }
+    ok
+}
+
+/// [`contact_vjp`] on the four lanes of block `b` (the same statements; lanes that do not
+/// touch give zero bars), written for the spheres as [`ContactBars`]. `kin` is the step's
+/// kinematics, `normals` the normals the block stored before and after the step (the
+/// kernel's own: the previous one is turned into the current one, and a zero one says the
+/// contact did not touch), `shear` and `moment` the block's state before the step, `loads`
+/// the bars of the force and torque on every sphere, `state` the bars of its stored state
+/// after the step (on return: before it). Returns false when a lane was not differentiable.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn block_vjp(
     law: &HertzMindlin,
     b: &ContactBlock,
     kin: &[Kin],
-    prev: &[Kin],
-    (shear, moment): (&Rows, Option<&MomentBlock>),
-    spheres: &[SphereAdjoint],
+    normals: (&Rows, &Rows),
+    state0: (&Rows, Option<&MomentBlock>),
+    loads: &[Load],
     state: &mut [Rows; 3],
     out: &mut BlockBar,
     dt: f64,
 ) -> bool {
+    let ([bar_d, bar_dv, bar_ws, bar_wr], smooth) =
+        block_vjp_rows(law, b, kin, normals, state0, loads, state, dt);
+    let d = columns(bar_d);
+    let v = columns(bar_dv);
+    let wi = columns(sub(bar_ws, bar_wr));
+    let wj = columns(add(bar_ws, bar_wr));
+    for (l, o) in out.iter_mut().enumerate() {
+        *o = ContactBars {
+            d: d[l],
+            v: v[l],
+            wi: wi[l],
+            wj: wj[l],
+        };
+    }
+    smooth
+}
+
+/// [`block_vjp`] with the spheres' bars as rows of lanes: those of `d`, `dv`, `ws`, `wr`
+/// ([`ContactBar`]'s), zero where a lane does not touch.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn block_vjp_rows(
+    law: &HertzMindlin,
+    b: &ContactBlock,
+    kin: &[Kin],
+    normals: (&Rows, &Rows),
+    (shear, moment): (&Rows, Option<&MomentBlock>),
+    loads: &[Load],
+    state: &mut [Rows; 3],
+    dt: f64,
+) -> ([W; 4], bool) {
     let zero = f64x4::splat(0.0);
     let z3 = [zero; 3];
     let one = f64x4::splat(1.0);
@@ -288,24 +393,20 @@ pub(super) fn block_vjp(
     let br = load(&b.branch);
     let length = f64x4::new(b.length);
     let branch = add(br, d);
-    let dist = (branch[0] * branch[0] + branch[1] * branch[1] + branch[2] * branch[2]).sqrt();
-    let stretch = (f64x4::splat(2.0) * dot(br, d) + dot(d, d)) / (dist + length);
-    // Touching is decided by the overlap as the kernel finds it, up to its rounding (a
-    // contact within rounding of zero overlap is not smooth anyway).
-    let two_r = f64x4::splat(2.0 * law.radius) - length;
-    let u = two_r - stretch;
-    let touch = u.simd_gt(zero);
-    // The previous step's normal, zero where it did not touch (as the kernel stores it).
-    let pd = sub(disp(prev, &b.j), disp(prev, &b.i));
-    let pbranch = add(br, pd);
-    let pdist2 = dot(pbranch, pbranch);
-    // |l| < 2R, which the kernel's overlap > 0 is up to rounding.
-    let was = pdist2.simd_lt(f64x4::splat(4.0 * law.radius * law.radius));
-    let p = select(was, scale(pbranch, one / pdist2.sqrt()), z3);
+    // The overlap as the kernel finds it, bit for bit (its fused products).
+    let dist = kernel::dot(branch, branch).sqrt();
+    let stretch =
+        kernel::fma(f64x4::splat(2.0), kernel::dot(br, d), kernel::dot(d, d)) / (dist + length);
+    let u = (f64x4::splat(2.0 * law.radius) - length) - stretch;
+    // The normals the kernel stored before and after the step: unit where the contact
+    // touched, zero where it did not (so they also say which lanes touched).
+    let p = load(normals.0);
+    let n = load(normals.1);
+    let was = dot(p, p).simd_gt(zero);
+    let touch = dot(n, n).simd_gt(zero);
     let mut rough = touch ^ was;
     let up = touch.select(u, one);
     let inv_dist = one / dist;
-    let n = scale(branch, inv_dist);
     let sq = up.sqrt();
     let fnm = f64x4::splat(law.normal_coef) * up * sq;
     let ws = add(wi, wj);
@@ -314,8 +415,8 @@ pub(super) fn block_vjp(
     let twist = half_dt * dot(ws, n);
     let turn = add(cross(p, n), scale(n, twist));
 
-    let (lf_i, lt_i) = gather_bars(spheres, &b.i);
-    let (lf_j, lt_j) = gather_bars(spheres, &b.j);
+    let (lf_i, lt_i) = gather_loads(loads, &b.i);
+    let (lf_j, lt_j) = gather_loads(loads, &b.j);
     let b_force = sub(lf_j, lf_i);
     let b_torque = add(lt_i, lt_j);
     let b_moment = add(load(&state[2]), sub(lt_j, lt_i));
@@ -416,14 +517,16 @@ pub(super) fn block_vjp(
         scale(sub(bar_n, scale(n, dot(n, bar_n))), inv_dist),
         scale(n, bar_u),
     );
-    store(&mut out[0], select(touch, bar_d, z3));
-    store(&mut out[1], select(touch, bar_dv, z3));
-    store(&mut out[2], select(touch, bar_ws, z3));
-    store(&mut out[3], select(touch, bar_wr, z3));
+    let rows = [
+        select(touch, bar_d, z3),
+        select(touch, bar_dv, z3),
+        select(touch, bar_ws, z3),
+        select(touch, bar_wr, z3),
+    ];
     store(&mut state[0], select(touch, bar_shear0, z3));
     store(&mut state[1], select(touch, bar_p, z3));
     store(&mut state[2], select(touch, bar_moment0, z3));
-    !rough.any()
+    (rows, !rough.any())
 }
 
 #[cfg(test)]
@@ -675,38 +778,58 @@ mod tests {
                     }
                 }
                 let before = state;
-                let mut out = [[[0.0; LANES]; 3]; 4];
-                let spheres: Vec<SphereAdjoint> = lf
+                let loads: Vec<Load> = lf
                     .iter()
                     .zip(&lt)
-                    .map(|(f, t)| SphereAdjoint {
-                        f: *f,
-                        t: *t,
-                        ..SphereAdjoint::default()
+                    .map(|(f, t)| Load {
+                        f: [f.x, f.y, f.z, 0.0],
+                        t: [t.x, t.y, t.z, 0.0],
                     })
                     .collect();
                 let dt = 7e-8;
-                block_vjp(
-                    &law,
-                    &b,
-                    &kin,
-                    &prev,
-                    (&shear, rolling.then_some(&moment)),
-                    &spheres,
-                    &mut state,
-                    &mut out,
-                    dt,
-                );
-                for l in 0..LANES {
+                // The normals the kernel stored before the step (from the previous step's
+                // displacements) and after it (the kernel run on this step).
+                let prev_normal = |l: usize| {
                     let col = |m: &Rows| V3::new(m[0][l], m[1][l], m[2][l]);
-                    let (i, j) = (l, l + 4);
-                    // The reference's previous normal, as the kernel stored it.
-                    let pb = col(&b.branch) + prev[j].disp - prev[i].disp;
-                    let normal = if 2.0 * law.radius - pb.norm() > 0.0 {
+                    let pb = col(&b.branch) + prev[l + 4].disp - prev[l].disp;
+                    if 2.0 * law.radius - pb.norm() > 0.0 {
                         pb / pb.norm()
                     } else {
                         V3::zeros()
-                    };
+                    }
+                };
+                let p = [0, 1, 2, 3].map(prev_normal);
+                let normal_before: Rows = [0, 1, 2].map(|a| p.map(|v| v[a]));
+                let normal_after = {
+                    use crate::dem::kernel::{ContactForce, StepInput};
+                    let mut run = b;
+                    run.shear = shear;
+                    run.normal = normal_before;
+                    let mut m = moment;
+                    let mut f = [ContactForce::default(); LANES];
+                    let input = StepInput { kin: &kin, dt };
+                    law.interact_block(&mut run, rolling.then_some(&mut m), &mut f, &input);
+                    run.normal
+                };
+                let (rows, _) = block_vjp_rows(
+                    &law,
+                    &b,
+                    &kin,
+                    (&normal_before, &normal_after),
+                    (&shear, rolling.then_some(&moment)),
+                    &loads,
+                    &mut state,
+                    dt,
+                );
+                let out = rows.map(|r| {
+                    let mut m = [[0.0; LANES]; 3];
+                    store(&mut m, r);
+                    m
+                });
+                for l in 0..LANES {
+                    let col = |m: &Rows| V3::new(m[0][l], m[1][l], m[2][l]);
+                    let (i, j) = (l, l + 4);
+                    let normal = prev_normal(l);
                     let input = ContactInput {
                         branch: col(&b.branch),
                         length: b.length[l],

@@ -54,10 +54,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::Vector3;
 use rayon::prelude::*;
+use wide::f64x4;
 
 mod contact;
 
-use contact::{block_vjp, BlockBar, SphereAdjoint};
+use contact::{blocks_vjp, BlockBar, ContactBars, Load, SphereAdjoint};
 
 use super::assembly::{chunk, Assembly};
 use super::column::{Column, Role};
@@ -99,14 +100,16 @@ pub(super) struct Snapshot {
 
 impl Snapshot {
     /// Copies what the reverse pass reads of a step's state into `self` (not the
-    /// full-step velocities and the normals, which it does not read or recomputes),
-    /// reusing its buffers: a record, which cannot be restored.
+    /// full-step velocities, which it does not read), reusing its buffers: a record, which
+    /// cannot be restored.
     fn take_record(&mut self, asm: &Assembly) {
         copy(&mut self.kin, &asm.kin);
         copy(&mut self.force, &asm.force);
         copy(&mut self.torque, &asm.torque);
         self.shear.clear();
         self.shear.extend(asm.blocks.iter().map(|b| b.shear));
+        self.normal.clear();
+        self.normal.extend(asm.blocks.iter().map(|b| b.normal));
         copy(&mut self.moments, &asm.moments);
     }
 
@@ -237,11 +240,12 @@ pub fn simulate_taped(
     Ok((Recording::of_plan(plan, layers, velocity), tape))
 }
 
-/// The adjoint variables of one band: the bars of every sphere's state, of every
-/// contact's stored state (by block: shear, normal, rolling moment), and the accumulated
-/// `dL/da_p`, `dL/db_p`.
+/// The adjoint variables of one band: the bars of every sphere's state (with the
+/// accumulated `dL/da_p`, `dL/db_p`) and of the force and torque on it, and of every
+/// contact's stored state (by block: shear, normal, rolling moment).
 struct Adjoint {
     spheres: Vec<SphereAdjoint>,
+    loads: Vec<Load>,
     state: Vec<[Rows; 3]>,
 }
 
@@ -249,6 +253,7 @@ impl Adjoint {
     fn new(spheres: usize, blocks: usize) -> Adjoint {
         Adjoint {
             spheres: vec![SphereAdjoint::default(); spheres],
+            loads: vec![Load::default(); spheres],
             state: vec![[[[0.0; LANES]; 3]; 3]; blocks],
         }
     }
@@ -289,7 +294,7 @@ impl Tape {
         }
         let blocks = self.asm.blocks.len();
         let mut adjoints: Vec<Adjoint> = seeds.iter().map(|_| Adjoint::new(n, blocks)).collect();
-        let mut bars: Vec<BlockBar> = vec![[[[0.0; LANES]; 3]; 4]; blocks];
+        let mut bars: Vec<BlockBar> = vec![[ContactBars::default(); LANES]; blocks];
         let smooth = AtomicBool::new(true);
         let mut states: Vec<Snapshot> = Vec::with_capacity(self.segment + 1);
         let segments = self.checkpoints.len();
@@ -359,10 +364,11 @@ impl Tape {
     fn seed_and_kick(&self, g: usize, post: &Snapshot, seed: &[f64], adj: &mut Adjoint) {
         let asm = &self.asm;
         let half = 0.5 * asm.dt;
-        for (p, s) in adj.spheres.iter_mut().enumerate() {
+        for (p, (s, l)) in adj.spheres.iter_mut().zip(&mut adj.loads).enumerate() {
             self.seed_sphere(g, p, seed, s);
             kick_back(
                 s,
+                l,
                 asm.role[p],
                 asm.inv_mass[p] * half,
                 asm.inv_inertia[p] * half,
@@ -406,20 +412,25 @@ impl Tape {
             let law = asm.law;
             let blocks = &asm.blocks;
             let rolling = !pre.moments.is_empty();
-            let spheres = &adj.spheres;
+            let loads = &adj.loads;
             let per = chunk(bars.len());
             bars.par_chunks_mut(per)
                 .zip(adj.state.par_chunks_mut(per))
                 .enumerate()
                 .for_each(|(k, (bar, st))| {
-                    let mut ok = true;
-                    for (o, (bar, st)) in bar.iter_mut().zip(st).enumerate() {
-                        let c = k * per + o;
-                        let state = (&pre.shear[c], rolling.then(|| &pre.moments[c]));
-                        ok &= block_vjp(
-                            &law, &blocks[c], &post.kin, &pre.kin, state, spheres, st, bar, dt,
-                        );
-                    }
+                    let (from, to) = (k * per, k * per + bar.len());
+                    let moments = if rolling { &pre.moments[from..to] } else { &[] };
+                    let ok = blocks_vjp(
+                        &law,
+                        &blocks[from..to],
+                        &post.kin,
+                        (&pre.normal[from..to], &post.normal[from..to]),
+                        (&pre.shear[from..to], moments),
+                        loads,
+                        st,
+                        bar,
+                        dt,
+                    );
                     if check_smooth && !ok {
                         smooth.store(false, Ordering::Relaxed);
                     }
@@ -428,74 +439,107 @@ impl Tape {
         // Per sphere: its contacts' bars, the drift d' = d + dt vh, the first half kick
         // vh = v + a F, wh = w + b T; then step g - 1's seed and second half kick.
         let (start, mid, list) = (&asm.adj_start, &asm.adj_mid, &asm.adj);
-        let bars = &*bars;
+        let bars = bars.as_flattened();
         let per = chunk(adj.spheres.len());
         adj.spheres
             .par_chunks_mut(per)
+            .zip(adj.loads.par_chunks_mut(per))
             .enumerate()
-            .for_each(|(k, chunk)| {
-                for (o, s) in chunk.iter_mut().enumerate() {
+            .for_each(|(k, (chunk, loads))| {
+                for (o, (s, load)) in chunk.iter_mut().zip(loads).enumerate() {
                     let p = k * per + o;
                     let role = asm.role[p];
                     if role != Role::Free {
-                        *s = SphereAdjoint {
-                            ga: s.ga,
-                            gb: s.gb,
-                            ..SphereAdjoint::default()
-                        };
+                        clear(s, load);
                         continue;
                     }
                     let (b0, m, e) = (start[p] as usize, mid[p] as usize, start[p + 1] as usize);
-                    let (mut bd, mut bv, mut bw) = (s.d, s.v, s.w);
-                    let lane = |c: u32, k: usize| {
-                        let (r, l) = (&bars[c as usize / LANES][k], c as usize % LANES);
-                        V3::new(r[0][l], r[1][l], r[2][l])
-                    };
+                    // Lane a of each register sums component a in adjacency order, as three
+                    // scalar sums would (the fourth lane adds zeros).
+                    let (mut bd, mut bv, mut bw) = (wide3(&s.d), wide3(&s.v), wide3(&s.w));
                     for &c in &list[b0..m] {
-                        bd -= lane(c, 0);
-                        bv -= lane(c, 1);
-                        bw += lane(c, 2) - lane(c, 3);
+                        let o = &bars[c as usize];
+                        bd -= f64x4::new(o.d);
+                        bv -= f64x4::new(o.v);
+                        bw += f64x4::new(o.wi);
                     }
                     for &c in &list[m..e] {
-                        bd += lane(c, 0);
-                        bv += lane(c, 1);
-                        bw += lane(c, 2) + lane(c, 3);
+                        let o = &bars[c as usize];
+                        bd += f64x4::new(o.d);
+                        bv += f64x4::new(o.v);
+                        bw += f64x4::new(o.wj);
                     }
-                    bv += bd * dt;
+                    let bd = narrow(bd);
+                    let bv = narrow(bv) + bd * dt;
+                    let bw = narrow(bw);
                     let a = asm.inv_mass[p] * half;
                     let b = asm.inv_inertia[p] * half;
                     let (force, torque) = (&pre.force[p], &pre.torque[p]);
                     s.d = bd;
                     s.v = bv;
                     s.w = bw;
-                    s.f = bv * a;
-                    s.t = bw * b;
+                    load.f = pad(bv * a);
+                    load.t = pad(bw * b);
                     s.ga += force.dot(&bv);
                     s.gb += torque.dot(&bw);
                     if g > 0 {
                         self.seed_sphere(g - 1, p, seed, s);
-                        kick_back(s, role, a, b, force, torque);
+                        kick_back(s, load, role, a, b, force, torque);
                     }
                 }
             });
     }
 }
 
+/// `v` as a register `[x, y, z, 0]`.
+#[inline(always)]
+fn wide3(v: &V3) -> f64x4 {
+    f64x4::new([v.x, v.y, v.z, 0.0])
+}
+
+/// The first three lanes of `r`.
+#[inline(always)]
+fn narrow(r: f64x4) -> V3 {
+    let [x, y, z, _] = r.to_array();
+    V3::new(x, y, z)
+}
+
+/// `v` padded to four values.
+#[inline(always)]
+fn pad(v: V3) -> [f64; 4] {
+    [v.x, v.y, v.z, 0.0]
+}
+
+/// A grip's prescribed motion has no bars: all but the accumulated `dL/da`, `dL/db` zero.
+#[inline(always)]
+fn clear(s: &mut SphereAdjoint, load: &mut Load) {
+    *s = SphereAdjoint {
+        ga: s.ga,
+        gb: s.gb,
+        ..SphereAdjoint::default()
+    };
+    *load = Load::default();
+}
+
 /// The reverse of a second half kick `v' = vh + a F'`, `w' = wh + b T'` for one sphere
 /// (`s.v`, `s.w` the bars of `v'`, `w'`, which become those of `vh`, `wh`); a grip's
 /// prescribed motion has no bars.
 #[inline(always)]
-fn kick_back(s: &mut SphereAdjoint, role: Role, a: f64, b: f64, force: &V3, torque: &V3) {
+fn kick_back(
+    s: &mut SphereAdjoint,
+    load: &mut Load,
+    role: Role,
+    a: f64,
+    b: f64,
+    force: &V3,
+    torque: &V3,
+) {
     if role == Role::Free {
-        s.f += s.v * a;
+        load.f = (f64x4::new(load.f) + wide3(&(s.v * a))).to_array();
         s.ga += force.dot(&s.v);
-        s.t += s.w * b;
+        load.t = (f64x4::new(load.t) + wide3(&(s.w * b))).to_array();
         s.gb += torque.dot(&s.w);
     } else {
-        *s = SphereAdjoint {
-            ga: s.ga,
-            gb: s.gb,
-            ..SphereAdjoint::default()
-        };
+        clear(s, load);
     }
 }
