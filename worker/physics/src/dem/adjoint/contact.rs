@@ -325,12 +325,88 @@ pub(super) fn blocks_vjp(
     let frame = FrameAlign([0; 8]);
     std::hint::black_box(&frame);
     let mut ok = true;
-    for (c, (b, (st, o))) in blocks.iter().zip(state.iter_mut().zip(out)).enumerate() {
-        let m = moments.get(c);
-        let normals = (&before[c], &after[c]);
-        ok &= block_vjp(law, b, kin, normals, (&shear[c], m), loads, st, o, dt);
+    let mut geo = [Geometry::default(); BATCH];
+    for (k, run) in blocks.chunks(BATCH).enumerate() {
+        let at = k * BATCH;
+        // The roots and divisions first, a batch of blocks at a time: their latencies then
+        // overlap instead of each block's chain waiting on its own.
+        for ((g, b), after) in geo.iter_mut().zip(run).zip(&after[at..]) {
+            *g = geometry(law, b, kin, after);
+        }
+        for (o, (b, g)) in run.iter().zip(&geo).enumerate() {
+            let c = at + o;
+            let normals = (&before[c], &after[c]);
+            let st = (&shear[c], moments.get(c));
+            ok &= block_vjp(
+                law,
+                b,
+                kin,
+                normals,
+                g,
+                st,
+                loads,
+                &mut state[c],
+                &mut out[c],
+                dt,
+            );
+        }
     }
     ok
+}
+
+/// Blocks whose [`Geometry`] is worked out together.
+const BATCH: usize = 8;
+
+/// What a block's reverse needs of its overlap: the overlap `up` (1 where a lane does not
+/// touch), `sq = sqrt(up)`, `1 / |l|` and `1 / sq`.
+#[derive(Clone, Copy)]
+struct Geometry {
+    up: f64x4,
+    sq: f64x4,
+    inv_dist: f64x4,
+    inv_sq: f64x4,
+}
+
+impl Default for Geometry {
+    fn default() -> Self {
+        let one = f64x4::splat(1.0);
+        Geometry {
+            up: one,
+            sq: one,
+            inv_dist: one,
+            inv_sq: one,
+        }
+    }
+}
+
+/// The [`Geometry`] of block `b` with the step's kinematics `kin`; `after` is the normal the
+/// kernel stored (zero where a lane does not touch).
+#[inline(always)]
+fn geometry(law: &HertzMindlin, b: &ContactBlock, kin: &[Kin], after: &Rows) -> Geometry {
+    let zero = f64x4::splat(0.0);
+    let one = f64x4::splat(1.0);
+    let [di, _, _] = gather(kin, &b.i);
+    let [dj, _, _] = gather(kin, &b.j);
+    let d = sub(dj, di);
+    let br = load(&b.branch);
+    let length = f64x4::new(b.length);
+    let branch = add(br, d);
+    // The overlap as the kernel finds it, bit for bit (its fused products).
+    let dist = kernel::dot(branch, branch).sqrt();
+    let stretch =
+        kernel::fma(f64x4::splat(2.0), kernel::dot(br, d), kernel::dot(d, d)) / (dist + length);
+    let u = (f64x4::splat(2.0 * law.radius) - length) - stretch;
+    let n = load(after);
+    let up = dot(n, n).simd_gt(zero).select(u, one);
+    let sq = up.sqrt();
+    // One division for both reciprocals.
+    let r = one / (dist * sq);
+    Geometry {
+        up,
+        sq,
+        inv_dist: sq * r,
+        inv_sq: dist * r,
+    }
 }
 
 /// [`contact_vjp`] on the four lanes of block `b` (the same statements; lanes that do not
@@ -347,6 +423,7 @@ fn block_vjp(
     b: &ContactBlock,
     kin: &[Kin],
     normals: (&Rows, &Rows),
+    geo: &Geometry,
     state0: (&Rows, Option<&MomentBlock>),
     loads: &[Load],
     state: &mut [Rows; 3],
@@ -354,7 +431,7 @@ fn block_vjp(
     dt: f64,
 ) -> bool {
     let ([bar_d, bar_dv, bar_ws, bar_wr], smooth) =
-        block_vjp_rows(law, b, kin, normals, state0, loads, state, dt);
+        block_vjp_rows(law, b, kin, normals, geo, state0, loads, state, dt);
     let d = columns(bar_d);
     let v = columns(bar_dv);
     let wi = columns(sub(bar_ws, bar_wr));
@@ -379,6 +456,7 @@ fn block_vjp_rows(
     b: &ContactBlock,
     kin: &[Kin],
     normals: (&Rows, &Rows),
+    geo: &Geometry,
     (shear, moment): (&Rows, Option<&MomentBlock>),
     loads: &[Load],
     state: &mut [Rows; 3],
@@ -386,18 +464,14 @@ fn block_vjp_rows(
 ) -> ([W; 4], bool) {
     let zero = f64x4::splat(0.0);
     let z3 = [zero; 3];
-    let one = f64x4::splat(1.0);
-    let [di, vi, wi] = gather(kin, &b.i);
-    let [dj, vj, wj] = gather(kin, &b.j);
-    let d = sub(dj, di);
-    let br = load(&b.branch);
-    let length = f64x4::new(b.length);
-    let branch = add(br, d);
-    // The overlap as the kernel finds it, bit for bit (its fused products).
-    let dist = kernel::dot(branch, branch).sqrt();
-    let stretch =
-        kernel::fma(f64x4::splat(2.0), kernel::dot(br, d), kernel::dot(d, d)) / (dist + length);
-    let u = (f64x4::splat(2.0 * law.radius) - length) - stretch;
+    let [_, vi, wi] = gather(kin, &b.i);
+    let [_, vj, wj] = gather(kin, &b.j);
+    let Geometry {
+        up,
+        sq,
+        inv_dist,
+        inv_sq,
+    } = *geo;
     // The normals the kernel stored before and after the step: unit where the contact
     // touched, zero where it did not (so they also say which lanes touched).
     let p = load(normals.0);
@@ -405,9 +479,6 @@ fn block_vjp_rows(
     let was = dot(p, p).simd_gt(zero);
     let touch = dot(n, n).simd_gt(zero);
     let mut rough = touch ^ was;
-    let up = touch.select(u, one);
-    let inv_dist = one / dist;
-    let sq = up.sqrt();
     let fnm = f64x4::splat(law.normal_coef) * up * sq;
     let ws = add(wi, wj);
     let wr = sub(wj, wi);
@@ -512,7 +583,7 @@ fn block_vjp_rows(
     let cn = f64x4::splat(law.normal_coef);
     bar_u += cn * sq * bar_fn;
     bar_sq += cn * up * bar_fn;
-    bar_u += bar_sq / (f64x4::splat(2.0) * sq);
+    bar_u += bar_sq * (f64x4::splat(0.5) * inv_sq);
     let bar_d = sub(
         scale(sub(bar_n, scale(n, dot(n, bar_n))), inv_dist),
         scale(n, bar_u),
@@ -816,6 +887,7 @@ mod tests {
                     &b,
                     &kin,
                     (&normal_before, &normal_after),
+                    &geometry(&law, &b, &kin, &normal_after),
                     (&shear, rolling.then_some(&moment)),
                     &loads,
                     &mut state,
