@@ -30,7 +30,11 @@
 //! contact-point velocity, the Coulomb cap, the torque arm, and the rolling moment with its
 //! cap. It is the derivative of the real-arithmetic function the forward code rounds, along
 //! the trajectory the forward code computed (the overlap is differentiated as `2R - |l|`,
-//! which the kernel's cancellation-free formula equals in exact arithmetic).
+//! which the kernel's cancellation-free formula equals in exact arithmetic). The four-lane
+//! version the pass runs (`contact::block_vjp`) takes the normals themselves, before and
+//! after the step, from the re-run's record: they are the kernel's own, so whether a
+//! contact touched is the kernel's decision bit for bit; it writes each contact's bars as
+//! padded vectors that the per-sphere sums read whole.
 //!
 //! Where the function is not differentiable the answer says so ([`Gradient::smooth`] false):
 //! a shear or rolling moment at its cap (the gradient is that of the capped branch) or a
@@ -43,7 +47,9 @@
 //! checkpoint, re-runs its segment keeping every step's state, walks the segment backwards,
 //! and goes on with the previous one: memory `~ 2 sqrt(steps)` states instead of `steps`,
 //! for one more forward run. The re-run is the forward code itself, so its states are the
-//! forward states bit for bit.
+//! forward states bit for bit. With a second thread the re-run of the previous segment (on
+//! a copy of the assembly, into a second segment of states) runs while this one is walked
+//! back: `~ 3 sqrt(steps)` states, and the re-run's time hidden behind the reverse's.
 //!
 //! # Determinism
 //!
@@ -261,14 +267,19 @@ impl Adjoint {
 
 /// Bytes the reverse pass holds for a pulse of `steps` steps on `spheres` spheres and
 /// `contacts` contacts with `bands` bands (checkpoints, one segment of states, the adjoint
-/// variables): what [`crate::cost`] charges for a gradient.
+/// variables; with a second thread two segments and a copy of the assembly, which the
+/// re-run of the next segment uses beside the reverse of this one): what [`crate::cost`]
+/// charges for a gradient, whatever the threads.
 pub fn memory_bytes(spheres: usize, contacts: usize, steps: usize, bands: usize) -> f64 {
     let segment = segment_length(steps) as f64;
     let checkpoints = (steps as f64 / segment).ceil();
     let state = spheres as f64 * 21.0 * 8.0 + contacts as f64 * 9.0 * 8.0;
-    let adjoint = bands as f64 * (spheres as f64 * 17.0 * 8.0 + contacts as f64 * 9.0 * 8.0)
-        + contacts as f64 * 12.0 * 8.0;
-    (checkpoints + segment) * state + adjoint
+    // Per band a SphereAdjoint (11 f64) and a Load (8) a sphere, the bars of the stored
+    // state (9) a contact; the contacts' ContactBars (16 f64) once.
+    let adjoint = bands as f64 * (spheres as f64 * 19.0 * 8.0 + contacts as f64 * 9.0 * 8.0)
+        + contacts as f64 * 16.0 * 8.0;
+    let runner = spheres as f64 * crate::cost::ASSEMBLY_BYTES_PER_SPHERE as f64;
+    (checkpoints + 2.0 * segment) * state + adjoint + runner
 }
 
 impl Tape {
@@ -296,38 +307,63 @@ impl Tape {
         let mut adjoints: Vec<Adjoint> = seeds.iter().map(|_| Adjoint::new(n, blocks)).collect();
         let mut bars: Vec<BlockBar> = vec![[ContactBars::default(); LANES]; blocks];
         let smooth = AtomicBool::new(true);
-        let mut states: Vec<Snapshot> = Vec::with_capacity(self.segment + 1);
         let segments = self.checkpoints.len();
+        let mut states: Vec<Snapshot> = Vec::with_capacity(self.segment + 1);
+        // With a second thread the re-run of segment k - 1 (on a copy of the assembly, into
+        // a second set of records) runs beside the reverse of segment k: it does not depend
+        // on it, and each is the same code as on one thread, so the bits are the same.
+        let mut runner = (rayon::current_num_threads() > 1 && segments > 1).then(|| {
+            let asm = self.asm.clone();
+            (asm, Vec::<Snapshot>::with_capacity(self.segment + 1))
+        });
         let this = &mut *self;
         super::team::run_hot(|| -> Result<()> {
-            for seg in (0..segments).rev() {
-                let first = seg * this.segment;
-                let last = (first + this.segment).min(this.steps);
-                // Re-run the segment, keeping the state before every step and after the last.
-                this.checkpoints[seg].restore(&mut this.asm);
-                states.resize_with(last - first + 1, Snapshot::default);
-                for (i, g) in (first..last).enumerate() {
-                    if (g - first).is_multiple_of(CHECK_EVERY) {
-                        cancel.check(|| {
-                            format!("gradient stopped re-running step {g} of {}", this.steps)
-                        })?;
+            match runner.as_mut() {
+                None => {
+                    for seg in (0..segments).rev() {
+                        let span = this.span(seg);
+                        let from = &this.checkpoints[seg];
+                        rerun(&mut this.asm, from, span, this.steps, &mut states, cancel)?;
+                        this.reverse_segment(
+                            seg,
+                            &states,
+                            seeds,
+                            &mut adjoints,
+                            &mut bars,
+                            &smooth,
+                            cancel,
+                        )?;
                     }
-                    states[i].take_record(&this.asm);
-                    this.asm.step();
                 }
-                states[last - first].take_record(&this.asm);
-                for g in (first..last).rev() {
-                    if (g - first).is_multiple_of(CHECK_EVERY) {
-                        cancel.check(|| {
-                            format!("gradient stopped at step {g} of {} going back", this.steps)
-                        })?;
-                    }
-                    let (pre, post) = (&states[g - first], &states[g - first + 1]);
-                    for (b, adj) in adjoints.iter_mut().enumerate() {
-                        if g + 1 == this.steps {
-                            this.seed_and_kick(g, post, &seeds[b], adj);
-                        }
-                        this.reverse_step(g, pre, post, &seeds[b], adj, &mut bars, &smooth, b == 0);
+                Some((asm, next)) => {
+                    let this = &*this;
+                    let rerun_into =
+                        |asm: &mut Assembly, seg: usize, states: &mut Vec<Snapshot>| {
+                            let from = &this.checkpoints[seg];
+                            rerun(asm, from, this.span(seg), this.steps, states, cancel)
+                        };
+                    rerun_into(asm, segments - 1, &mut states)?;
+                    for seg in (0..segments).rev() {
+                        let (back, ahead) = rayon::join(
+                            || {
+                                this.reverse_segment(
+                                    seg,
+                                    &states,
+                                    seeds,
+                                    &mut adjoints,
+                                    &mut bars,
+                                    &smooth,
+                                    cancel,
+                                )
+                            },
+                            || match seg {
+                                0 => Ok(()),
+                                _ => rerun_into(asm, seg - 1, next),
+                            },
+                        );
+                        back?;
+                        ahead?;
+                        std::mem::swap(&mut states, next);
                     }
                 }
             }
@@ -341,6 +377,42 @@ impl Tape {
             band_gradient: rows,
             smooth: smooth.load(Ordering::Relaxed),
         })
+    }
+
+    /// Steps `[first, last)` of segment `seg`.
+    fn span(&self, seg: usize) -> (usize, usize) {
+        let first = seg * self.segment;
+        (first, (first + self.segment).min(self.steps))
+    }
+
+    /// Walks segment `seg` backwards for every band, from `states` (its re-run's records).
+    #[allow(clippy::too_many_arguments)]
+    fn reverse_segment(
+        &self,
+        seg: usize,
+        states: &[Snapshot],
+        seeds: &[Vec<f64>],
+        adjoints: &mut [Adjoint],
+        bars: &mut [BlockBar],
+        smooth: &AtomicBool,
+        cancel: &Cancel,
+    ) -> Result<()> {
+        let (first, last) = self.span(seg);
+        for g in (first..last).rev() {
+            if (g - first).is_multiple_of(CHECK_EVERY) {
+                cancel.check(|| {
+                    format!("gradient stopped at step {g} of {} going back", self.steps)
+                })?;
+            }
+            let (pre, post) = (&states[g - first], &states[g - first + 1]);
+            for (b, adj) in adjoints.iter_mut().enumerate() {
+                if g + 1 == self.steps {
+                    self.seed_and_kick(g, post, &seeds[b], adj);
+                }
+                self.reverse_step(g, pre, post, &seeds[b], adj, bars, smooth, b == 0);
+            }
+        }
+        Ok(())
     }
 
     /// `dL / dd_i` from the accumulated `dL/da_p`, `dL/db_p` (summed in sphere order).
@@ -519,6 +591,29 @@ fn clear(s: &mut SphereAdjoint, load: &mut Load) {
         ..SphereAdjoint::default()
     };
     *load = Load::default();
+}
+
+/// Re-runs steps `[first, last)` on `asm` from their segment's checkpoint `from`, keeping
+/// in `states` the state before every step and after the last (of a pulse of `steps`).
+fn rerun(
+    asm: &mut Assembly,
+    from: &Snapshot,
+    (first, last): (usize, usize),
+    steps: usize,
+    states: &mut Vec<Snapshot>,
+    cancel: &Cancel,
+) -> Result<()> {
+    from.restore(asm);
+    states.resize_with(last - first + 1, Snapshot::default);
+    for (i, g) in (first..last).enumerate() {
+        if (g - first).is_multiple_of(CHECK_EVERY) {
+            cancel.check(|| format!("gradient stopped re-running step {g} of {steps}"))?;
+        }
+        states[i].take_record(asm);
+        asm.step();
+    }
+    states[last - first].take_record(asm);
+    Ok(())
 }
 
 /// The reverse of a second half kick `v' = vh + a F'`, `w' = wh + b T'` for one sphere
