@@ -436,8 +436,9 @@ impl Tape {
     fn seed_and_kick(&self, g: usize, post: &Snapshot, seed: &[f64], adj: &mut Adjoint) {
         let asm = &self.asm;
         let half = 0.5 * asm.dt;
+        let sample = self.sample_after(g);
         for (p, (s, l)) in adj.spheres.iter_mut().zip(&mut adj.loads).enumerate() {
-            self.seed_sphere(g, p, seed, s);
+            self.seed_sphere(sample, p, seed, s);
             kick_back(
                 s,
                 l,
@@ -450,15 +451,21 @@ impl Tape {
         }
     }
 
-    /// Adds the seed of sphere `p`'s velocity recorded after step `g`, if it ended a sample.
+    /// Adds the seed of sphere `p`'s velocity recorded as `sample` (if a step ended one).
     #[inline(always)]
-    fn seed_sphere(&self, g: usize, p: usize, seed: &[f64], s: &mut SphereAdjoint) {
-        let done = g + 1;
-        if done.is_multiple_of(self.steps_per_sample) {
-            let l = done / self.steps_per_sample;
+    fn seed_sphere(&self, sample: Option<usize>, p: usize, seed: &[f64], s: &mut SphereAdjoint) {
+        if let Some(l) = sample {
             let k = self.asm.layer[p] as usize;
             s.v[self.axis] += seed[k * self.samples + l] / self.layer_count[k] as f64;
         }
+    }
+
+    /// The sample recorded after step `g`, if it ended one (worked out once a step, not
+    /// once a sphere: it is an integer division).
+    fn sample_after(&self, g: usize) -> Option<usize> {
+        let done = g + 1;
+        done.is_multiple_of(self.steps_per_sample)
+            .then(|| done / self.steps_per_sample)
     }
 
     /// Runs step `g` (0-based; `pre` the state before it, `post` after it) backwards for one
@@ -512,6 +519,7 @@ impl Tape {
         // vh = v + a F, wh = w + b T; then step g - 1's seed and second half kick.
         let (start, mid, list) = (&asm.adj_start, &asm.adj_mid, &asm.adj);
         let bars = bars.as_flattened();
+        let sample = g.checked_sub(1).and_then(|g| self.sample_after(g));
         let per = chunk(adj.spheres.len());
         adj.spheres
             .par_chunks_mut(per)
@@ -555,7 +563,7 @@ impl Tape {
                     s.ga += force.dot(&bv);
                     s.gb += torque.dot(&bw);
                     if g > 0 {
-                        self.seed_sphere(g - 1, p, seed, s);
+                        self.seed_sphere(sample, p, seed, s);
                         kick_back(s, load, role, a, b, force, torque);
                     }
                 }
