@@ -30,7 +30,11 @@
 //! contact-point velocity, the Coulomb cap, the torque arm, and the rolling moment with its
 //! cap. It is the derivative of the real-arithmetic function the forward code rounds, along
 //! the trajectory the forward code computed (the overlap is differentiated as `2R - |l|`,
-//! which the kernel's cancellation-free formula equals in exact arithmetic).
+//! which the kernel's cancellation-free formula equals in exact arithmetic). The four-lane
+//! version the pass runs (`contact::block_vjp`) takes the normals themselves, before and
+//! after the step, from the re-run's record: they are the kernel's own, so whether a
+//! contact touched is the kernel's decision bit for bit; it writes each contact's bars as
+//! padded vectors that the per-sphere sums read whole.
 //!
 //! Where the function is not differentiable the answer says so ([`Gradient::smooth`] false):
 //! a shear or rolling moment at its cap (the gradient is that of the capped branch) or a
@@ -43,7 +47,9 @@
 //! checkpoint, re-runs its segment keeping every step's state, walks the segment backwards,
 //! and goes on with the previous one: memory `~ 2 sqrt(steps)` states instead of `steps`,
 //! for one more forward run. The re-run is the forward code itself, so its states are the
-//! forward states bit for bit.
+//! forward states bit for bit. With a second thread the re-run of the previous segment (on
+//! a copy of the assembly, into a second segment of states) runs while this one is walked
+//! back: `~ 3 sqrt(steps)` states, and the re-run's time hidden behind the reverse's.
 //!
 //! # Determinism
 //!
@@ -54,10 +60,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::Vector3;
 use rayon::prelude::*;
+use wide::f64x4;
 
 mod contact;
 
-use contact::{block_vjp, BlockBar, SphereAdjoint};
+use contact::{blocks_vjp, BlockBar, ContactBars, Load, SphereAdjoint};
 
 use super::assembly::{chunk, Assembly};
 use super::column::{Column, Role};
@@ -99,14 +106,16 @@ pub(super) struct Snapshot {
 
 impl Snapshot {
     /// Copies what the reverse pass reads of a step's state into `self` (not the
-    /// full-step velocities and the normals, which it does not read or recomputes),
-    /// reusing its buffers: a record, which cannot be restored.
+    /// full-step velocities, which it does not read), reusing its buffers: a record, which
+    /// cannot be restored.
     fn take_record(&mut self, asm: &Assembly) {
         copy(&mut self.kin, &asm.kin);
         copy(&mut self.force, &asm.force);
         copy(&mut self.torque, &asm.torque);
         self.shear.clear();
         self.shear.extend(asm.blocks.iter().map(|b| b.shear));
+        self.normal.clear();
+        self.normal.extend(asm.blocks.iter().map(|b| b.normal));
         copy(&mut self.moments, &asm.moments);
     }
 
@@ -237,11 +246,12 @@ pub fn simulate_taped(
     Ok((Recording::of_plan(plan, layers, velocity), tape))
 }
 
-/// The adjoint variables of one band: the bars of every sphere's state, of every
-/// contact's stored state (by block: shear, normal, rolling moment), and the accumulated
-/// `dL/da_p`, `dL/db_p`.
+/// The adjoint variables of one band: the bars of every sphere's state (with the
+/// accumulated `dL/da_p`, `dL/db_p`) and of the force and torque on it, and of every
+/// contact's stored state (by block: shear, normal, rolling moment).
 struct Adjoint {
     spheres: Vec<SphereAdjoint>,
+    loads: Vec<Load>,
     state: Vec<[Rows; 3]>,
 }
 
@@ -249,6 +259,7 @@ impl Adjoint {
     fn new(spheres: usize, blocks: usize) -> Adjoint {
         Adjoint {
             spheres: vec![SphereAdjoint::default(); spheres],
+            loads: vec![Load::default(); spheres],
             state: vec![[[[0.0; LANES]; 3]; 3]; blocks],
         }
     }
@@ -256,14 +267,19 @@ impl Adjoint {
 
 /// Bytes the reverse pass holds for a pulse of `steps` steps on `spheres` spheres and
 /// `contacts` contacts with `bands` bands (checkpoints, one segment of states, the adjoint
-/// variables): what [`crate::cost`] charges for a gradient.
+/// variables; with a second thread two segments and a copy of the assembly, which the
+/// re-run of the next segment uses beside the reverse of this one): what [`crate::cost`]
+/// charges for a gradient, whatever the threads.
 pub fn memory_bytes(spheres: usize, contacts: usize, steps: usize, bands: usize) -> f64 {
     let segment = segment_length(steps) as f64;
     let checkpoints = (steps as f64 / segment).ceil();
     let state = spheres as f64 * 21.0 * 8.0 + contacts as f64 * 9.0 * 8.0;
-    let adjoint = bands as f64 * (spheres as f64 * 17.0 * 8.0 + contacts as f64 * 9.0 * 8.0)
-        + contacts as f64 * 12.0 * 8.0;
-    (checkpoints + segment) * state + adjoint
+    // Per band a SphereAdjoint (11 f64) and a Load (8) a sphere, the bars of the stored
+    // state (9) a contact; the contacts' ContactBars (16 f64) once.
+    let adjoint = bands as f64 * (spheres as f64 * 19.0 * 8.0 + contacts as f64 * 9.0 * 8.0)
+        + contacts as f64 * 16.0 * 8.0;
+    let runner = spheres as f64 * crate::cost::ASSEMBLY_BYTES_PER_SPHERE as f64;
+    (checkpoints + 2.0 * segment) * state + adjoint + runner
 }
 
 impl Tape {
@@ -289,40 +305,65 @@ impl Tape {
         }
         let blocks = self.asm.blocks.len();
         let mut adjoints: Vec<Adjoint> = seeds.iter().map(|_| Adjoint::new(n, blocks)).collect();
-        let mut bars: Vec<BlockBar> = vec![[[[0.0; LANES]; 3]; 4]; blocks];
+        let mut bars: Vec<BlockBar> = vec![[ContactBars::default(); LANES]; blocks];
         let smooth = AtomicBool::new(true);
-        let mut states: Vec<Snapshot> = Vec::with_capacity(self.segment + 1);
         let segments = self.checkpoints.len();
+        let mut states: Vec<Snapshot> = Vec::with_capacity(self.segment + 1);
+        // With a second thread the re-run of segment k - 1 (on a copy of the assembly, into
+        // a second set of records) runs beside the reverse of segment k: it does not depend
+        // on it, and each is the same code as on one thread, so the bits are the same.
+        let mut runner = (rayon::current_num_threads() > 1 && segments > 1).then(|| {
+            let asm = self.asm.clone();
+            (asm, Vec::<Snapshot>::with_capacity(self.segment + 1))
+        });
         let this = &mut *self;
         super::team::run_hot(|| -> Result<()> {
-            for seg in (0..segments).rev() {
-                let first = seg * this.segment;
-                let last = (first + this.segment).min(this.steps);
-                // Re-run the segment, keeping the state before every step and after the last.
-                this.checkpoints[seg].restore(&mut this.asm);
-                states.resize_with(last - first + 1, Snapshot::default);
-                for (i, g) in (first..last).enumerate() {
-                    if (g - first).is_multiple_of(CHECK_EVERY) {
-                        cancel.check(|| {
-                            format!("gradient stopped re-running step {g} of {}", this.steps)
-                        })?;
+            match runner.as_mut() {
+                None => {
+                    for seg in (0..segments).rev() {
+                        let span = this.span(seg);
+                        let from = &this.checkpoints[seg];
+                        rerun(&mut this.asm, from, span, this.steps, &mut states, cancel)?;
+                        this.reverse_segment(
+                            seg,
+                            &states,
+                            seeds,
+                            &mut adjoints,
+                            &mut bars,
+                            &smooth,
+                            cancel,
+                        )?;
                     }
-                    states[i].take_record(&this.asm);
-                    this.asm.step();
                 }
-                states[last - first].take_record(&this.asm);
-                for g in (first..last).rev() {
-                    if (g - first).is_multiple_of(CHECK_EVERY) {
-                        cancel.check(|| {
-                            format!("gradient stopped at step {g} of {} going back", this.steps)
-                        })?;
-                    }
-                    let (pre, post) = (&states[g - first], &states[g - first + 1]);
-                    for (b, adj) in adjoints.iter_mut().enumerate() {
-                        if g + 1 == this.steps {
-                            this.seed_and_kick(g, post, &seeds[b], adj);
-                        }
-                        this.reverse_step(g, pre, post, &seeds[b], adj, &mut bars, &smooth, b == 0);
+                Some((asm, next)) => {
+                    let this = &*this;
+                    let rerun_into =
+                        |asm: &mut Assembly, seg: usize, states: &mut Vec<Snapshot>| {
+                            let from = &this.checkpoints[seg];
+                            rerun(asm, from, this.span(seg), this.steps, states, cancel)
+                        };
+                    rerun_into(asm, segments - 1, &mut states)?;
+                    for seg in (0..segments).rev() {
+                        let (back, ahead) = rayon::join(
+                            || {
+                                this.reverse_segment(
+                                    seg,
+                                    &states,
+                                    seeds,
+                                    &mut adjoints,
+                                    &mut bars,
+                                    &smooth,
+                                    cancel,
+                                )
+                            },
+                            || match seg {
+                                0 => Ok(()),
+                                _ => rerun_into(asm, seg - 1, next),
+                            },
+                        );
+                        back?;
+                        ahead?;
+                        std::mem::swap(&mut states, next);
                     }
                 }
             }
@@ -336,6 +377,42 @@ impl Tape {
             band_gradient: rows,
             smooth: smooth.load(Ordering::Relaxed),
         })
+    }
+
+    /// Steps `[first, last)` of segment `seg`.
+    fn span(&self, seg: usize) -> (usize, usize) {
+        let first = seg * self.segment;
+        (first, (first + self.segment).min(self.steps))
+    }
+
+    /// Walks segment `seg` backwards for every band, from `states` (its re-run's records).
+    #[allow(clippy::too_many_arguments)]
+    fn reverse_segment(
+        &self,
+        seg: usize,
+        states: &[Snapshot],
+        seeds: &[Vec<f64>],
+        adjoints: &mut [Adjoint],
+        bars: &mut [BlockBar],
+        smooth: &AtomicBool,
+        cancel: &Cancel,
+    ) -> Result<()> {
+        let (first, last) = self.span(seg);
+        for g in (first..last).rev() {
+            if (g - first).is_multiple_of(CHECK_EVERY) {
+                cancel.check(|| {
+                    format!("gradient stopped at step {g} of {} going back", self.steps)
+                })?;
+            }
+            let (pre, post) = (&states[g - first], &states[g - first + 1]);
+            for (b, adj) in adjoints.iter_mut().enumerate() {
+                if g + 1 == self.steps {
+                    self.seed_and_kick(g, post, &seeds[b], adj);
+                }
+                self.reverse_step(g, pre, post, &seeds[b], adj, bars, smooth, b == 0);
+            }
+        }
+        Ok(())
     }
 
     /// `dL / dd_i` from the accumulated `dL/da_p`, `dL/db_p` (summed in sphere order).
@@ -359,10 +436,12 @@ impl Tape {
     fn seed_and_kick(&self, g: usize, post: &Snapshot, seed: &[f64], adj: &mut Adjoint) {
         let asm = &self.asm;
         let half = 0.5 * asm.dt;
-        for (p, s) in adj.spheres.iter_mut().enumerate() {
-            self.seed_sphere(g, p, seed, s);
+        let sample = self.sample_after(g);
+        for (p, (s, l)) in adj.spheres.iter_mut().zip(&mut adj.loads).enumerate() {
+            self.seed_sphere(sample, p, seed, s);
             kick_back(
                 s,
+                l,
                 asm.role[p],
                 asm.inv_mass[p] * half,
                 asm.inv_inertia[p] * half,
@@ -372,15 +451,21 @@ impl Tape {
         }
     }
 
-    /// Adds the seed of sphere `p`'s velocity recorded after step `g`, if it ended a sample.
+    /// Adds the seed of sphere `p`'s velocity recorded as `sample` (if a step ended one).
     #[inline(always)]
-    fn seed_sphere(&self, g: usize, p: usize, seed: &[f64], s: &mut SphereAdjoint) {
-        let done = g + 1;
-        if done.is_multiple_of(self.steps_per_sample) {
-            let l = done / self.steps_per_sample;
+    fn seed_sphere(&self, sample: Option<usize>, p: usize, seed: &[f64], s: &mut SphereAdjoint) {
+        if let Some(l) = sample {
             let k = self.asm.layer[p] as usize;
             s.v[self.axis] += seed[k * self.samples + l] / self.layer_count[k] as f64;
         }
+    }
+
+    /// The sample recorded after step `g`, if it ended one (worked out once a step, not
+    /// once a sphere: it is an integer division).
+    fn sample_after(&self, g: usize) -> Option<usize> {
+        let done = g + 1;
+        done.is_multiple_of(self.steps_per_sample)
+            .then(|| done / self.steps_per_sample)
     }
 
     /// Runs step `g` (0-based; `pre` the state before it, `post` after it) backwards for one
@@ -406,20 +491,25 @@ impl Tape {
             let law = asm.law;
             let blocks = &asm.blocks;
             let rolling = !pre.moments.is_empty();
-            let spheres = &adj.spheres;
+            let loads = &adj.loads;
             let per = chunk(bars.len());
             bars.par_chunks_mut(per)
                 .zip(adj.state.par_chunks_mut(per))
                 .enumerate()
                 .for_each(|(k, (bar, st))| {
-                    let mut ok = true;
-                    for (o, (bar, st)) in bar.iter_mut().zip(st).enumerate() {
-                        let c = k * per + o;
-                        let state = (&pre.shear[c], rolling.then(|| &pre.moments[c]));
-                        ok &= block_vjp(
-                            &law, &blocks[c], &post.kin, &pre.kin, state, spheres, st, bar, dt,
-                        );
-                    }
+                    let (from, to) = (k * per, k * per + bar.len());
+                    let moments = if rolling { &pre.moments[from..to] } else { &[] };
+                    let ok = blocks_vjp(
+                        &law,
+                        &blocks[from..to],
+                        &post.kin,
+                        (&pre.normal[from..to], &post.normal[from..to]),
+                        (&pre.shear[from..to], moments),
+                        loads,
+                        st,
+                        bar,
+                        dt,
+                    );
                     if check_smooth && !ok {
                         smooth.store(false, Ordering::Relaxed);
                     }
@@ -428,74 +518,131 @@ impl Tape {
         // Per sphere: its contacts' bars, the drift d' = d + dt vh, the first half kick
         // vh = v + a F, wh = w + b T; then step g - 1's seed and second half kick.
         let (start, mid, list) = (&asm.adj_start, &asm.adj_mid, &asm.adj);
-        let bars = &*bars;
+        let bars = bars.as_flattened();
+        let sample = g.checked_sub(1).and_then(|g| self.sample_after(g));
         let per = chunk(adj.spheres.len());
         adj.spheres
             .par_chunks_mut(per)
+            .zip(adj.loads.par_chunks_mut(per))
             .enumerate()
-            .for_each(|(k, chunk)| {
-                for (o, s) in chunk.iter_mut().enumerate() {
+            .for_each(|(k, (chunk, loads))| {
+                for (o, (s, load)) in chunk.iter_mut().zip(loads).enumerate() {
                     let p = k * per + o;
                     let role = asm.role[p];
                     if role != Role::Free {
-                        *s = SphereAdjoint {
-                            ga: s.ga,
-                            gb: s.gb,
-                            ..SphereAdjoint::default()
-                        };
+                        clear(s, load);
                         continue;
                     }
                     let (b0, m, e) = (start[p] as usize, mid[p] as usize, start[p + 1] as usize);
-                    let (mut bd, mut bv, mut bw) = (s.d, s.v, s.w);
-                    let lane = |c: u32, k: usize| {
-                        let (r, l) = (&bars[c as usize / LANES][k], c as usize % LANES);
-                        V3::new(r[0][l], r[1][l], r[2][l])
-                    };
+                    // Lane a of each register sums component a in adjacency order, as three
+                    // scalar sums would (the fourth lane adds zeros).
+                    let (mut bd, mut bv, mut bw) = (wide3(&s.d), wide3(&s.v), wide3(&s.w));
                     for &c in &list[b0..m] {
-                        bd -= lane(c, 0);
-                        bv -= lane(c, 1);
-                        bw += lane(c, 2) - lane(c, 3);
+                        let o = &bars[c as usize];
+                        bd -= f64x4::new(o.d);
+                        bv -= f64x4::new(o.v);
+                        bw += f64x4::new(o.wi);
                     }
                     for &c in &list[m..e] {
-                        bd += lane(c, 0);
-                        bv += lane(c, 1);
-                        bw += lane(c, 2) + lane(c, 3);
+                        let o = &bars[c as usize];
+                        bd += f64x4::new(o.d);
+                        bv += f64x4::new(o.v);
+                        bw += f64x4::new(o.wj);
                     }
-                    bv += bd * dt;
+                    let bd = narrow(bd);
+                    let bv = narrow(bv) + bd * dt;
+                    let bw = narrow(bw);
                     let a = asm.inv_mass[p] * half;
                     let b = asm.inv_inertia[p] * half;
                     let (force, torque) = (&pre.force[p], &pre.torque[p]);
                     s.d = bd;
                     s.v = bv;
                     s.w = bw;
-                    s.f = bv * a;
-                    s.t = bw * b;
+                    load.f = pad(bv * a);
+                    load.t = pad(bw * b);
                     s.ga += force.dot(&bv);
                     s.gb += torque.dot(&bw);
                     if g > 0 {
-                        self.seed_sphere(g - 1, p, seed, s);
-                        kick_back(s, role, a, b, force, torque);
+                        self.seed_sphere(sample, p, seed, s);
+                        kick_back(s, load, role, a, b, force, torque);
                     }
                 }
             });
     }
 }
 
+/// `v` as a register `[x, y, z, 0]`.
+#[inline(always)]
+fn wide3(v: &V3) -> f64x4 {
+    f64x4::new([v.x, v.y, v.z, 0.0])
+}
+
+/// The first three lanes of `r`.
+#[inline(always)]
+fn narrow(r: f64x4) -> V3 {
+    let [x, y, z, _] = r.to_array();
+    V3::new(x, y, z)
+}
+
+/// `v` padded to four values.
+#[inline(always)]
+fn pad(v: V3) -> [f64; 4] {
+    [v.x, v.y, v.z, 0.0]
+}
+
+/// A grip's prescribed motion has no bars: all but the accumulated `dL/da`, `dL/db` zero.
+#[inline(always)]
+fn clear(s: &mut SphereAdjoint, load: &mut Load) {
+    *s = SphereAdjoint {
+        ga: s.ga,
+        gb: s.gb,
+        ..SphereAdjoint::default()
+    };
+    *load = Load::default();
+}
+
+/// Re-runs steps `[first, last)` on `asm` from their segment's checkpoint `from`, keeping
+/// in `states` the state before every step and after the last (of a pulse of `steps`).
+fn rerun(
+    asm: &mut Assembly,
+    from: &Snapshot,
+    (first, last): (usize, usize),
+    steps: usize,
+    states: &mut Vec<Snapshot>,
+    cancel: &Cancel,
+) -> Result<()> {
+    from.restore(asm);
+    states.resize_with(last - first + 1, Snapshot::default);
+    for (i, g) in (first..last).enumerate() {
+        if (g - first).is_multiple_of(CHECK_EVERY) {
+            cancel.check(|| format!("gradient stopped re-running step {g} of {steps}"))?;
+        }
+        states[i].take_record(asm);
+        asm.step();
+    }
+    states[last - first].take_record(asm);
+    Ok(())
+}
+
 /// The reverse of a second half kick `v' = vh + a F'`, `w' = wh + b T'` for one sphere
 /// (`s.v`, `s.w` the bars of `v'`, `w'`, which become those of `vh`, `wh`); a grip's
 /// prescribed motion has no bars.
 #[inline(always)]
-fn kick_back(s: &mut SphereAdjoint, role: Role, a: f64, b: f64, force: &V3, torque: &V3) {
+fn kick_back(
+    s: &mut SphereAdjoint,
+    load: &mut Load,
+    role: Role,
+    a: f64,
+    b: f64,
+    force: &V3,
+    torque: &V3,
+) {
     if role == Role::Free {
-        s.f += s.v * a;
+        load.f = (f64x4::new(load.f) + wide3(&(s.v * a))).to_array();
         s.ga += force.dot(&s.v);
-        s.t += s.w * b;
+        load.t = (f64x4::new(load.t) + wide3(&(s.w * b))).to_array();
         s.gb += torque.dot(&s.w);
     } else {
-        *s = SphereAdjoint {
-            ga: s.ga,
-            gb: s.gb,
-            ..SphereAdjoint::default()
-        };
+        clear(s, load);
     }
 }
