@@ -70,6 +70,9 @@ pub struct JobEntry {
     pub paper_delta: Option<f64>,
     /// Free text shown in the report.
     pub note: Option<String>,
+    /// The file's entry id when this job is one value of a `pass_at_least` sweep (its own
+    /// id is then `<entry>-tau<value>`); `None` for an entry that expands into one job.
+    pub sweep: Option<String>,
     /// The validated job.
     pub spec: JobSpec,
 }
@@ -144,18 +147,59 @@ struct JobDe {
     paper_delta: Option<f64>,
     #[serde(default)]
     note: Option<String>,
-    band: BandDe,
+    #[serde(default)]
+    band: Option<toml::Value>,
+    #[serde(default)]
+    objective: Option<ObjectiveDe>,
     #[serde(default)]
     experiment: Option<toml::Value>,
     #[serde(default)]
     optimizer: Option<toml::Value>,
 }
 
+/// A job entry's filter: the API's `objective` with bands spelled as `band` is in a
+/// campaign (a stripe's name or a table), and `pass_at_least` a number or a list (a sweep).
+/// Bands stay raw TOML until [`band_of`] reads them, so an error names the field
+/// (`objective.stop[0]`) rather than serde's "did not match any variant".
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObjectiveDe {
+    stop: Vec<toml::Value>,
+    #[serde(default)]
+    pass: Vec<toml::Value>,
+    #[serde(default)]
+    pass_at_least: Option<FloorDe>,
+}
+
 #[derive(Deserialize)]
 #[serde(untagged)]
-enum BandDe {
-    Stripe(String),
-    Rect(proto::Band),
+enum FloorDe {
+    One(f64),
+    Sweep(Vec<f64>),
+}
+
+/// A campaign's spelling of a band (`field` names it in errors): `Gamma_1`..`Gamma_5`
+/// (or `G1`..`G5`), or a table `{ omega = [a, b], mu_over_pi = [c, d] }`. The band's
+/// range is checked later, with the job ([`JobSpec::new`]).
+fn band_of(field: &str, v: &toml::Value) -> std::result::Result<proto::Band, String> {
+    match v {
+        toml::Value::String(s) => {
+            stripe_by_name(s).ok_or_else(|| format!("{field} {s:?} is not Gamma_1..Gamma_5"))
+        }
+        toml::Value::Table(_) => v.clone().try_into().map_err(|e| format!("{field}: {e}")),
+        other => Err(format!(
+            "{field}: a stripe's name (Gamma_1..Gamma_5) or a table {{ omega, mu_over_pi }}, \
+             got {}",
+            other.type_str()
+        )),
+    }
+}
+
+/// The id of the job that a sweep's value `tau` expands into: `<entry>-tau<tau>`, `tau`
+/// in Rust's shortest round-trip spelling (`0.5`, `1`), so ids are readable and two
+/// values give two ids exactly when they are different numbers.
+pub fn sweep_id(entry: &str, tau: f64) -> String {
+    format!("{entry}-tau{tau}")
 }
 
 #[derive(Deserialize)]
@@ -289,15 +333,78 @@ impl Campaign {
                 .try_into()
                 .map_err(|e| bad(format!("job[{i}]: {e}")))?;
             check_name(&format!("job[{i}]: id"), &j.id)?;
-            if !ids.insert(j.id.clone()) {
-                return Err(bad(format!("job[{i}]: duplicate id {:?}", j.id)));
+            let named = |m: String| bad(format!("job {}: {m}", j.id));
+            // One request per job: a band job, or a filter per value of `pass_at_least`.
+            let mut requests: Vec<(String, Option<proto::Band>, Option<proto::Objective>)> =
+                Vec::new();
+            let mut swept = false;
+            match (&j.band, &j.objective) {
+                (Some(_), Some(_)) => {
+                    return Err(named(
+                        "band, objective: give exactly one (a band to suppress, or a filter)"
+                            .to_owned(),
+                    ))
+                }
+                (None, None) => {
+                    return Err(named(
+                        "band: required (or `objective`, a filter of stop and pass bands)"
+                            .to_owned(),
+                    ))
+                }
+                (Some(b), None) => {
+                    requests.push((j.id.clone(), Some(band_of("band", b).map_err(named)?), None))
+                }
+                (None, Some(o)) => {
+                    let list = |what: &str, raw: &[toml::Value]| {
+                        raw.iter()
+                            .enumerate()
+                            .map(|(k, b)| band_of(&format!("objective.{what}[{k}]"), b))
+                            .collect::<std::result::Result<Vec<_>, _>>()
+                    };
+                    let stop = list("stop", &o.stop).map_err(named)?;
+                    let pass = list("pass", &o.pass).map_err(named)?;
+                    let floors = match &o.pass_at_least {
+                        None => vec![proto::DEFAULT_PASS_AT_LEAST],
+                        Some(FloorDe::One(t)) => vec![*t],
+                        Some(FloorDe::Sweep(ts)) => {
+                            if ts.is_empty() {
+                                return Err(named(
+                                    "objective.pass_at_least: an empty list sweeps nothing \
+                                     (give a number, or at least one value)"
+                                        .to_owned(),
+                                ));
+                            }
+                            swept = true;
+                            ts.clone()
+                        }
+                    };
+                    for (k, &tau) in floors.iter().enumerate() {
+                        // Also false for NaN. Checked here too so that a sweep's error names
+                        // the value's place in the list.
+                        if !(tau > 0.0 && tau <= 1.0) {
+                            let at = if swept {
+                                format!("[{k}]")
+                            } else {
+                                String::new()
+                            };
+                            return Err(named(format!(
+                                "objective.pass_at_least{at}: must be in (0, 1], got {tau}"
+                            )));
+                        }
+                        let id = if swept {
+                            sweep_id(&j.id, tau)
+                        } else {
+                            j.id.clone()
+                        };
+                        let objective = proto::Objective {
+                            stop: stop.clone(),
+                            pass: pass.clone(),
+                            pass_at_least: tau,
+                        };
+                        requests.push((id, None, Some(objective)));
+                    }
+                }
             }
-            let band = match &j.band {
-                BandDe::Stripe(s) => stripe_by_name(s).ok_or_else(|| {
-                    bad(format!("job {}: band {s:?} is not Gamma_1..Gamma_5", j.id))
-                })?,
-                BandDe::Rect(b) => *b,
-            };
             let experiment: proto::Experiment =
                 merge(file.experiment.as_ref(), j.experiment.as_ref())
                     .try_into()
@@ -308,22 +415,35 @@ impl Campaign {
                 merge(file.optimizer.as_ref(), j.optimizer.as_ref())
                     .try_into()
                     .map_err(|e| bad(format!("job {}: optimizer: {e}", j.id)))?;
-            let spec = JobSpec::new(proto::JobRequest {
-                name: Some(j.id.clone()),
-                experiment,
-                band: Some(band),
-                objective: None,
-                optimizer,
-            })
-            .map_err(|e| e.prefixed(&format!("job {}", j.id)))?;
-            jobs.push(JobEntry {
-                group: j.group.unwrap_or_else(|| j.id.clone()),
-                id: j.id,
-                run: j.run,
-                paper_delta: j.paper_delta,
-                note: j.note,
-                spec,
-            });
+            for (id, band, objective) in requests {
+                check_name(&format!("job {}: id {id:?}", j.id), &id)?;
+                if !ids.insert(id.clone()) {
+                    return Err(bad(format!("job[{i}]: duplicate id {id:?}")));
+                }
+                let spec = JobSpec::new(proto::JobRequest {
+                    name: Some(id.clone()),
+                    experiment: experiment.clone(),
+                    band,
+                    objective,
+                    optimizer: optimizer.clone(),
+                })
+                .map_err(|e| e.prefixed(&format!("job {id}")))?;
+                jobs.push(JobEntry {
+                    group: j.group.clone().unwrap_or_else(|| j.id.clone()),
+                    id,
+                    run: j.run,
+                    paper_delta: j.paper_delta,
+                    note: j.note.clone(),
+                    sweep: swept.then(|| j.id.clone()),
+                    spec,
+                });
+            }
+            if jobs.len() > MAX_JOBS {
+                return Err(Error::TooLarge(format!(
+                    "job: at most {MAX_JOBS} jobs, got more once job {}'s sweep expands",
+                    j.id
+                )));
+            }
         }
         let mut fixed = Vec::new();
         for (i, raw) in file.fixed.iter().enumerate() {
@@ -381,6 +501,7 @@ impl Campaign {
                 run: None,
                 paper_delta: None,
                 note: None,
+                sweep: None,
                 spec,
             }],
             fixed: Vec::new(),
@@ -438,5 +559,131 @@ densities = [0.4, 1.0]
         assert!(Campaign::parse(dup).is_err());
         let bad = "name = \"t\"\n[[job]]\nid = \"a\"\nband = \"Gamma_6\"\n";
         assert!(Campaign::parse(bad).is_err());
+    }
+
+    const FRONT: &str = r#"
+name = "t"
+[experiment.column]
+k = 2
+n = 10
+buffer = 1
+crystal = 4
+detector = 3
+[[job]]
+id = "front"
+group = "g"
+objective = { stop = ["Gamma_4"], pass = ["G1", { omega = [0.0, 2.0], mu_over_pi = [0.2, 0.4] }], pass_at_least = TAUS }
+[[job]]
+id = "alone"
+group = "g"
+band = "Gamma_4"
+"#;
+
+    fn front(taus: &str) -> Result<Campaign> {
+        Campaign::parse(&FRONT.replace("TAUS", taus))
+    }
+
+    #[test]
+    fn a_pass_at_least_list_sweeps_one_job_per_value() {
+        let c = front("[0.1, 0.5, 1]").expect("parse");
+        let ids: Vec<&str> = c.jobs.iter().map(|j| j.id.as_str()).collect();
+        assert_eq!(ids, ["front-tau0.1", "front-tau0.5", "front-tau1", "alone"]);
+        for (j, tau) in c.jobs.iter().zip([0.1_f64, 0.5, 1.0]) {
+            assert_eq!(j.group, "g");
+            assert_eq!(j.sweep.as_deref(), Some("front"));
+            assert_eq!(j.spec.request.name.as_deref(), Some(j.id.as_str()));
+            assert!(j.spec.request.band.is_none());
+            let o = j.spec.request.objective.as_ref().expect("a filter");
+            assert_eq!(o.pass_at_least.to_bits(), tau.to_bits());
+            assert_eq!(o.stop, vec![stripes()[3]]);
+            assert_eq!(o.pass, vec![stripes()[0], stripes()[1]]);
+            assert_eq!(j.spec.objective.floor(), Some(tau));
+        }
+        // Different floors are different requests: each value is a job of its own.
+        assert_ne!(
+            c.jobs[0].spec.canonical_json().expect("json"),
+            c.jobs[1].spec.canonical_json().expect("json")
+        );
+        let alone = &c.jobs[3];
+        assert_eq!(alone.sweep, None);
+        assert_eq!(alone.spec.request.band, Some(stripes()[3]));
+    }
+
+    #[test]
+    fn a_single_floor_or_none_is_one_job_named_as_the_entry() {
+        for (taus, want) in [("0.7", 0.7), ("1", 1.0)] {
+            let c = front(taus).expect("parse");
+            assert_eq!(c.jobs[0].id, "front");
+            assert_eq!(c.jobs[0].sweep, None);
+            assert_eq!(c.jobs[0].spec.objective.floor(), Some(want));
+        }
+        let text = FRONT.replace(", pass_at_least = TAUS", "");
+        let c = Campaign::parse(&text).expect("parse");
+        assert_eq!(
+            c.jobs[0].spec.objective.floor(),
+            Some(proto::DEFAULT_PASS_AT_LEAST)
+        );
+    }
+
+    #[test]
+    fn sweep_and_filter_errors_name_the_entry_and_field() {
+        let err = |r: Result<Campaign>| match r {
+            Ok(_) => panic!("accepted"),
+            Err(e) => e.to_string(),
+        };
+        let m = err(front("[]"));
+        assert!(
+            m.contains("job front: objective.pass_at_least: an empty list"),
+            "{m}"
+        );
+        for (taus, field, got) in [
+            ("[0.5, 0.0]", "objective.pass_at_least[1]", "0"),
+            ("[1.5]", "objective.pass_at_least[0]", "1.5"),
+            ("[0.5, -0.1, 0.3]", "objective.pass_at_least[1]", "-0.1"),
+            ("1.01", "objective.pass_at_least", "1.01"),
+            ("nan", "objective.pass_at_least", "NaN"),
+        ] {
+            let m = err(front(taus));
+            assert!(
+                m.contains(&format!("job front: {field}: must be in (0, 1], got {got}")),
+                "{taus}: {m}"
+            );
+        }
+        // The same value twice is the same job twice.
+        let m = err(front("[0.5, 0.5]"));
+        assert!(m.contains("duplicate id \"front-tau0.5\""), "{m}");
+        let bad_stop = FRONT.replace("stop = [\"Gamma_4\"]", "stop = [\"Gamma_7\"]");
+        let m = err(Campaign::parse(&bad_stop.replace("TAUS", "0.5")));
+        assert!(
+            m.contains("job front: objective.stop[0] \"Gamma_7\" is not Gamma_1..Gamma_5"),
+            "{m}"
+        );
+        let bad_pass = FRONT.replace("\"G1\"", "3");
+        let m = err(Campaign::parse(&bad_pass.replace("TAUS", "0.5")));
+        assert!(
+            m.contains("job front: objective.pass[0]: a stripe's name"),
+            "{m}"
+        );
+        // A band out of the spectrum: the job's own rules, naming the expanded job.
+        let wide = FRONT.replace("omega = [0.0, 2.0]", "omega = [0.0, 9.0]");
+        let m = err(Campaign::parse(&wide.replace("TAUS", "[0.5]")));
+        assert!(
+            m.contains("job front-tau0.5: objective.pass[1].omega[1]"),
+            "{m}"
+        );
+        let both = FRONT.replace(
+            "id = \"alone\"",
+            "id = \"alone\"\nobjective = { stop = [\"G4\"] }",
+        );
+        let m = err(Campaign::parse(&both.replace("TAUS", "0.5")));
+        assert!(
+            m.contains("job alone: band, objective: give exactly one"),
+            "{m}"
+        );
+        let neither = FRONT.replace("band = \"Gamma_4\"", "");
+        let m = err(Campaign::parse(&neither.replace("TAUS", "0.5")));
+        assert!(m.contains("job alone: band: required"), "{m}");
+        let m = err(front("\"high\""));
+        assert!(m.contains("job[0]"), "{m}");
     }
 }
