@@ -282,6 +282,128 @@ async fn tiny_campaign_runs_and_reports() {
     );
 }
 
+/// A swept filter on a tiny column (stop Γ4, pass Γ1 and Γ2; Γ3 has no energy there): the
+/// entry expands into one job per floor beside the unconstrained Γ4 job, all run, and the
+/// report draws the front and tabulates every design's Θ exactly as its result's terms.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_swept_filter_runs_and_its_report_draws_the_front() {
+    let text = r#"
+name = "tiny-front"
+[experiment.column]
+k = 2
+n = 10
+buffer = 1
+crystal = 4
+detector = 3
+[optimizer]
+method = "global"
+polish = 1
+maxfev = 30
+xtol = 1e-3
+ftol = 1e-3
+
+[[job]]
+id = "front"
+group = "g"
+objective = { stop = ["Gamma_4"], pass = ["Gamma_1", "G2"], pass_at_least = [0.3, 0.9] }
+
+[[job]]
+id = "alone"
+group = "g"
+band = "Gamma_4"
+"#;
+    let c = Campaign::parse(text).expect("parse");
+    let ids: Vec<&str> = c.jobs.iter().map(|j| j.id.as_str()).collect();
+    assert_eq!(ids, ["front-tau0.3", "front-tau0.9", "alone"]);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let locals = LocalWorker::start_many(2, 1).await.expect("workers");
+    let app = App::start(Config {
+        db: dir.path().join("front.db"),
+        workers: locals.iter().map(|w| w.url.clone()).collect(),
+        synchronous_full: false,
+        ..Config::default()
+    })
+    .await
+    .expect("app");
+    let outcome = app
+        .campaigns()
+        .run(&c, &|_| {}, Duration::from_secs(120))
+        .await
+        .expect("run");
+    assert!(outcome.failed_jobs.is_empty(), "{:?}", outcome.failed_jobs);
+    assert_eq!(outcome.jobs.len(), 3);
+
+    let out = dir.path().join("report");
+    let w = coordinator::report::campaign::write(app.store(), &c, &out, "")
+        .await
+        .expect("report");
+    assert!(w.failed.is_empty(), "{:?}", w.failed);
+    let front = out.join("front-g.png");
+    assert!(w.figures.contains(&front), "{:?}", w.figures);
+    assert!(std::fs::metadata(&front).map(|m| m.len()).unwrap_or(0) > 1000);
+    let md = std::fs::read_to_string(&w.markdown).expect("markdown");
+    assert!(md.contains("## Filter fronts"), "{md}");
+    assert!(
+        md.contains("| Θ Γ4 (stop) | Θ Γ1 (pass) | Θ Γ2 (pass) |"),
+        "{md}"
+    );
+    for (entry, job_id) in &outcome.jobs {
+        let rec = app.store().job(job_id).await.expect("job").expect("stored");
+        let view = coordinator::jobs::view::stored_view(app.store(), &rec)
+            .await
+            .expect("view");
+        let result = view.result.as_ref().expect("a result");
+        // Only the front's table starts a row with the bare id (Table 1's starts with the
+        // run, the Θ matrix's with the id and its band).
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {entry} |")))
+            .unwrap_or_else(|| panic!("no front row for {entry}:\n{md}"));
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        // | entry | tau | F | theta G4 | theta G1 | theta G2 | holds | shortfall | kept |
+        assert_eq!(cells[3], format!("{:.4}", result.fun), "{row}");
+        if entry == "alone" {
+            assert!(result.terms.is_none());
+            assert_eq!(cells[2], "none", "{row}");
+            assert!(row.contains("unconstrained"), "{row}");
+            // Its Γ4 Θ is its own δ.
+            assert_eq!(cells[4], format!("{:.4}", result.fun), "{row}");
+            continue;
+        }
+        let terms = result.terms.as_ref().expect("terms");
+        assert_eq!(terms.len(), 3);
+        let tau = c
+            .jobs
+            .iter()
+            .find(|j| &j.id == entry)
+            .and_then(|j| j.spec.objective.floor())
+            .expect("a floor");
+        assert_eq!(cells[2], format!("{tau}"), "{row}");
+        for (k, t) in terms.iter().enumerate() {
+            let theta = t.theta.expect("finite theta");
+            assert_eq!(
+                cells[4 + k],
+                format!("{theta:.4}"),
+                "{entry} band {k}: {row}"
+            );
+        }
+        let holds: Vec<String> = terms[1..]
+            .iter()
+            .map(|t| t.floor_holds.expect("a pass band's floor").to_string())
+            .collect();
+        assert_eq!(cells[7], holds.join(", "), "{row}");
+        let worst = terms[1..]
+            .iter()
+            .map(|t| (tau.log10() - t.theta.expect("theta").log10()).max(0.0))
+            .fold(0.0, f64::max);
+        assert_eq!(cells[8], format!("{worst:.4}"), "{row}");
+    }
+    app.shutdown().await;
+    for w in locals {
+        w.stop().await;
+    }
+}
+
 fn tiny_campaign_text() -> String {
     // The same searches as tiny_campaigns()[0], as a file.
     format!(

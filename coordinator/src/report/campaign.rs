@@ -17,6 +17,9 @@
 //! - Figs. 3 and 6: `spectrum-ID.png` of every fixed evaluation outside Fig. 2, with the
 //!   homogeneous branch; for Fig. 6 the suppression depth per frequency against the group's
 //!   first entry (`depth-GROUP.png`) and the bands at least one decade deep.
+//! - Filters ([`front`]): per group of filter jobs `front-GROUP.png`, stop `Theta` against
+//!   pass `Theta` of every design (a `pass_at_least` sweep's floors), and a table of each
+//!   design's terms, floors and shortfalls, beside the group's unconstrained band job.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -24,7 +27,9 @@ use std::path::{Path, PathBuf};
 use crate::campaign::{Campaign, Figure, FixedEntry};
 use crate::error::{Error, Result};
 use crate::spec::{stripes, JobSpec};
-use crate::store::{JobRecord, Store, MAX_PAGE};
+use crate::store::{JobRecord, Simulation, Store, MAX_PAGE};
+
+mod front;
 
 /// What was written.
 #[derive(Debug, Clone)]
@@ -62,6 +67,9 @@ struct JobData {
     theta: Option<[f64; 5]>,
     /// `d(X_f)`: the result's point once finished, else the best point so far.
     final_densities: Option<Vec<f64>>,
+    /// The stored simulations of the homogeneous column and of `d(X_f)`: the front reads
+    /// an unconstrained design's `Theta` in a filter's bands from them.
+    sims: Option<(Simulation, Simulation)>,
 }
 
 async fn job_data(
@@ -81,6 +89,7 @@ async fn job_data(
         wall_s: None,
         theta: None,
         final_densities: None,
+        sims: None,
     };
     let Some(rec) = rec else {
         return Ok(d);
@@ -120,6 +129,7 @@ async fn job_data(
                 }
             }
             d.theta = Some(t);
+            d.sims = Some((base, opt));
         }
     }
     d.view = Some(view);
@@ -207,6 +217,7 @@ fn render(
     if !jobs.is_empty() {
         table1(&mut md, jobs);
         fig45(&mut md, jobs, out, &mut w);
+        front::fronts(&mut md, jobs, out, &mut w);
     }
     if !campaign.fixed.is_empty() {
         fixed_sections(&mut md, campaign, fixed, out, &mut w);

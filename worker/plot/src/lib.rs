@@ -24,6 +24,7 @@ pub mod charts;
 pub mod colormap;
 mod dispersion;
 mod frame;
+pub mod front;
 
 use std::f64::consts::PI;
 use std::path::Path;
