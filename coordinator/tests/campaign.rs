@@ -24,6 +24,7 @@ fn every_example_campaign_parses() {
         ("fig2-wave-speed.toml", 0, 16),
         ("fig3-homogeneous.toml", 0, 2),
         ("fig6-meander.toml", 0, 5),
+        ("filter-front.toml", 6, 0),
     ];
     for (file, jobs, fixed) in expect {
         let c = Campaign::read(&examples().join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));

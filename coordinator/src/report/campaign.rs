@@ -152,6 +152,28 @@ fn band_name(b: &proto::Band) -> String {
     )
 }
 
+/// A job's band, or a filter's bands (`stop Γ4 · pass Γ1, Γ2 ≥ 0.5`): Table 1's band
+/// column, so a filter's row does not read as a one-band search.
+fn objective_name(spec: &JobSpec) -> String {
+    let o = &spec.objective;
+    let Some(tau) = o.floor() else {
+        return band_name(o.primary());
+    };
+    let names = |goal| {
+        (0..o.bands().len())
+            .filter(|&i| o.goal(i) == goal)
+            .map(|i| band_name(&o.bands()[i]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let pass = names(proto::Goal::Pass);
+    if pass.is_empty() {
+        format!("stop {}", names(proto::Goal::Stop))
+    } else {
+        format!("stop {} · pass {pass} ≥ {tau}", names(proto::Goal::Stop))
+    }
+}
+
 /// Writes the report of `campaign` into `out` (created if needed): each job is the newest
 /// one with the entry's canonical request, as [`crate::campaign::Campaigns::submit`] finds it; fixed
 /// evaluations are the ones stored for the campaign of that name. `origin` is a line of
@@ -240,7 +262,8 @@ fn table1(md: &mut String, jobs: &[JobData]) {
          SciPy returns it; a search stopped by `maxfev` may have seen a lower value, the best \
          δ seen). Final densities, profiles and Θ are those of `X_f`. The paper's K, \
          materials and windows are unknown: its δ is a pattern to compare with, not a number \
-         to hit.\n"
+         to hit. A filter job's band column names its stop and pass bands, and its δ \
+         columns are its `F` (section \"Filter fronts\").\n"
     );
     let _ = writeln!(
         md,
@@ -284,7 +307,7 @@ fn table1(md: &mut String, jobs: &[JobData]) {
             e.column.buffer,
             e.column.crystal,
             e.column.detector,
-            band_name(j.spec.objective.primary()),
+            objective_name(&j.spec),
             fmt_opt(j.paper_delta, 3),
             fmt_opt(delta, 3),
             fmt_opt(best, 3),
