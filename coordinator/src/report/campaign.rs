@@ -17,6 +17,9 @@
 //! - Figs. 3 and 6: `spectrum-ID.png` of every fixed evaluation outside Fig. 2, with the
 //!   homogeneous branch; for Fig. 6 the suppression depth per frequency against the group's
 //!   first entry (`depth-GROUP.png`) and the bands at least one decade deep.
+//! - Filters ([`front`]): per group of filter jobs `front-GROUP.png`, stop `Theta` against
+//!   pass `Theta` of every design (a `pass_at_least` sweep's floors), and a table of each
+//!   design's terms, floors and shortfalls, beside the group's unconstrained band job.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -24,7 +27,9 @@ use std::path::{Path, PathBuf};
 use crate::campaign::{Campaign, Figure, FixedEntry};
 use crate::error::{Error, Result};
 use crate::spec::{stripes, JobSpec};
-use crate::store::{JobRecord, Store, MAX_PAGE};
+use crate::store::{JobRecord, Simulation, Store, MAX_PAGE};
+
+mod front;
 
 /// What was written.
 #[derive(Debug, Clone)]
@@ -62,6 +67,9 @@ struct JobData {
     theta: Option<[f64; 5]>,
     /// `d(X_f)`: the result's point once finished, else the best point so far.
     final_densities: Option<Vec<f64>>,
+    /// The stored simulations of the homogeneous column and of `d(X_f)`: the front reads
+    /// an unconstrained design's `Theta` in a filter's bands from them.
+    sims: Option<(Simulation, Simulation)>,
 }
 
 async fn job_data(
@@ -81,6 +89,7 @@ async fn job_data(
         wall_s: None,
         theta: None,
         final_densities: None,
+        sims: None,
     };
     let Some(rec) = rec else {
         return Ok(d);
@@ -120,6 +129,7 @@ async fn job_data(
                 }
             }
             d.theta = Some(t);
+            d.sims = Some((base, opt));
         }
     }
     d.view = Some(view);
@@ -140,6 +150,28 @@ fn band_name(b: &proto::Band) -> String {
         "Ω∈[{}, {}), μ/π∈[{}, {})",
         b.omega[0], b.omega[1], b.mu_over_pi[0], b.mu_over_pi[1]
     )
+}
+
+/// A job's band, or a filter's bands (`stop Γ4 · pass Γ1, Γ2 ≥ 0.5`): Table 1's band
+/// column, so a filter's row does not read as a one-band search.
+fn objective_name(spec: &JobSpec) -> String {
+    let o = &spec.objective;
+    let Some(tau) = o.floor() else {
+        return band_name(o.primary());
+    };
+    let names = |goal| {
+        (0..o.bands().len())
+            .filter(|&i| o.goal(i) == goal)
+            .map(|i| band_name(&o.bands()[i]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let pass = names(proto::Goal::Pass);
+    if pass.is_empty() {
+        format!("stop {}", names(proto::Goal::Stop))
+    } else {
+        format!("stop {} · pass {pass} ≥ {tau}", names(proto::Goal::Stop))
+    }
 }
 
 /// Writes the report of `campaign` into `out` (created if needed): each job is the newest
@@ -207,6 +239,7 @@ fn render(
     if !jobs.is_empty() {
         table1(&mut md, jobs);
         fig45(&mut md, jobs, out, &mut w);
+        front::fronts(&mut md, jobs, out, &mut w);
     }
     if !campaign.fixed.is_empty() {
         fixed_sections(&mut md, campaign, fixed, out, &mut w);
@@ -229,7 +262,8 @@ fn table1(md: &mut String, jobs: &[JobData]) {
          SciPy returns it; a search stopped by `maxfev` may have seen a lower value, the best \
          δ seen). Final densities, profiles and Θ are those of `X_f`. The paper's K, \
          materials and windows are unknown: its δ is a pattern to compare with, not a number \
-         to hit.\n"
+         to hit. A filter job's band column names its stop and pass bands, and its δ \
+         columns are its `F` (section \"Filter fronts\").\n"
     );
     let _ = writeln!(
         md,
@@ -273,7 +307,7 @@ fn table1(md: &mut String, jobs: &[JobData]) {
             e.column.buffer,
             e.column.crystal,
             e.column.detector,
-            band_name(j.spec.objective.primary()),
+            objective_name(&j.spec),
             fmt_opt(j.paper_delta, 3),
             fmt_opt(delta, 3),
             fmt_opt(best, 3),
