@@ -1,4 +1,4 @@
-//! The front of a group of filter jobs (issue 26): what the designs give up in their stop
+//! The front of a group of filter jobs (SPEC section 6, "Filters"): what the designs give up in their stop
 //! bands to keep their pass bands above each floor `tau` (typically one `pass_at_least`
 //! sweep), as a figure `front-GROUP.png` and a table, beside the group's unconstrained
 //! design when it has one: a `band` job whose band is one of the filter's stop bands,
