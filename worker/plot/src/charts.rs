@@ -58,12 +58,48 @@ pub fn job_figure(
     densities: Option<&[f64]>,
     trace: &[TracePoint],
 ) -> Result<Frame, Box<dyn std::error::Error>> {
+    job_figure_on(
+        path,
+        id,
+        cells,
+        crystal,
+        range,
+        densities,
+        trace,
+        TraceScale::Ratio,
+    )
+}
+
+/// What panel B's objective is, which decides its axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TraceScale {
+    /// A ratio `delta = L / L(X0)`, positive: a log axis (the frame's `y` in `log10`).
+    Ratio,
+    /// A filter's `F`, already in decades and negative when the stop bands are suppressed:
+    /// a linear axis labelled `F` (a log axis would drop every negative value).
+    Filter,
+}
+
+/// [`job_figure`] with the objective's axis chosen by `scale` (the frame's `y` in `F` for
+/// [`TraceScale::Filter`]).
+#[allow(clippy::too_many_arguments)]
+pub fn job_figure_on(
+    path: &Path,
+    id: &str,
+    cells: u32,
+    crystal: std::ops::Range<u32>,
+    range: [f64; 2],
+    densities: Option<&[f64]>,
+    trace: &[TracePoint],
+    scale: TraceScale,
+) -> Result<Frame, Box<dyn std::error::Error>> {
     let root = BitMapBackend::new(path, JOB_FIGURE_SIZE).into_drawing_area();
-    let frame = draw_job(&root, id, cells, crystal, range, densities, trace)?;
+    let frame = draw_job(&root, id, cells, crystal, range, densities, trace, scale)?;
     root.present()?;
     Ok(frame)
 }
 
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn draw_job<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     id: &str,
@@ -72,6 +108,7 @@ pub(crate) fn draw_job<DB: DrawingBackend>(
     range: [f64; 2],
     densities: Option<&[f64]>,
     trace: &[TracePoint],
+    scale: TraceScale,
 ) -> Result<Frame, Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
@@ -143,38 +180,67 @@ where
         .label_font((FONT, 18))
         .draw()?;
 
-    objective_panel(&b, id, trace)
+    objective_panel(&b, id, trace, scale)
 }
 
-/// The axis of the objective in `log10`: decades from the lowest positive value to the
-/// highest, at most [`TRACE_DECADES`], at least two, padded by a twentieth.
-fn trace_range(trace: &[TracePoint]) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for p in trace {
-        if p.value.is_finite() && p.value > 0.0 {
-            lo = lo.min(p.value.log10());
-            hi = hi.max(p.value.log10());
+impl TraceScale {
+    /// Where value `v` is drawn on the axis: `log10 v` for a ratio (none unless finite and
+    /// positive), `v` for `F` (none unless finite).
+    fn y(self, v: f64) -> Option<f64> {
+        match self {
+            TraceScale::Ratio => (v.is_finite() && v > 0.0).then(|| v.log10()),
+            TraceScale::Filter => v.is_finite().then_some(v),
         }
+    }
+}
+
+/// The objective's axis, in [`TraceScale::y`]'s units. A ratio: decades from the lowest
+/// positive value to the highest, at most [`TRACE_DECADES`], at least two. `F`: its lowest
+/// to its highest value, at most [`TRACE_DECADES`] above the lowest (a pass band far under
+/// its floor costs hundreds), at least one. Both padded by a twentieth.
+fn trace_range(trace: &[TracePoint], scale: TraceScale) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for y in trace.iter().filter_map(|p| scale.y(p.value)) {
+        lo = lo.min(y);
+        hi = hi.max(y);
     }
     if !lo.is_finite() {
         return (-1.0, 1.0);
     }
-    let lo = lo.floor();
-    let hi = hi.ceil().min(lo + f64::from(TRACE_DECADES)).max(lo + 2.0);
+    let (lo, hi) = match scale {
+        TraceScale::Ratio => {
+            let lo = lo.floor();
+            (
+                lo,
+                hi.ceil().min(lo + f64::from(TRACE_DECADES)).max(lo + 2.0),
+            )
+        }
+        TraceScale::Filter => (lo, hi.min(lo + f64::from(TRACE_DECADES)).max(lo + 1.0)),
+    };
     let pad = 0.05 * (hi - lo);
     (lo - pad, hi + pad)
+}
+
+/// A log axis's tick label: `10^e` on whole decades, nothing between them.
+fn decade_tick(e: &f64) -> String {
+    if (e - e.round()).abs() < 1e-9 {
+        crate::decade_label(e.round() as i32)
+    } else {
+        String::new()
+    }
 }
 
 fn objective_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     id: &str,
     trace: &[TracePoint],
+    scale: TraceScale,
 ) -> Result<Frame, Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
 {
     let nv = (trace.len().max(2) - 1) as f64;
-    let (y0, y1) = trace_range(trace);
+    let (y0, y1) = trace_range(trace, scale);
     let (x0, x1) = (-0.02 * nv, nv * 1.02);
     let mut chart = ChartBuilder::on(area)
         .caption(format!("(B) {id}: objective"), (FONT, 28))
@@ -191,21 +257,24 @@ where
         }
     };
     let (d0, d1) = (y0.ceil() as i32, y1.floor() as i32);
+    let linear = |v: &f64| format!("{v:.2}");
+    let (y_desc, y_labels, y_format): (&str, usize, &dyn Fn(&f64) -> String) = match scale {
+        TraceScale::Ratio => (
+            "objective  L / L(X0)  (log scale)",
+            (d1 - d0 + 1).max(2) as usize,
+            &decade_tick,
+        ),
+        TraceScale::Filter => ("F  (mean log₁₀ Θ of the stop bands + penalty)", 8, &linear),
+    };
     chart
         .configure_mesh()
         .light_line_style(WHITE)
         .bold_line_style(RGBColor(230, 230, 230))
         .x_desc("evaluation (count, in stored order)")
-        .y_desc("objective  L / L(X0)  (log scale)")
+        .y_desc(y_desc)
         .x_label_formatter(&int_x)
-        .y_labels((d1 - d0 + 1).max(2) as usize)
-        .y_label_formatter(&|e| {
-            if (e - e.round()).abs() < 1e-9 {
-                crate::decade_label(e.round() as i32)
-            } else {
-                String::new()
-            }
-        })
+        .y_labels(y_labels)
+        .y_label_formatter(y_format)
         .label_style((FONT, 20))
         .axis_desc_style((FONT, 22))
         .draw()?;
@@ -224,22 +293,26 @@ where
             .filter(|&i| i < MAX_SEARCHES)
             .map_or(OTHER, |i| SEARCH_COLOURS[i])
     };
-    let point = |i: usize, v: f64| (i as f64, v.log10());
     let inside = |(x, y): (f64, f64)| x >= x0 && x <= x1 && y >= y0 && y <= y1;
-    // The best so far: a step line through the running minimum.
+    // The best so far: a step line through the running minimum (on the axis, which is
+    // monotone in the value).
     let mut best = f64::INFINITY;
     let mut steps: Vec<(f64, f64)> = Vec::new();
-    for (i, p) in trace.iter().enumerate() {
-        if p.value.is_finite() && p.value > 0.0 && p.value < best {
+    for (i, y) in trace
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| Some((i, scale.y(p.value)?)))
+    {
+        if y < best {
             if best.is_finite() {
-                steps.push((i as f64, best.log10()));
+                steps.push((i as f64, best));
             }
-            best = p.value;
-            steps.push(point(i, best));
+            best = y;
+            steps.push((i as f64, best));
         }
     }
     if best.is_finite() {
-        steps.push((nv, best.log10()));
+        steps.push((nv, best));
     }
     let mut first = true;
     for piece in crate::frame::clip_polyline(&steps, (x0, x1), (y0, y1)) {
@@ -255,15 +328,13 @@ where
             .iter()
             .enumerate()
             .filter(|(_, p)| {
-                p.value.is_finite()
-                    && p.value > 0.0
-                    && if k < MAX_SEARCHES {
-                        p.search == *name
-                    } else {
-                        colour(&p.search) == OTHER
-                    }
+                if k < MAX_SEARCHES {
+                    p.search == *name
+                } else {
+                    colour(&p.search) == OTHER
+                }
             })
-            .map(|(i, p)| point(i, p.value))
+            .filter_map(|(i, p)| Some((i as f64, scale.y(p.value)?)))
             .filter(|&q| inside(q))
             .collect();
         let c = if k < MAX_SEARCHES {
@@ -313,11 +384,13 @@ pub fn theta_figure(path: &Path, group: &str, rows: &[(String, [f64; 5])]) -> Dr
 /// The decades of the Θ colour scale: floor and ceiling of `log10 Theta` over the finite
 /// positive values, at least one apart, `(-1, 0)` when none.
 fn theta_decades(rows: &[(String, [f64; 5])]) -> (i32, i32) {
-    let logs = rows
-        .iter()
-        .flat_map(|r| r.1.iter())
-        .filter(|v| v.is_finite() && **v > 0.0)
-        .map(|v| v.log10());
+    decades_of(rows.iter().flat_map(|r| r.1.iter().copied()))
+}
+
+/// Floor and ceiling of `log10 v` over the finite positive `values`, at least one apart,
+/// `(-1, 0)` when none: the Θ scales' decades.
+fn decades_of(values: impl Iterator<Item = f64>) -> (i32, i32) {
+    let logs = values.filter(|v| v.is_finite() && *v > 0.0).map(f64::log10);
     let (lo, hi) = logs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| {
         (a.min(l), b.max(l))
     });
@@ -395,6 +468,167 @@ where
     }
     crate::colour_bar(&bar, (low, high), (55, 60), (18, 20), "Θ (log scale)")?;
     Ok(())
+}
+
+/// What a filter asks of a band, for [`theta_bars`]' colours.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Goal {
+    /// Suppress it: a red bar.
+    Stop,
+    /// Keep `Theta` at or above the floor: a blue bar with the floor drawn across it.
+    Pass,
+}
+
+/// One bar of [`theta_bars`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThetaBar {
+    /// Its label under the axis (the band, short).
+    pub label: String,
+    /// Stop or pass.
+    pub goal: Goal,
+    /// `Theta = L(X, b) / L(X0, b)`; not drawn unless finite and positive.
+    pub theta: f64,
+}
+
+/// Size of [`theta_bars`], pixels.
+pub const THETA_BARS_SIZE: (u32, u32) = (1200, 750);
+/// The bars' colours: stop red, pass blue (Okabe and Ito's vermilion and blue).
+pub const STOP_BAR: RGBColor = RGBColor(213, 94, 0);
+/// See [`STOP_BAR`].
+pub const PASS_BAR: RGBColor = RGBColor(0, 114, 178);
+/// The floor's line over a pass bar.
+pub const FLOOR_LINE: RGBColor = RGBColor(0, 0, 0);
+
+/// A filter's Θ at one point, [`THETA_BARS_SIZE`]: one bar per band (`bars`, stop bands then
+/// pass bands) on a log axis from the bottom of the frame to `log10 Theta`, coloured by
+/// goal, its value written above it; `floor` (`pass_at_least`) drawn as a black line across
+/// each pass bar; the homogeneous level `Theta = 1` a grey dashed line across the chart.
+/// The axis spans every Θ, the floor and 1 ([`decades_of`], Θ's scale) and half a decade
+/// more, the legend's room at the upper left (over the stop bars, low by design). Returns the frame
+/// (`y` in `log10 Theta`).
+pub fn theta_bars(
+    path: &Path,
+    title: &str,
+    bars: &[ThetaBar],
+    floor: f64,
+) -> Result<Frame, Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, THETA_BARS_SIZE).into_drawing_area();
+    let frame = draw_theta_bars(&root, title, bars, floor)?;
+    root.present()?;
+    Ok(frame)
+}
+
+fn draw_theta_bars<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    bars: &[ThetaBar],
+    floor: f64,
+) -> Result<Frame, Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let (low, high) = decades_of(bars.iter().map(|b| b.theta).chain([1.0, floor]));
+    // Half a decade above the top decade: room for the values over the bars, the level 1
+    // off the frame, and the legend.
+    let (y0, y1) = (f64::from(low), f64::from(high) + 0.5);
+    let n = bars.len().max(1);
+    let (x0, x1) = (-0.5, n as f64 - 0.5);
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, (FONT, 28))
+        .margin(20)
+        .margin_right(30)
+        .x_label_area_size(70)
+        .y_label_area_size(100)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    let labels: Vec<String> = bars.iter().map(|b| b.label.clone()).collect();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .light_line_style(WHITE)
+        .bold_line_style(RGBColor(230, 230, 230))
+        .x_labels(n)
+        .x_label_formatter(&|v: &f64| {
+            let i = v.round();
+            if (v - i).abs() < 1e-9 && i >= 0.0 {
+                labels.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .y_labels((high - low + 1).max(2) as usize)
+        .y_label_formatter(&decade_tick)
+        .y_desc("Θ = L(X, b) / L(X0, b)  (log scale)")
+        .label_style((FONT, 20))
+        .axis_desc_style((FONT, 22))
+        .draw()?;
+    let top = |t: f64| (t.is_finite() && t > 0.0).then(|| t.log10().clamp(y0, y1));
+    let mut legend = [false; 2];
+    for (i, b) in bars.iter().enumerate() {
+        let x = i as f64;
+        let Some(y) = top(b.theta) else { continue };
+        let (c, k, name) = match b.goal {
+            Goal::Stop => (STOP_BAR, 0, "stop band"),
+            Goal::Pass => (PASS_BAR, 1, "pass band"),
+        };
+        let s = chart.draw_series(std::iter::once(Rectangle::new(
+            [(x - 0.3, y0), (x + 0.3, y)],
+            c.filled(),
+        )))?;
+        if !std::mem::replace(&mut legend[k], true) {
+            s.label(name)
+                .legend(move |(x, y)| Rectangle::new([(x, y - 8), (x + 30, y + 8)], c.filled()));
+        }
+        chart.draw_series(std::iter::once(Text::new(
+            format!("{:.3}", b.theta),
+            (x - 0.12, (y + 0.04 * (y1 - y0)).min(y1)),
+            (FONT, 20).into_font().color(&BLACK),
+        )))?;
+    }
+    let mut first = true;
+    if let Some(f) = top(floor) {
+        for (i, _) in bars
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.goal == Goal::Pass)
+        {
+            let x = i as f64;
+            let s = chart.draw_series(std::iter::once(PathElement::new(
+                vec![(x - 0.42, f), (x + 0.42, f)],
+                FLOOR_LINE.stroke_width(4),
+            )))?;
+            if std::mem::take(&mut first) {
+                s.label(format!("floor Θ = {floor}")).legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 30, y)], FLOOR_LINE.stroke_width(4))
+                });
+            }
+        }
+    }
+    let grey = RGBColor(110, 110, 110);
+    let (pw, _) = chart.plotting_area().dim_in_pixel();
+    let one: Vec<_> = crate::dashes(
+        (x0, 0.0),
+        (x1, 0.0),
+        ((x1 - x0) / f64::from(pw.max(1)), 1.0),
+    )
+    .into_iter()
+    .map(|d| PathElement::new(d, grey.stroke_width(2)))
+    .collect();
+    chart
+        .draw_series(one)?
+        .label("homogeneous column, Θ = 1")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], grey.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 18))
+        .draw()?;
+    chart
+        .plotting_area()
+        .draw(&Rectangle::new([(x0, y0), (x1, y1)], BLACK.stroke_width(1)))?;
+    Ok(Frame::of(&chart))
 }
 
 /// A line chart, 1000 x 700: `lines` (a legend name and its points each), `points` as
@@ -530,6 +764,7 @@ mod tests {
                 [0.4, 1.6],
                 Some(&[0.4, 1.6, 1.0, 0.7]),
                 &trace(&values),
+                TraceScale::Ratio,
             )
             .expect("draw");
             root.present().expect("present");
@@ -572,6 +807,112 @@ mod tests {
         assert_eq!(pixel(&buf, w, sx, sy), [0, 114, 178]);
     }
 
+    /// A filter's F on a linear axis: negative values are drawn where they are (a log axis
+    /// would drop them), the best so far is the lowest F.
+    #[test]
+    fn a_filter_objective_is_drawn_on_a_linear_axis() {
+        assert!(crate::register_font());
+        let values = [0.0, -0.4, 2.5, f64::NAN, -1.3, -0.9, f64::INFINITY, -2.1];
+        let (w, h) = JOB_FIGURE_SIZE;
+        let mut buf = vec![0u8; (w * h * 3) as usize];
+        let frame = {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            let f = draw_job(
+                &root,
+                "f",
+                10,
+                2..6,
+                [0.4, 1.6],
+                None,
+                &trace(&values),
+                TraceScale::Filter,
+            )
+            .expect("draw");
+            root.present().expect("present");
+            f
+        };
+        // The axis spans the values themselves: -2.1 to 2.5, padded.
+        assert!(frame.y.0 < -2.1 && frame.y.0 > -2.5, "{:?}", frame.y);
+        assert!(frame.y.1 > 2.5 && frame.y.1 < 3.0, "{:?}", frame.y);
+        // A screen point at F = -0.4 in the first search colour; a polish one at -1.3.
+        let (sx, sy) = frame.to_pixel(1.0, -0.4);
+        assert_eq!(pixel(&buf, w, sx, sy), [0, 114, 178]);
+        let (px, py) = frame.to_pixel(4.0, -1.3);
+        assert_eq!(pixel(&buf, w, px, py), [230, 159, 0]);
+        // The best so far: -1.3 from evaluation 4 until the lowest F, -2.1, at 7.
+        let (bx, by) = frame.to_pixel(6.0, -1.3);
+        let black = (-2..=2).any(|d| pixel(&buf, w, bx, by + d) == [0, 0, 0]);
+        assert!(black, "no best-so-far line at ({bx}, {by})");
+        let (bx, by) = frame.to_pixel(7.0, -1.8);
+        let black = (-2..=2).any(|d| pixel(&buf, w, bx + d, by) == [0, 0, 0]);
+        assert!(black, "no step down to the lowest F at ({bx}, {by})");
+        // A ratio trace keeps its log axis.
+        assert_eq!(
+            trace_range(&trace(&[1.0, 0.01]), TraceScale::Ratio),
+            (-2.1, 0.1)
+        );
+    }
+
+    /// Θ bars: a stop bar red to its Θ, a pass bar blue, the floor a black line across the
+    /// pass bar only, the homogeneous level 1 on the axis.
+    #[test]
+    fn theta_bars_show_goal_floor_and_homogeneous_level() {
+        assert!(crate::register_font());
+        let bars = [
+            ThetaBar {
+                label: "stop Γ4".into(),
+                goal: Goal::Stop,
+                theta: 0.02,
+            },
+            ThetaBar {
+                label: "pass Γ1".into(),
+                goal: Goal::Pass,
+                theta: 0.8,
+            },
+            ThetaBar {
+                label: "pass Γ2".into(),
+                goal: Goal::Pass,
+                theta: 0.1,
+            },
+        ];
+        let (w, h) = THETA_BARS_SIZE;
+        if let Some(dir) = std::env::var_os("PLOT_TEST_OUT") {
+            theta_bars(&Path::new(&dir).join("bars.png"), "t", &bars, 0.5).expect("png");
+        }
+        let mut buf = vec![0u8; (w * h * 3) as usize];
+        let frame = {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            let f = draw_theta_bars(&root, "t", &bars, 0.5).expect("draw");
+            root.present().expect("present");
+            f
+        };
+        // The axis: 10^-2 .. 10^0 (Θ, the floor and 1).
+        assert_eq!(frame.y, (-2.0, 0.5));
+        let at = |x: f64, y: f64| {
+            let (px, py) = frame.to_pixel(x, y);
+            pixel(&buf, w, px, py)
+        };
+        let c = |r: RGBColor| [r.0, r.1, r.2];
+        // Inside each bar, below its top: its goal's colour; above the top: not.
+        assert_eq!(at(0.1, -1.9), c(STOP_BAR));
+        assert_eq!(at(1.1, -0.5), c(PASS_BAR));
+        assert_eq!(at(2.1, -1.5), c(PASS_BAR));
+        assert_ne!(at(2.1, -0.6), c(PASS_BAR));
+        assert_ne!(at(0.1, -1.5), c(STOP_BAR));
+        // The floor: black across the pass bars (above the short one's top too), not over
+        // the stop bar.
+        let floor = 0.5f64.log10();
+        assert_eq!(at(1.2, floor), c(FLOOR_LINE));
+        assert_eq!(at(2.2, floor), c(FLOOR_LINE));
+        assert_ne!(at(0.2, floor), c(FLOOR_LINE));
+        // The homogeneous level: grey dashes along Θ = 1.
+        let (_, y1) = frame.to_pixel(0.0, 0.0);
+        let grey = (frame.pixels.0.start..frame.pixels.0.end)
+            .filter(|&x| (-2..=2).any(|d| pixel(&buf, w, x, y1 + d) == [110, 110, 110]))
+            .count();
+        assert!(grey > 100, "{grey} grey pixels on Θ = 1");
+    }
+
     #[test]
     fn every_chart_kind_draws_at_its_size() {
         assert!(crate::register_font());
@@ -602,6 +943,15 @@ mod tests {
             ("b (Γ4)".to_owned(), [1.1, 0.8, 0.3, 0.01, 1.0]),
         ];
         theta_figure(&theta, "P", &rows).expect("theta");
+        let bars = dir.join("theta-bars.png");
+        let one = [ThetaBar {
+            label: "x".into(),
+            goal: Goal::Pass,
+            theta: f64::NAN,
+        }];
+        theta_bars(&bars, "t", &one, 0.5).expect("bars");
+        assert_eq!(png_size(&bars), THETA_BARS_SIZE);
+        theta_bars(&bars, "t", &[], 0.5).expect("no bars");
         assert_eq!(png_size(&theta), (THETA_WIDTH, 140 + 90 * 2));
         assert_eq!(theta_decades(&rows), (-2, 1));
 

@@ -243,6 +243,78 @@ pub fn band_colour(i: usize) -> RGBColor {
 /// Width of a band outline, pixels.
 pub const BAND_STROKE: u32 = 4;
 
+/// Length of a dash of a [`Stroke::Dashed`] outline and of the gap after it, pixels: long
+/// enough that a dash reads as a line on cells of a few pixels, the gap wide enough to see.
+pub const DASH: (f64, f64) = (18.0, 12.0);
+
+/// How an outline is stroked. A filter's stop bands are solid and its pass bands dashed, so
+/// the two goals read apart even where their colours are hard to tell (grey print, colour
+/// blindness).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stroke {
+    /// A closed line.
+    Solid,
+    /// Dashes of [`DASH`], each edge starting with one (the corners are always drawn).
+    Dashed,
+}
+
+/// One band outlined on a spectrum: where, in which colour and stroke, and its legend text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outline {
+    /// The rectangle.
+    pub band: Band,
+    /// Its colour (keep it off viridis, as [`band_colour`]'s are).
+    pub colour: RGBColor,
+    /// Solid or dashed.
+    pub stroke: Stroke,
+    /// The legend entry.
+    pub label: String,
+}
+
+/// A filter's pass-band colours (white, then cyan): off viridis and apart from the stop
+/// bands' red, orange and magenta.
+const PASS_COLOURS: [RGBColor; 2] = [RGBColor(255, 255, 255), RGBColor(0, 235, 255)];
+
+impl Outline {
+    /// `bands` as [`spectra_png`] outlines them: solid, colour [`band_colour`]`(i)`,
+    /// labelled [`band_label`].
+    pub fn plain(bands: &[Band]) -> Vec<Outline> {
+        bands
+            .iter()
+            .enumerate()
+            .map(|(i, b)| Outline {
+                band: *b,
+                colour: band_colour(i),
+                stroke: Stroke::Solid,
+                label: band_label(b),
+            })
+            .collect()
+    }
+
+    /// A filter's bands: the `stop` bands solid in red, orange, magenta (band colours 0, 2,
+    /// 3), labelled `stop Ω ...`; the `pass` bands dashed in white, cyan, labelled
+    /// `pass Ω ...`.
+    pub fn filter(stop: &[Band], pass: &[Band]) -> Vec<Outline> {
+        let text = |goal: &str, b: &Band| {
+            let l = band_label(b);
+            format!("{goal} {}", l.strip_prefix("band ").unwrap_or(&l))
+        };
+        let stops = stop.iter().enumerate().map(|(i, b)| Outline {
+            band: *b,
+            colour: band_colour([0, 2, 3][i % 3]),
+            stroke: Stroke::Solid,
+            label: text("stop", b),
+        });
+        let passes = pass.iter().enumerate().map(|(i, b)| Outline {
+            band: *b,
+            colour: PASS_COLOURS[i % PASS_COLOURS.len()],
+            stroke: Stroke::Dashed,
+            label: text("pass", b),
+        });
+        stops.chain(passes).collect()
+    }
+}
+
 /// The size of a figure of `panels` spectra side by side.
 pub fn size(panels: usize, note_lines: usize) -> (u32, u32) {
     let n = panels.max(1) as u32;
@@ -278,6 +350,18 @@ pub fn spectra_png(
     bands: &[Band],
     note: &[String],
 ) -> Result<Vec<Frame>> {
+    spectra_png_outlined(path, panels, info, &Outline::plain(bands), note)
+}
+
+/// [`spectra_png`] with each band's outline given ([`Outline`]): a filter's stop and pass
+/// bands in two strokes.
+pub fn spectra_png_outlined(
+    path: &Path,
+    panels: &[Panel<'_>],
+    info: &PlotInfo,
+    outlines: &[Outline],
+    note: &[String],
+) -> Result<Vec<Frame>> {
     if panels.is_empty() {
         return Err(Error::invalid("spectrum", "no spectrum to draw"));
     }
@@ -293,7 +377,7 @@ pub fn spectra_png(
         )
     })?;
     let root = BitMapBackend::new(path, size(panels.len(), note.len())).into_drawing_area();
-    let frames = draw(&root, panels, info, bands, note).map_err(|e| draw_err(path, e))?;
+    let frames = draw(&root, panels, info, outlines, note).map_err(|e| draw_err(path, e))?;
     root.present().map_err(|e| draw_err(path, e))?;
     Ok(frames)
 }
@@ -331,7 +415,7 @@ fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     panels: &[Panel<'_>],
     info: &PlotInfo,
-    bands: &[Band],
+    outlines: &[Outline],
     note: &[String],
 ) -> DrawResult<Vec<Frame>>
 where
@@ -367,7 +451,7 @@ where
     let top = grids
         .iter()
         .map(|g| omega_top(g))
-        .chain(bands.iter().map(|b| b.omega.1.min(OMEGA_NYQUIST)))
+        .chain(outlines.iter().map(|o| o.band.omega.1.min(OMEGA_NYQUIST)))
         .fold(0.0, f64::max);
     let areas = plots.split_evenly((1, panels.len()));
     let mut frames = Vec::with_capacity(panels.len());
@@ -384,7 +468,9 @@ where
         } else {
             area.clone()
         };
-        frames.push(draw_spectrum(&area, panel.grid, info, bands, scale, top)?);
+        frames.push(draw_spectrum(
+            &area, panel.grid, info, outlines, scale, top,
+        )?);
     }
     let bar_area = if panels.len() > 1 {
         bar_area.split_vertically(CAPTION_H).1
@@ -399,7 +485,7 @@ fn draw_spectrum<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     grid: &Grid,
     info: &PlotInfo,
-    bands: &[Band],
+    outlines: &[Outline],
     (low, high): (i32, i32),
     y1: f64,
 ) -> DrawResult<Frame>
@@ -481,21 +567,47 @@ where
             });
         }
     }
-    for (i, b) in bands.iter().enumerate() {
-        let colour = band_colour(i);
-        let corners = [
-            (b.mu_over_pi.0.clamp(x0, x1), b.omega.0.clamp(y0, y1)),
-            (b.mu_over_pi.1.clamp(x0, x1), b.omega.1.clamp(y0, y1)),
-        ];
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                corners,
-                colour.stroke_width(BAND_STROKE),
-            )))?
-            .label(band_label(b))
-            .legend(move |(x, y)| {
+    // Data units per pixel, to cut dashes of a fixed length in pixels.
+    let (pw, ph) = chart.plotting_area().dim_in_pixel();
+    let per_px = (
+        (x1 - x0) / f64::from(pw.max(1)),
+        (y1 - y0) / f64::from(ph.max(1)),
+    );
+    for o in outlines {
+        let (b, colour) = (&o.band, o.colour);
+        let (a0, a1) = (b.mu_over_pi.0.clamp(x0, x1), b.mu_over_pi.1.clamp(x0, x1));
+        let (c0, c1) = (b.omega.0.clamp(y0, y1), b.omega.1.clamp(y0, y1));
+        let style = colour.stroke_width(BAND_STROKE);
+        let series = match o.stroke {
+            Stroke::Solid => {
+                chart.draw_series(std::iter::once(Rectangle::new([(a0, c0), (a1, c1)], style)))?
+            }
+            Stroke::Dashed => {
+                let corners = [(a0, c0), (a1, c0), (a1, c1), (a0, c1), (a0, c0)];
+                let dashes: Vec<_> = corners
+                    .windows(2)
+                    .flat_map(|e| dashes(e[0], e[1], per_px))
+                    .map(|d| PathElement::new(d, style))
+                    .collect();
+                chart.draw_series(dashes)?
+            }
+        };
+        let series = series.label(o.label.as_str());
+        match o.stroke {
+            Stroke::Solid => series.legend(move |(x, y)| {
                 Rectangle::new([(x, y - 10), (x + 40, y + 10)], colour.stroke_width(3))
-            });
+            }),
+            Stroke::Dashed => series.legend(move |(x, y)| {
+                let s = colour.stroke_width(3);
+                EmptyElement::at((x, y))
+                    + PathElement::new(vec![(0, -10), (14, -10)], s)
+                    + PathElement::new(vec![(26, -10), (40, -10)], s)
+                    + PathElement::new(vec![(0, 10), (14, 10)], s)
+                    + PathElement::new(vec![(26, 10), (40, 10)], s)
+                    + PathElement::new(vec![(0, -10), (0, 10)], s)
+                    + PathElement::new(vec![(40, -10), (40, 10)], s)
+            }),
+        };
     }
     chart
         .configure_series_labels()
@@ -521,6 +633,22 @@ where
         &[("frequency  Ω = ω / ω", 34, 0), ("ref", 24, 9)],
     )?;
     Ok(Frame::of(&chart))
+}
+
+/// The dashes of the segment `p`..`q` (data coordinates, `per_px` data units per pixel in x
+/// and y): [`DASH`] on, then off, starting at `p`, the last cut at `q`.
+pub(crate) fn dashes(p: (f64, f64), q: (f64, f64), per_px: (f64, f64)) -> Vec<Vec<(f64, f64)>> {
+    let len = ((q.0 - p.0) / per_px.0).hypot((q.1 - p.1) / per_px.1);
+    if !(len.is_finite() && len > 0.0) {
+        return Vec::new();
+    }
+    let at = |t: f64| (p.0 + (q.0 - p.0) * t, p.1 + (q.1 - p.1) * t);
+    let period = DASH.0 + DASH.1;
+    (0..)
+        .map(|k| f64::from(k) * period)
+        .take_while(|&start| start < len)
+        .map(|start| vec![at(start / len), at(((start + DASH.0) / len).min(1.0))])
+        .collect()
 }
 
 fn draw_colour_bar<DB: DrawingBackend>(
@@ -704,12 +832,20 @@ mod tests {
         bands: &[Band],
         note: &[String],
     ) -> (Vec<u8>, (u32, u32), Vec<Frame>) {
+        render_outlined(panels, &Outline::plain(bands), note)
+    }
+
+    fn render_outlined(
+        panels: &[Panel<'_>],
+        outlines: &[Outline],
+        note: &[String],
+    ) -> (Vec<u8>, (u32, u32), Vec<Frame>) {
         assert!(register_font());
         let (w, h) = size(panels.len(), note.len());
         let mut buf = vec![0u8; (w * h * 3) as usize];
         let frames = {
             let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-            let f = draw(&root, panels, &info(), bands, note).expect("draw");
+            let f = draw(&root, panels, &info(), outlines, note).expect("draw");
             root.present().expect("present");
             f
         };
@@ -806,6 +942,80 @@ mod tests {
         let hot = pixel(&buf, w, f.to_pixel(0.95, 0.05));
         assert!(colormap::is_dark(pixel(&buf, w, f.to_pixel(0.9, 3.85))));
         assert!(!colormap::is_dark(hot), "{hot:?}");
+    }
+
+    /// A filter's outlines: the stop band's edges are solid in its colour all along; the
+    /// pass band's are dashed (its colour at the corners and on part of each edge, not on
+    /// all of it), and neither colour leaks into the other band's edges.
+    #[test]
+    fn filter_outlines_stop_solid_and_pass_dashed() {
+        let g = decaying(20, 32);
+        let stop = Band {
+            omega: (0.5, 1.5),
+            mu_over_pi: (0.1, 0.4),
+        };
+        let pass = Band {
+            omega: (2.0, 3.5),
+            mu_over_pi: (0.5, 0.9),
+        };
+        let outlines = Outline::filter(&[stop], &[pass]);
+        assert_eq!(outlines[0].stroke, Stroke::Solid);
+        assert_eq!(outlines[1].stroke, Stroke::Dashed);
+        assert!(
+            outlines[0].label.starts_with("stop Ω ["),
+            "{}",
+            outlines[0].label
+        );
+        assert!(
+            outlines[1].label.starts_with("pass Ω ["),
+            "{}",
+            outlines[1].label
+        );
+        let (sc, pc) = (outlines[0].colour, outlines[1].colour);
+        assert_ne!(sc, pc);
+        let (buf, (w, _), frames) = render_outlined(
+            &[Panel {
+                grid: &g,
+                caption: "",
+            }],
+            &outlines,
+            &[],
+        );
+        let f = &frames[0];
+        // Every pixel along an edge (bottom and left, corner to corner), whether it is in
+        // colour `c` (within 1 px across the 4 px stroke).
+        let along = |b: &Band, c: RGBColor| -> Vec<bool> {
+            let (p0, p1) = (
+                f.to_pixel(b.mu_over_pi.0, b.omega.0),
+                f.to_pixel(b.mu_over_pi.1, b.omega.0),
+            );
+            let p2 = f.to_pixel(b.mu_over_pi.0, b.omega.1);
+            let bottom = (p0.0 + 3..p1.0 - 3).map(|x| near(&buf, w, (x, p0.1), 1, c));
+            let left = (p2.1 + 3..p0.1 - 3).map(|y| near(&buf, w, (p0.0, y), 1, c));
+            bottom.chain(left).collect()
+        };
+        let solid = along(&stop, sc);
+        assert!(solid.iter().all(|&on| on), "the stop outline has gaps");
+        let dashed = along(&pass, pc);
+        let on = dashed.iter().filter(|&&v| v).count() as f64 / dashed.len() as f64;
+        // 18 px on, 12 off: about 60 % in colour, plus the stroke's round-off.
+        assert!(on > 0.45 && on < 0.8, "pass outline {on} in colour");
+        // Gaps of several pixels, not a solid line in another shade.
+        let gaps = dashed.windows(2).filter(|p| p[0] && !p[1]).count();
+        assert!(gaps >= 4, "{gaps} gaps");
+        for (b, c) in [(&pass, pc), (&stop, sc)] {
+            for (x, y) in [(b.mu_over_pi.0, b.omega.0), (b.mu_over_pi.1, b.omega.1)] {
+                assert!(near(&buf, w, f.to_pixel(x, y), 2, c), "corner ({x}, {y})");
+            }
+        }
+        assert!(
+            !along(&pass, sc).iter().any(|&v| v),
+            "stop colour on the pass band"
+        );
+        assert!(
+            !along(&stop, pc).iter().any(|&v| v),
+            "pass colour on the stop band"
+        );
     }
 
     #[test]
