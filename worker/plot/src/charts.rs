@@ -230,6 +230,9 @@ fn decade_tick(e: &f64) -> String {
     }
 }
 
+/// How an axis writes its ticks.
+type TickLabel = dyn Fn(&f64) -> String;
+
 fn objective_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     id: &str,
@@ -258,7 +261,7 @@ where
     };
     let (d0, d1) = (y0.ceil() as i32, y1.floor() as i32);
     let linear = |v: &f64| format!("{v:.2}");
-    let (y_desc, y_labels, y_format): (&str, usize, &dyn Fn(&f64) -> String) = match scale {
+    let (y_desc, y_labels, y_format): (&str, usize, &TickLabel) = match scale {
         TraceScale::Ratio => (
             "objective  L / L(X0)  (log scale)",
             (d1 - d0 + 1).max(2) as usize,
