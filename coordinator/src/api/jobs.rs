@@ -299,7 +299,7 @@ async fn send_status(
 #[utoipa::path(get, path = "/v1/jobs/{id}/evaluations.csv", tag = "jobs",
     params(("id" = String, Path, description = "Job id")),
     responses(
-        (status = 200, description = "`text/csv`: a header, then one line per row in seq order: `seq,source,worker,elapsed_s,band_energy,value,x0..,d0..,created_at,phase,start,step,L_Gamma_1..L_Gamma_5,g0..` (`g_i`: the row's gradient, d value / d d_i, empty when none was computed)", content_type = "text/csv", body = String),
+        (status = 200, description = "`text/csv`: a header, then one line per row in seq order: `seq,source,worker,elapsed_s,band_energy,value,x0..,d0..,created_at,phase,start,step,L_Gamma_1..L_Gamma_5,g0..` (`g_i`: the row's gradient, d value / d d_i, empty when none was computed), and for a filter job `L_stop0..,L_pass0..` (the row's `band_energies`, stop bands then pass bands, exact)", content_type = "text/csv", body = String),
         (status = 404, description = "No such job", body = proto::ErrorBody),
     ))]
 pub(super) async fn evaluations_csv(
@@ -308,10 +308,7 @@ pub(super) async fn evaluations_csv(
 ) -> Result<Response> {
     let job = app.store().existing_job(&id).await?;
     let spec = JobSpec::from_stored(&job.spec)?;
-    let columns = csv::Columns {
-        dimension: spec.dimension,
-        stripes: true,
-    };
+    let columns = csv::Columns::of(&spec, true);
     let store = app.store().clone();
     let head = Bytes::from(columns.header());
     let rows = stream::unfold(Some(None), move |after: Option<Option<u64>>| {

@@ -10,6 +10,10 @@ use crate::spec::{same_band, stripes};
 /// created_at,phase,start,step`, with `stripes` `L_Gamma_1..L_Gamma_5` after them (each
 /// row's band energy of SPEC's five stripes, empty for a failed simulation), and last
 /// `g0..g{n-1}`, the row's `gradient` (`d value / d d_i`; empty when none was computed).
+/// A filter job's rows then carry `L_stop0..L_stop{s-1},L_pass0..L_pass{p-1}`: its
+/// `band_energies`, `L(X, b)` of every objective band in the objective's order (stop bands,
+/// then pass bands), exactly the JSON's numbers (what `value`, F, is computed from; empty
+/// when the row has none). A band job has no such columns.
 /// New columns go last, so a reader that picks columns by position keeps its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Columns {
@@ -17,9 +21,32 @@ pub struct Columns {
     pub dimension: usize,
     /// Whether the five stripes' energies follow.
     pub stripes: bool,
+    /// A filter's stop bands (`L_stop` columns); 0 for a band job.
+    pub stops: usize,
+    /// A filter's pass bands (`L_pass` columns).
+    pub passes: usize,
 }
 
 impl Columns {
+    /// The columns of job `spec`'s rows: `n` of its map, a filter's band energies.
+    pub fn of(spec: &crate::spec::JobSpec, stripes: bool) -> Columns {
+        let o = &spec.objective;
+        let (stops, passes) = if o.is_filter() {
+            let stops = (0..o.bands().len())
+                .filter(|&i| o.goal(i) == proto::Goal::Stop)
+                .count();
+            (stops, o.bands().len() - stops)
+        } else {
+            (0, 0)
+        };
+        Columns {
+            dimension: spec.dimension,
+            stripes,
+            stops,
+            passes,
+        }
+    }
+
     /// The header line.
     pub fn header(&self) -> String {
         let mut out = String::from("seq,source,worker,elapsed_s,band_energy,value");
@@ -37,6 +64,12 @@ impl Columns {
         }
         for i in 0..self.dimension {
             let _ = write!(out, ",g{i}");
+        }
+        for i in 0..self.stops {
+            let _ = write!(out, ",L_stop{i}");
+        }
+        for i in 0..self.passes {
+            let _ = write!(out, ",L_pass{i}");
         }
         out.push('\n');
         out
@@ -84,6 +117,15 @@ impl Columns {
             }
             None => out.push_str(&",".repeat(self.dimension)),
         }
+        let energies = r.band_energies.as_deref().unwrap_or(&[]);
+        for i in 0..self.stops + self.passes {
+            match energies.get(i) {
+                Some(e) => {
+                    let _ = write!(out, ",{e:?}");
+                }
+                None => out.push(','),
+            }
+        }
         out.push('\n');
     }
 }
@@ -116,6 +158,8 @@ mod tests {
         let c = Columns {
             dimension: 2,
             stripes: true,
+            stops: 0,
+            passes: 0,
         };
         let header = c.header();
         assert_eq!(
@@ -161,5 +205,50 @@ mod tests {
             Ok((-1.0f64 / 3.0).to_bits())
         );
         assert_eq!(cells[20], "-0.0");
+    }
+
+    /// A filter's rows end with their band energies, stop then pass, exact; a row without
+    /// them (none stored) leaves the cells empty; the band job's columns before them are
+    /// the same.
+    #[test]
+    fn a_filter_row_ends_with_its_band_energies() {
+        let c = Columns {
+            dimension: 2,
+            stripes: false,
+            stops: 1,
+            passes: 2,
+        };
+        let header = c.header();
+        assert!(
+            header.ends_with(",g0,g1,L_stop0,L_pass0,L_pass1\n"),
+            "{header}"
+        );
+        let plain = Columns {
+            stops: 0,
+            passes: 0,
+            ..c
+        };
+        assert_eq!(
+            header.strip_suffix(",L_stop0,L_pass0,L_pass1\n"),
+            plain.header().strip_suffix('\n')
+        );
+        let mut r = row();
+        let l = vec![1.0e-9 / 3.0, 2.5e-10, 7.0 / 3.0];
+        r.band_energies = Some(l.clone());
+        let mut line = String::new();
+        c.write_row(&mut line, &r, &[]);
+        let cells: Vec<&str> = line.trim_end().split(',').collect();
+        assert_eq!(cells.len(), header.trim_end().split(',').count());
+        let got: Vec<u64> = cells[cells.len() - 3..]
+            .iter()
+            .map(|c| c.parse::<f64>().map(f64::to_bits).expect("float"))
+            .collect();
+        assert_eq!(got, l.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        let mut line = String::new();
+        c.write_row(&mut line, &row(), &[]);
+        assert!(line.ends_with(",,,\n"), "{line}");
+        let mut plain_line = String::new();
+        plain.write_row(&mut plain_line, &r, &[]);
+        assert_eq!(plain_line.split(',').count() + 3, cells.len());
     }
 }
