@@ -1097,3 +1097,162 @@ async fn a_job_says_what_it_was_asked() {
     t.stop().await;
     w.stop().await;
 }
+
+/// The files of a tar archive by name.
+fn untar(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut archive = tar::Archive::new(bytes);
+    for entry in archive.entries().expect("tar entries") {
+        let mut entry = entry.expect("tar entry");
+        let name = entry.path().expect("path").to_string_lossy().into_owned();
+        let mut data = Vec::new();
+        std::io::Read::read_to_end(&mut entry, &mut data).expect("read entry");
+        out.insert(name, data);
+    }
+    out
+}
+
+/// PNG width and height, from the IHDR chunk.
+fn png_size(bytes: &[u8]) -> (u32, u32) {
+    assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "not a PNG");
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    (be(&bytes[16..20]), be(&bytes[20..24]))
+}
+
+/// The last `n` cells of a CSV line as float bits (an empty cell: `None`).
+fn last_cells(line: &str, n: usize) -> Vec<Option<u64>> {
+    let cells: Vec<&str> = line.split(',').collect();
+    cells[cells.len() - n..]
+        .iter()
+        .map(|c| c.parse::<f64>().ok().map(f64::to_bits))
+        .collect()
+}
+
+/// A filter job's report shows the trade: the README's table gives each objective band's Θ,
+/// dB, floor, whether it holds and the shortfall exactly as the job view's terms say; F
+/// stands where a band job has δ and its dB; `theta.png` and a spectrum with the filter's
+/// two note lines are drawn; both CSVs end with the rows' band energies, bit for bit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_filter_report_gives_every_band_its_theta() {
+    let w = support::worker().await;
+    let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
+    let tau = 0.7;
+    // stripe(3) has no energy on this column: Θ would be 0 / 0.
+    let objective = json!({"stop": [stripe(4)], "pass": [stripe(1), stripe(2)],
+                           "pass_at_least": tau});
+    let column4 = json!({"column": {"k": 2, "n": 10, "buffer": 1, "crystal": 4, "detector": 3}});
+    let spec = json!({"name": "filter-report", "experiment": column4, "objective": objective,
+                      "optimizer": {"maxfev": 12, "xtol": 1e-3, "ftol": 1e-3}});
+    let id = t.api.create_job(&spec).await;
+    let done = t.api.wait_done(&id, LONG).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+
+    let (s, content_type, bytes) = t.api.get_bytes(&format!("/v1/jobs/{id}/report")).await;
+    assert_eq!((s, content_type.as_str()), (200, "application/x-tar"));
+    let files = untar(&bytes);
+    let mut names: Vec<String> = files.keys().cloned().collect();
+    names.sort();
+    let mut expected: Vec<String> = coordinator::report::filter_job_files("filter-report").into();
+    expected.sort();
+    assert_eq!(names, expected);
+    assert_eq!(png_size(&files["theta.png"]), plot::charts::THETA_BARS_SIZE);
+    // Best beside homogeneous, a note line for the stop bands and one for the pass bands.
+    assert_eq!(png_size(&files["spectrum.png"]), plot::size(2, 2));
+    assert!(files["job-filter-report.png"].starts_with(b"\x89PNG"));
+
+    let md = String::from_utf8(files["README.md"].clone()).expect("utf-8");
+    assert!(md.contains("| stop bands (`Ω = ω / ω_ref`, μ in units of π) | stop 1: Ω ∈ [0, 2), μ/π ∈ [0.6, 0.8) |"), "{md}");
+    assert!(
+        md.contains("pass 1: Ω ∈ [0, 2), μ/π ∈ [0, 0.2); pass 2: Ω ∈ [0, 2), μ/π ∈ [0.2, 0.4)"),
+        "{md}"
+    );
+    assert!(md.contains("| pass floor `τ`"), "{md}");
+    assert!(md.contains(coordinator::report::TERMS_HEADER), "{md}");
+    assert!(
+        md.contains("| best F |") && !md.contains("δ"),
+        "F, not δ:\n{md}"
+    );
+    assert!(!md.contains("suppression in the band"), "{md}");
+    assert!(
+        md.contains("(theta.png)") && md.contains("(spectrum.png)"),
+        "{md}"
+    );
+
+    let terms = done["best"]["terms"].as_array().expect("best.terms");
+    let baselines = done["baselines"].as_array().expect("baselines");
+    assert_eq!(terms.len(), 3);
+    for (i, term) in terms.iter().enumerate() {
+        let label = if i == 0 {
+            "stop 1".to_owned()
+        } else {
+            format!("pass {i}")
+        };
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {label} |")))
+            .unwrap_or_else(|| panic!("no row {label}:\n{md}"));
+        let cells: Vec<&str> = row.trim_matches('|').split(" | ").map(str::trim).collect();
+        let theta = term["theta"].as_f64().expect("theta");
+        let l0 = baselines[i].as_f64().expect("baseline");
+        let pass = term["goal"] == "pass";
+        let shortfall = (tau.log10() - theta.log10()).max(0.0);
+        let want = [
+            label.clone(),
+            format!(
+                "Ω ∈ [{}, {}), μ/π ∈ [{}, {})",
+                term["band"]["omega"][0],
+                term["band"]["omega"][1],
+                term["band"]["mu_over_pi"][0],
+                term["band"]["mu_over_pi"][1]
+            ),
+            term["goal"].as_str().expect("goal").to_owned(),
+            format!("{l0:.6e}"),
+            format!("{theta:.6e}"),
+            format!("{:.2} dB", 10.0 * theta.log10()),
+            if pass {
+                format!("{tau}")
+            } else {
+                "–".to_owned()
+            },
+            match term["floor_holds"].as_bool() {
+                Some(true) => "yes".to_owned(),
+                Some(false) => "no".to_owned(),
+                None => "–".to_owned(),
+            },
+            if pass {
+                format!("{shortfall:.3}")
+            } else {
+                "–".to_owned()
+            },
+        ];
+        assert_eq!(cells, want, "{row}");
+        assert_eq!(pass, term["floor_holds"].is_boolean(), "{term}");
+    }
+
+    // Both CSVs: the band job's columns, then the rows' band energies, exact.
+    let rows = t.api.evaluations(&id).await;
+    let api_csv = t
+        .api
+        .get_text(&format!("/v1/jobs/{id}/evaluations.csv"))
+        .await;
+    let report_csv = String::from_utf8(files["evaluations.csv"].clone()).expect("csv");
+    for csv in [&api_csv, &report_csv] {
+        let mut lines = csv.lines();
+        let header = lines.next().expect("header");
+        assert!(header.ends_with(",L_stop0,L_pass0,L_pass1"), "{header}");
+        let lines: Vec<&str> = lines.collect();
+        assert_eq!(lines.len(), rows.len());
+        for (line, row) in lines.iter().zip(&rows) {
+            let want: Vec<Option<u64>> = row["band_energies"]
+                .as_array()
+                .expect("band_energies")
+                .iter()
+                .map(|v| v.as_f64().map(f64::to_bits))
+                .collect();
+            assert_eq!(want.len(), 3);
+            assert_eq!(last_cells(line, 3), want, "{line}");
+        }
+    }
+    t.stop().await;
+    w.stop().await;
+}

@@ -104,6 +104,63 @@ test('a job\'s bands and its own row of Theta come from its request', () => {
   assert.deepEqual(lib.ownBandRows({ request: filter }, { fun: -2 }).map((r) => r.theta), [null, null]);
 });
 
+test('a filter job: F on a linear trace, its terms table from the view\'s terms', () => {
+  const filter = { objective: { stop: [lib.STRIPES[3]], pass: [lib.STRIPES[0], lib.STRIPES[1]], pass_at_least: 0.5 } };
+  const bandJob = { request: { band: lib.STRIPES[1] }, baseline: 1e-9 };
+  assert.equal(lib.isFilter({ request: filter }), true);
+  // Without the request (an older coordinator's view): what only a filter's view carries.
+  assert.equal(lib.isFilter({ baselines: [1, 2] }), true);
+  assert.equal(lib.isFilter({ best: { fun: -1, terms: [] } }), true);
+  assert.equal(lib.isFilter(bandJob), false);
+  assert.equal(lib.isFilter(null), false);
+  assert.equal(lib.traceScale({ request: filter }), 'linear');
+  assert.equal(lib.traceScale(bandJob), 'log');
+  // F is negative once the stop band is suppressed: drawn on the linear axis, dropped by
+  // the log one (as a delta of 0 or less would be).
+  assert.equal(lib.traceY(-1.5, 'linear'), -1.5);
+  assert.equal(lib.traceY(-1.5, 'log'), null);
+  assert.equal(lib.traceY(0.01, 'log'), -2);
+  assert.equal(lib.traceY(NaN, 'linear'), null);
+  assert.equal(lib.traceY(Infinity, 'linear'), null);
+  assert.equal(lib.traceY(null, 'linear'), null);
+  const [lo, hi] = lib.traceRange([0.5, -2, NaN, -0.5, Infinity], 'linear');
+  assert.ok(Math.abs(lo - (-2 - 2.5 / 20)) < 1e-12 && Math.abs(hi - (0.5 + 2.5 / 20)) < 1e-12, `${lo} ${hi}`);
+  assert.deepEqual(lib.traceRange([-1, -1], 'linear').map((v) => Number(v.toFixed(12))), [-1.11, -0.89]);
+  assert.deepEqual(lib.traceRange([NaN], 'linear'), [-1, 1]);
+  // The log range of a band job is unchanged: decades of the positive values.
+  const [a, b] = lib.traceRange([1, 0.01, -3], 'log');
+  assert.ok(Math.abs(a - (-2.1)) < 1e-12 && Math.abs(b - 0.1) < 1e-12, `${a} ${b}`);
+
+  const terms = [
+    { band: lib.STRIPES[3], goal: 'stop', theta: 0.01, floor_holds: null },
+    { band: lib.STRIPES[0], goal: 'pass', theta: 0.8, floor_holds: true },
+    { band: lib.STRIPES[1], goal: 'pass', theta: 0.05, floor_holds: false },
+  ];
+  const rows = lib.termRows({ request: filter }, terms);
+  assert.deepEqual(rows.map((r) => [r.label, r.goal, r.theta, r.floor, r.holds]), [
+    ['stop Γ4', 'stop', 0.01, null, null],
+    ['pass Γ1', 'pass', 0.8, 0.5, true],
+    ['pass Γ2', 'pass', 0.05, 0.5, false],
+  ]);
+  assert.ok(Math.abs(rows[0].db - -20) < 1e-12, rows[0].db);
+  assert.ok(Math.abs(rows[1].db - 10 * Math.log10(0.8)) < 1e-12);
+  // Shortfall in decades: none above the floor, one decade at 0.05 under 0.5; a stop band
+  // has none.
+  assert.equal(rows[0].shortfall, null);
+  assert.equal(rows[1].shortfall, 0);
+  assert.ok(Math.abs(rows[2].shortfall - 1) < 1e-12, rows[2].shortfall);
+  // Θ not known: no dB, no shortfall, the floor not held.
+  const missing = lib.termRows({ request: filter }, [{ band: lib.STRIPES[0], goal: 'pass', theta: null, floor_holds: false }]);
+  assert.deepEqual([missing[0].db, missing[0].shortfall, missing[0].holds], [null, null, false]);
+  // The floor: the request's, else SPEC's default.
+  assert.equal(lib.termRows({ request: { objective: { stop: [], pass: [] } } }, terms)[1].floor, 0.5);
+  assert.equal(lib.termRows({ request: { objective: { ...filter.objective, pass_at_least: 0.7 } } }, terms)[1].floor, 0.7);
+  assert.deepEqual(lib.termRows({ request: filter }, undefined), []);
+  assert.equal(lib.termsText(rows),
+    'stop Γ4 -20.00 dB; pass Γ1 -0.97 dB (floor holds); pass Γ2 -13.01 dB (under the floor)');
+  assert.equal(lib.termsText([]), null);
+});
+
 test('the request is flattened to dotted keys', () => {
   const flat = lib.flatten({ experiment: { column: { k: 3 }, wave: 'P', density_range: [0.4, 1.6] },
     optimizer: { maxiter: null, x0: [1, 2] } });

@@ -14,11 +14,11 @@
 import { el, $, badge } from './dom.js';
 import {
   TERMINAL, fmt, fmtTime, methodOf, phaseOf, progressOf, nextBest, jobBands, ownBandRows,
-  seriesColour, maxEnergy, suppressionText,
+  seriesColour, maxEnergy, suppressionText, isFilter, traceScale, termRows, termsText,
 } from './lib.js';
 import {
   traceChart, drawProfile, drawStripes, drawSpectrum, thetaCell, renderRequest,
-  compareTrace,
+  compareTrace, drawTerms,
 } from './draw.js';
 
 const TOKEN_KEY = 'pco.token';
@@ -432,6 +432,7 @@ async function jobView(view, id) {
     firstPaintMs: null,
     firstPaintSinceRouteMs: null,
     spectrum: null,
+    scale: 'log', // the trace's axis: 'linear' for a filter's F (lib.js traceScale)
   };
   exposed.job = st;
 
@@ -516,6 +517,10 @@ function jobSkeleton(view, st, base) {
   ui.request = el('div', { id: 'request' });
   ui.profile = el('div', { id: 'profile' });
   ui.stripes = el('div', { id: 'stripes' });
+  ui.terms = el('div', { id: 'terms' });
+  ui.termsCard = el('div', { class: 'card', id: 'terms-card', hidden: true },
+    el('h3', { text: 'Filter: each objective band at the best point' }), ui.terms);
+  ui.traceNote = el('p', { class: 'muted small', id: 'trace-note', text: 'Dots: the value L̂ of each evaluation (log scale), coloured by the phase of the search that asked (shades: its searches); line: the best so far.' });
   ui.spectrumBox = el('div', { class: 'chart spectrum', id: 'spectrum' });
   ui.homogeneousBox = el('div', { class: 'chart spectrum', id: 'spectrum-homogeneous' });
   ui.suppression = el('p', { id: 'spectrum-suppression' });
@@ -549,7 +554,8 @@ function jobSkeleton(view, st, base) {
       el('h3', { text: 'Objective of every evaluation' }),
       ui.traceBox,
       ui.traceLegend,
-      el('p', { class: 'muted small', text: 'Dots: the value L̂ of each evaluation (log scale), coloured by the phase of the search that asked (shades: its searches); line: the best so far.' })),
+      ui.traceNote),
+    ui.termsCard,
     el('div', { class: 'grid2' },
       el('div', { class: 'card' }, el('h3', { text: 'Best crystal: density profile' }), ui.profile),
       el('div', { class: 'card' }, el('h3', { text: 'Best crystal: Θ of its band and the five stripes' }), ui.stripes)),
@@ -576,14 +582,31 @@ function updateHeader(ui, st, job) {
   let bestFun = job.best ? job.best.fun : null;
   if (st.bestFun !== null && (bestFun === null || st.bestFun < bestFun)) bestFun = st.bestFun;
   const p = progressOf(job);
+  // A filter's value is F (decades, any sign): its own names, a linear trace, the terms.
+  const filter = isFilter(job);
+  const value = filter ? 'F' : 'δ';
+  const scale = traceScale(job);
+  if (scale !== st.scale) {
+    st.scale = scale;
+    ui.traceNote.textContent = filter
+      ? 'Dots: the value F of each evaluation (linear: F is in decades already, negative once the stop bands are suppressed), coloured by the phase of the search that asked (shades: its searches); line: the best so far.'
+      : 'Dots: the value L̂ of each evaluation (log scale), coloured by the phase of the search that asked (shades: its searches); line: the best so far.';
+    ui.trace.schedule();
+  }
+  const terms = (job.best && job.best.terms) || (job.result && job.result.terms);
+  ui.termsCard.hidden = !filter;
+  if (filter) {
+    if (terms) drawTerms(ui.terms, termRows(job, terms));
+    else ui.terms.replaceChildren(el('p', { class: 'muted', text: 'No finite value yet.' }));
+  }
   const facts = [
     ['id', el('span', { class: 'mono', text: job.id })],
     ['method', methodOf(job)],
     ['phase', phaseOf(job)],
     ['progress', p ? p.text : '—'],
     ['evaluations', el('span', { id: 'job-nfev', text: job.nfev })],
-    ['best δ', el('span', { id: 'job-best', dataset: { best: bestFun === null ? '' : String(bestFun) }, title: bestFun === null ? '' : String(bestFun), text: fmt(bestFun, 6) })],
-    ['final δ', job.result ? fmt(job.result.fun, 6) : '—'],
+    [`best ${value}`, el('span', { id: 'job-best', dataset: { best: bestFun === null ? '' : String(bestFun) }, title: bestFun === null ? '' : String(bestFun), text: fmt(bestFun, 6) })],
+    [`final ${value}`, job.result ? fmt(job.result.fun, 6) : '—'],
     ['baseline L(X0)', fmt(job.baseline)],
     ['created', fmtTime(job.created_at)],
     ['updated', fmtTime(job.updated_at)],
@@ -799,13 +822,21 @@ async function loadSpectrum(view, ui, st, base) {
     drawSpectra(ui, st);
     if (!homogeneous) ui.homogeneousBox.replaceChildren(errorBox(h));
     const fun = st.job && st.job.best ? st.job.best.fun : null;
-    const line = suppressionText(fun);
-    ui.suppression.textContent = line || 'suppression in the band: — (no finite positive δ)';
+    const filter = isFilter(st.job);
+    if (filter) {
+      // No one suppression for a filter: each band's Θ in dB, the pass bands' floors.
+      const rows = termRows(st.job, st.job.best && st.job.best.terms);
+      ui.suppression.textContent = termsText(rows) || 'Θ of the bands: — (no best point yet)';
+    } else {
+      const line = suppressionText(fun);
+      ui.suppression.textContent = line || 'suppression in the band: — (no finite positive δ)';
+    }
     const bands = jobBands(st.job && st.job.request);
     const outline = bands.length
       ? `outlined: ${bands.map((b) => b.label).join(', ')} (the cells its energy sums)`
       : 'no band outlined: this coordinator does not report the job\'s request';
-    ui.spectrumNote.textContent = `E(μ, Ω) of the best point${fun !== null ? ` (δ = ${fmt(fun, 6)})` : ''} and of the homogeneous column (all relative densities 1.0), Ω = ω / ω_ref, one log colour scale over 6 decades below the larger maximum; ${s.mu.length} × ${s.omega.length} grid; ${outline}; dashed: the homogeneous branch.`;
+    const styles = filter ? ' (stop bands solid, pass bands dashed)' : '';
+    ui.spectrumNote.textContent = `E(μ, Ω) of the best point${fun !== null ? ` (${filter ? 'F' : 'δ'} = ${fmt(fun, 6)})` : ''} and of the homogeneous column (all relative densities 1.0), Ω = ω / ω_ref, one log colour scale over 6 decades below the larger maximum; ${s.mu.length} × ${s.omega.length} grid; ${outline}${styles}; dashed white: the homogeneous branch.`;
   } catch (e) {
     if (isAbort(e) || view.dead) return;
     if (e instanceof ApiError && e.status === 401) { showLogin(e); return; }

@@ -5,7 +5,7 @@
 import { el, svg } from './dom.js';
 import {
   fmt, niceStep, colour, STRIPES, bandText, bandName, bandRect, spectrumAxes, maxEnergy,
-  phaseColour, phaseKey, PHASES, flatten, seriesColour,
+  phaseColour, phaseKey, PHASES, flatten, seriesColour, traceRange, traceY,
 } from './lib.js';
 
 export function canvasFor(box) {
@@ -24,9 +24,10 @@ export function canvasFor(box) {
   return { c, g, w, h };
 }
 
-// x = seq, y = value on a log scale; dots for every value (one path per phase and search,
-// in its colour), a line for the best so far. Redraws at most once a frame. `legend`, when
-// given, is refilled with the phases drawn.
+// x = seq, y = value on a log scale (a filter's F, `st.scale === 'linear'`, on a linear
+// one: it is in decades already and negative once the stop bands are suppressed); dots for
+// every value (one path per phase and search, in its colour), a line for the best so far.
+// Redraws at most once a frame. `legend`, when given, is refilled with the phases drawn.
 export function traceChart(box, st, legend) {
   let pending = false;
   const chart = {
@@ -51,6 +52,7 @@ export function traceChart(box, st, legend) {
         g.fillText('No evaluation yet.', L + 10, T + 20);
         return;
       }
+      if (st.scale === 'linear') { drawLinearTrace(g, st, box, legend, { L, R, T, B, pw, ph, n }); return; }
       let lo = Infinity, hi = -Infinity;
       for (let i = 0; i < n; i++) {
         const v = st.val[i];
@@ -151,6 +153,102 @@ export function traceChart(box, st, legend) {
     },
   };
   return chart;
+}
+
+// The trace of a filter's F on a linear axis (traceChart's layout `f`): ticks at a nice
+// step, the dots by phase and the best so far as traceChart draws them on its log axis.
+function drawLinearTrace(g, st, box, legend, f) {
+  const { L, T, pw, ph, n } = f;
+  const [y0, y1] = traceRange(st.val, 'linear');
+  const x0 = 0, x1 = Math.max(st.seq[n - 1], 1);
+  const X = (s) => L + (s - x0) / (x1 - x0) * pw;
+  const Y = (v) => T + (1 - (v - y0) / (y1 - y0)) * ph;
+  g.textAlign = 'right';
+  g.textBaseline = 'middle';
+  g.beginPath();
+  const ystep = niceStep(y1 - y0, 6);
+  for (let v = Math.ceil(y0 / ystep) * ystep; v <= y1; v += ystep) {
+    const y = Math.round(Y(v)) + 0.5;
+    g.moveTo(L, y); g.lineTo(L + pw, y);
+    g.fillText(fmt(Math.abs(v) < ystep / 1e6 ? 0 : v, 3), L - 6, y);
+  }
+  g.stroke();
+  g.textAlign = 'center';
+  g.textBaseline = 'top';
+  const step = niceStep(x1 - x0, 8);
+  for (let s = 0; s <= x1; s += step) g.fillText(String(Math.round(s)), X(s), T + ph + 6);
+  g.fillText('evaluation (seq)', L + pw / 2, T + ph + 19);
+  g.strokeStyle = '#8d95a5';
+  g.strokeRect(L + 0.5, T + 0.5, pw, ph);
+  g.save();
+  g.beginPath();
+  g.rect(L, T, pw, ph);
+  g.clip();
+  const r = n > 5000 ? 1 : n > 500 ? 1.5 : 2.5;
+  const groups = new Map();
+  for (let i = 0; i < n; i++) {
+    if (traceY(st.val[i], 'linear') === null) continue;
+    const phase = st.phase ? st.phase[i] : undefined;
+    const sn = st.start ? st.start[i] : 0;
+    const key = phaseKey(phase, sn);
+    let gp = groups.get(key);
+    if (!gp) { gp = { phase, start: sn, idx: [] }; groups.set(key, gp); }
+    gp.idx.push(i);
+  }
+  g.globalAlpha = 0.6;
+  for (const gp of groups.values()) {
+    g.fillStyle = phaseColour(gp.phase, gp.start);
+    g.beginPath();
+    for (const i of gp.idx) g.rect(X(st.seq[i]) - r, Y(st.val[i]) - r, 2 * r, 2 * r);
+    g.fill();
+  }
+  g.globalAlpha = 1;
+  box.dataset.phases = [...groups.keys()].join(',');
+  box.dataset.scale = 'linear';
+  if (legend) phaseLegend(legend, groups);
+  g.strokeStyle = '#d9480f';
+  g.lineWidth = 2;
+  g.beginPath();
+  let started = false;
+  let lastY = 0;
+  for (let i = 0; i < n; i++) {
+    const b = st.best[i];
+    if (traceY(b, 'linear') === null) continue;
+    const x = X(st.seq[i]), y = Y(b);
+    if (!started) { g.moveTo(x, y); started = true; } else if (y !== lastY) { g.lineTo(x, lastY); g.lineTo(x, y); }
+    lastY = y;
+  }
+  if (started) g.lineTo(X(st.seq[n - 1]), lastY);
+  g.stroke();
+  g.restore();
+  g.save();
+  g.translate(14, T + ph / 2);
+  g.rotate(-Math.PI / 2);
+  g.textAlign = 'center';
+  g.textBaseline = 'middle';
+  g.fillStyle = '#4a5263';
+  g.fillText('F (filter objective)', 0, 0);
+  g.restore();
+}
+
+// A filter's terms (lib.js termRows): band, goal, Θ, 10 log10 Θ, the floor, whether it
+// holds and the shortfall in decades, one row per objective band.
+export function drawTerms(box, rows) {
+  const dash = (v, f) => (v === null || v === undefined ? '—' : f(v));
+  const tr = rows.map((r) => el('tr', { dataset: { goal: r.goal, holds: r.holds === null ? '' : String(r.holds) } },
+    el('td', { text: r.label }),
+    el('td', { class: 'small muted', text: bandText(r.band) }),
+    el('td', { text: r.goal }),
+    el('td', { class: 'num', dataset: { theta: r.theta === null ? '' : String(r.theta) }, text: fmt(r.theta) }),
+    el('td', { class: 'num', text: dash(r.db, (v) => `${(v === 0 ? 0 : v).toFixed(2)} dB`) }),
+    el('td', { class: 'num', text: dash(r.floor, String) }),
+    el('td', { text: dash(r.holds, (v) => (v ? 'yes' : 'no')) }),
+    el('td', { class: 'num', text: dash(r.shortfall, (v) => v.toFixed(3)) })));
+  box.replaceChildren(el('table', { id: 'terms-table' },
+    el('thead', null, el('tr', null, ...['band', 'where', 'goal', 'Θ', '10 log₁₀ Θ', 'floor τ', 'floor holds', 'shortfall (decades)']
+      .map((t) => el('th', { text: t })))),
+    el('tbody', null, tr)),
+  el('p', { class: 'muted small', text: 'Θ = L(X, b) / L(X0, b) at the best point; a stop band should fall far below 1, a pass band keep Θ ≥ τ. F = mean log₁₀ Θ of the stop bands + 100 Σ shortfall² of the pass bands.' }));
 }
 
 // The trace's legend: one swatch per phase drawn (searches of a phase as its shades), then
@@ -254,6 +352,8 @@ export function thetaBar(t) {
 // bands.
 export const BAND_OUTLINE = '#ffd43b';
 export const BAND_PASS = '#ff6b6b';
+// The dash of a pass band's outline (pixels on, off).
+export const PASS_DASH = [6, 4];
 
 // The spectrum as a heat map: mu/pi on x, Omega = w / w_ref on y (SPEC section 4), log
 // colour over 6 decades below the grid's maximum; `bands` (lib.js jobBands: {band, goal,
@@ -313,12 +413,16 @@ export function drawSpectrum(box, s, bands, max) {
     if (!rect) continue;
     g.strokeStyle = b.goal === 'pass' ? BAND_PASS : BAND_OUTLINE;
     g.lineWidth = 2;
+    // A filter's pass bands dashed, its stop bands (and a band job's band) solid: the two
+    // goals apart by stroke as well as colour.
+    g.setLineDash(b.goal === 'pass' ? PASS_DASH : []);
     g.strokeRect(rect.x, rect.y, rect.w, rect.h);
+    g.setLineDash([]);
     g.font = 'bold 11px system-ui, sans-serif';
     g.textAlign = 'left'; g.textBaseline = 'top';
     g.fillStyle = g.strokeStyle;
     g.fillText(b.label, rect.x + 4, rect.y + 4);
-    outlined.push({ label: b.label, goal: b.goal, ...rect });
+    outlined.push({ label: b.label, goal: b.goal, dash: b.goal === 'pass' ? PASS_DASH : [], ...rect });
   }
   box.dataset.bands = JSON.stringify(outlined);
   g.restore();

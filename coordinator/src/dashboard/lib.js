@@ -159,6 +159,81 @@ export function ownBandRows(job, best) {
   }];
 }
 
+// Whether a job is a filter (SPEC section 6): its request names an objective, or its view
+// carries what only a filter's has (baselines, terms). Its value is then F, in decades and
+// negative once the stop bands are suppressed, not a ratio δ.
+export function isFilter(job) {
+  if (!job) return false;
+  return Boolean((job.request && job.request.objective) || job.baselines
+    || (job.best && job.best.terms) || (job.result && job.result.terms));
+}
+
+// The trace's axis for a job: 'linear' for a filter's F (a log axis would drop every
+// negative value), 'log' for δ.
+export function traceScale(job) {
+  return isFilter(job) ? 'linear' : 'log';
+}
+
+// What the trace can draw of value `v` on `scale`: its position (log10 v on 'log', v on
+// 'linear'), or null when it cannot be drawn there (non-finite; not positive on 'log').
+export function traceY(v, scale) {
+  if (typeof v !== 'number' || !Number.isFinite(v)) return null;
+  if (scale === 'linear') return v;
+  return v > 0 ? Math.log10(v) : null;
+}
+
+// The trace's y range in traceY's units over `values`, a twentieth of the span as margin,
+// at least 0.2 wide; [-1, 1] when nothing can be drawn.
+export function traceRange(values, scale) {
+  let lo = Infinity, hi = -Infinity;
+  for (const v of values) {
+    const y = traceY(v, scale);
+    if (y === null) continue;
+    if (y < lo) lo = y;
+    if (y > hi) hi = y;
+  }
+  if (!(lo < Infinity)) return [-1, 1];
+  if (hi - lo < 0.2) { const m = (lo + hi) / 2; lo = m - 0.1; hi = m + 0.1; }
+  const pad = (hi - lo) / 20;
+  return [lo - pad, hi + pad];
+}
+
+// A filter's floor tau (the request's pass_at_least; SPEC's default 0.5 when not reported).
+export function filterFloor(job) {
+  const o = job && job.request && job.request.objective;
+  return o && typeof o.pass_at_least === 'number' ? o.pass_at_least : 0.5;
+}
+
+// The rows of a filter's terms table, one per objective band of `terms` (the view's
+// best.terms or result.terms), each {label, band, goal, theta, db, floor, holds,
+// shortfall}: Θ, 10 log10 Θ, for a pass band the floor τ, whether Θ ≥ τ holds (the
+// coordinator's verdict) and the shortfall max(0, log10 τ - log10 Θ) in decades (what the
+// penalty squares); null where not known or not applicable. [] for no terms.
+export function termRows(job, terms) {
+  if (!Array.isArray(terms)) return [];
+  const floor = filterFloor(job);
+  return terms.map((t) => {
+    const theta = typeof t.theta === 'number' && Number.isFinite(t.theta) ? t.theta : null;
+    const pass = t.goal === 'pass';
+    const log = theta !== null && theta > 0 ? Math.log10(theta) : null;
+    return {
+      label: `${t.goal} ${bandName(t.band)}`, band: t.band, goal: t.goal, theta,
+      db: log === null ? null : 10 * log,
+      floor: pass ? floor : null,
+      holds: pass ? t.floor_holds === true : null,
+      shortfall: pass && log !== null ? Math.max(0, Math.log10(floor) - log) : null,
+    };
+  });
+}
+
+// The line under a filter's spectra: each band's Θ in dB, a pass band's with whether its
+// floor holds ("stop Γ4 −12.30 dB; pass Γ1 −1.20 dB (floor holds)").
+export function termsText(rows) {
+  if (!rows.length) return null;
+  const db = (v) => (v === null ? '—' : `${(v === 0 ? 0 : v).toFixed(2)} dB`);
+  return rows.map((r) => `${r.label} ${db(r.db)}${r.goal === 'pass' ? (r.holds ? ' (floor holds)' : ' (under the floor)') : ''}`).join('; ');
+}
+
 // The spectrum's cells a band sums, by index as SPEC section 5 assigns them (a cell is
 // inside [a, b) when its coordinate is >= a - 1e-9 and < b - 1e-9): {p0, p1, q0, q1}
 // inclusive on the grid's mu (units of pi) and omega axes, or null when it holds none.
