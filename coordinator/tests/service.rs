@@ -1136,7 +1136,7 @@ fn last_cells(line: &str, n: usize) -> Vec<Option<u64>> {
 async fn a_filter_report_gives_every_band_its_theta() {
     let w = support::worker().await;
     let t = TestApp::spawn(std::slice::from_ref(&w.url), |_| {}).await;
-    let tau = 0.7;
+    let tau: f64 = 0.7;
     // stripe(3) has no energy on this column: Θ would be 0 / 0.
     let objective = json!({"stop": [stripe(4)], "pass": [stripe(1), stripe(2)],
                            "pass_at_least": tau});
@@ -1198,13 +1198,17 @@ async fn a_filter_report_gives_every_band_its_theta() {
         let shortfall = (tau.log10() - theta.log10()).max(0.0);
         let want = [
             label.clone(),
-            format!(
-                "Ω ∈ [{}, {}), μ/π ∈ [{}, {})",
-                term["band"]["omega"][0],
-                term["band"]["omega"][1],
-                term["band"]["mu_over_pi"][0],
-                term["band"]["mu_over_pi"][1]
-            ),
+            {
+                let b = &term["band"];
+                let n = |v: &Value| v.as_f64().expect("number");
+                format!(
+                    "Ω ∈ [{}, {}), μ/π ∈ [{}, {})",
+                    n(&b["omega"][0]),
+                    n(&b["omega"][1]),
+                    n(&b["mu_over_pi"][0]),
+                    n(&b["mu_over_pi"][1])
+                )
+            },
             term["goal"].as_str().expect("goal").to_owned(),
             format!("{l0:.6e}"),
             format!("{theta:.6e}"),

@@ -197,7 +197,7 @@ impl TraceScale {
 /// The objective's axis, in [`TraceScale::y`]'s units. A ratio: decades from the lowest
 /// positive value to the highest, at most [`TRACE_DECADES`], at least two. `F`: its lowest
 /// to its highest value, at most [`TRACE_DECADES`] above the lowest (a pass band far under
-/// its floor costs hundreds), at least one. Both padded by a twentieth.
+/// its floor costs hundreds), at least 0.2. Both padded by a twentieth.
 fn trace_range(trace: &[TracePoint], scale: TraceScale) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for y in trace.iter().filter_map(|p| scale.y(p.value)) {
@@ -215,7 +215,7 @@ fn trace_range(trace: &[TracePoint], scale: TraceScale) -> (f64, f64) {
                 hi.ceil().min(lo + f64::from(TRACE_DECADES)).max(lo + 2.0),
             )
         }
-        TraceScale::Filter => (lo, hi.min(lo + f64::from(TRACE_DECADES)).max(lo + 1.0)),
+        TraceScale::Filter => (lo, hi.min(lo + f64::from(TRACE_DECADES)).max(lo + 0.2)),
     };
     let pad = 0.05 * (hi - lo);
     (lo - pad, hi + pad)
