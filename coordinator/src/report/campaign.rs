@@ -336,6 +336,11 @@ fn fig45(md: &mut String, jobs: &[JobData], out: &Path, w: &mut Written) {
             j.spec.request.experiment.density_range,
             j.final_densities.as_deref(),
             &j.trace,
+            if j.spec.objective.is_filter() {
+                plot::charts::TraceScale::Filter
+            } else {
+                plot::charts::TraceScale::Ratio
+            },
         ) {
             Ok(_) => {
                 let _ = writeln!(md, "### {}\n\n![{}]({file})\n", j.entry, j.entry);

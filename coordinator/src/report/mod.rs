@@ -629,7 +629,7 @@ async fn job_figure(
         if !plot::register_font() {
             return Err("the embedded font did not load".to_owned());
         }
-        plot::charts::job_figure_on(
+        plot::charts::job_figure(
             &target,
             &name,
             c.n,

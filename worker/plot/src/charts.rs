@@ -43,33 +43,6 @@ const SEARCH_COLOURS: [RGBColor; MAX_SEARCHES] = [
 ];
 const OTHER: RGBColor = RGBColor(150, 150, 150);
 
-/// Figs. 4/5 of the paper for one job, [`JOB_FIGURE_SIZE`]: (A) the relative density of each
-/// of the `cells` cell layers along z with the crystal (`crystal`, a range of cell layers)
-/// shaded and the cells outside it at 1, `range` the allowed densities; (B) the objective
-/// over the evaluations in stored order on a log axis (`trace`), one colour per search, the
-/// best so far as a black line, clipped to its frame. `densities` are the crystal's (none:
-/// homogeneous). Returns panel B's frame (`y` in `log10` of the objective).
-pub fn job_figure(
-    path: &Path,
-    id: &str,
-    cells: u32,
-    crystal: std::ops::Range<u32>,
-    range: [f64; 2],
-    densities: Option<&[f64]>,
-    trace: &[TracePoint],
-) -> Result<Frame, Box<dyn std::error::Error>> {
-    job_figure_on(
-        path,
-        id,
-        cells,
-        crystal,
-        range,
-        densities,
-        trace,
-        TraceScale::Ratio,
-    )
-}
-
 /// What panel B's objective is, which decides its axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TraceScale {
@@ -80,10 +53,14 @@ pub enum TraceScale {
     Filter,
 }
 
-/// [`job_figure`] with the objective's axis chosen by `scale` (the frame's `y` in `F` for
-/// [`TraceScale::Filter`]).
+/// Figs. 4/5 of the paper for one job, [`JOB_FIGURE_SIZE`]: (A) the relative density of each
+/// of the `cells` cell layers along z with the crystal (`crystal`, a range of cell layers)
+/// shaded and the cells outside it at 1, `range` the allowed densities; (B) the objective
+/// over the evaluations in stored order (`trace`) on the axis `scale` chooses (log for a ratio, linear for a filter's `F`), one colour per search, the
+/// best so far as a black line, clipped to its frame. `densities` are the crystal's (none:
+/// homogeneous). Returns panel B's frame (`y` in `log10` of a ratio, in `F` itself for a filter).
 #[allow(clippy::too_many_arguments)]
-pub fn job_figure_on(
+pub fn job_figure(
     path: &Path,
     id: &str,
     cells: u32,
@@ -934,11 +911,22 @@ mod tests {
             [0.4, 1.6],
             None,
             &trace(&[1.0, 0.5, 0.7, 0.3, 0.2, 0.25, 0.1]),
+            TraceScale::Ratio,
         )
         .expect("job");
         assert_eq!(png_size(&job), JOB_FIGURE_SIZE);
         // An empty trace still draws.
-        job_figure(&job, "j", 12, 3..7, [0.4, 1.6], None, &[]).expect("empty job");
+        job_figure(
+            &job,
+            "j",
+            12,
+            3..7,
+            [0.4, 1.6],
+            None,
+            &[],
+            TraceScale::Ratio,
+        )
+        .expect("empty job");
 
         let theta = dir.join("theta.png");
         let rows = vec![
@@ -979,6 +967,7 @@ mod tests {
             [0.4, 1.6],
             Some(&[0.4, 1.6, 1.0, 0.7]),
             &trace(&far),
+            TraceScale::Ratio,
         )
         .expect("far");
         if keep.is_none() {

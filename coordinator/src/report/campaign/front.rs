@@ -13,7 +13,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::{band_name, sanitize, JobData, Written};
-use crate::spec::same_band;
+use crate::objective::same_band;
 
 /// A pass band this much under its floor still counts as keeping it in the report's
 /// check (the objective's penalty is smooth, so the optimum sits a little under the
