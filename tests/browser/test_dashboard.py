@@ -502,6 +502,40 @@ def test_request_panel_and_band_outline_drawn_from_a_request(service, browser):
     assert_outlined(d, "#synthetic-spectrum", drawn[0])
 
 
+def test_a_filter_job_shows_its_terms_and_a_linear_trace(service, browser):
+    """A filter's page: the terms card with one row per objective band, each Θ and floor
+    verdict the job view's own; the trace of every evaluation on a linear axis (F is in
+    decades and negative once the stop band is suppressed: a log axis would drop it)."""
+    d = browser
+    login(d, service.url)
+    stop = {"omega": [0.0, 2.0], "mu_over_pi": [0.2, 0.4]}
+    pas = {"omega": [0.0, 2.0], "mu_over_pi": [0.0, 0.2]}
+    job = service.submit({"name": "browser-filter", "experiment": TINY,
+                          "objective": {"stop": [stop], "pass": [pas], "pass_at_least": 0.9},
+                          "optimizer": {"maxfev": 12, "xtol": 1e-3, "ftol": 1e-3}})
+    final = service.wait(job["id"], terminal, timeout=120)
+    assert final["status"] == "succeeded", final
+    terms = final["best"]["terms"]
+    assert [t["goal"] for t in terms] == ["stop", "pass"], terms
+    open_page(d, service.url, f"/jobs/{job['id']}")
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, "#terms-table tbody tr"), timeout=60,
+         what="the terms table")
+    rows = d.find_elements(By.CSS_SELECTOR, "#terms-table tbody tr")
+    assert [r.get_attribute("data-goal") for r in rows] == ["stop", "pass"]
+    for r, t in zip(rows, terms):
+        cell = r.find_element(By.CSS_SELECTOR, "td[data-theta]")
+        assert float(cell.get_attribute("data-theta")) == t["theta"]
+    holds = rows[1].get_attribute("data-holds")
+    assert holds == ("true" if terms[1]["floor_holds"] else "false")
+    n = len([r for r in service.get(f"/v1/jobs/{job['id']}/evaluations")
+             if isinstance(r.get("value"), (int, float))])
+    wait(d, lambda: d.find_elements(By.CSS_SELECTOR, f"#trace[data-points='{final['nfev']}']"),
+         timeout=60, what="every evaluation in the trace")
+    trace = d.find_element(By.CSS_SELECTOR, "#trace")
+    assert trace.get_attribute("data-scale") == "linear"
+    assert n == final["nfev"], "every row has a finite F"
+
+
 def test_phases_coloured_on_a_global_search(service, browser):
     d = browser
     login(d, service.url)

@@ -52,44 +52,51 @@ export function traceChart(box, st, legend) {
         g.fillText('No evaluation yet.', L + 10, T + 20);
         return;
       }
-      if (st.scale === 'linear') { drawLinearTrace(g, st, box, legend, { L, R, T, B, pw, ph, n }); return; }
-      let lo = Infinity, hi = -Infinity;
-      for (let i = 0; i < n; i++) {
-        const v = st.val[i];
-        if (v > 0 && v < Infinity) { if (v < lo) lo = v; if (v > hi) hi = v; }
-      }
-      if (!(lo < Infinity)) { lo = 0.1; hi = 10; }
-      // A twentieth of the log range as margin above and below.
-      let y0 = Math.log10(lo), y1 = Math.log10(hi);
-      if (y1 - y0 < 0.2) { const m = (y0 + y1) / 2; y0 = m - 0.1; y1 = m + 0.1; }
-      const pad = (y1 - y0) / 20;
-      y0 -= pad; y1 += pad;
+      // A filter's F is in decades already and negative once its stop bands are
+      // suppressed: a linear axis; a band job's value a log one (lib.js traceY).
+      const scale = st.scale === 'linear' ? 'linear' : 'log';
+      const [y0, y1] = traceRange(st.val, scale);
       const x0 = 0, x1 = Math.max(st.seq[n - 1], 1);
       const X = (s) => L + (s - x0) / (x1 - x0) * pw;
-      const Y = (v) => T + (1 - (Math.log10(v) - y0) / (y1 - y0)) * ph;
-      // Grid and axes: decades, and 2 and 5 (or every digit) within a short range.
+      // The pixel of a value, null where the axis cannot show it (not finite, or <= 0 on log).
+      const Y = (v) => {
+        const t = traceY(v, scale);
+        return t === null ? null : T + (1 - (t - y0) / (y1 - y0)) * ph;
+      };
       g.textAlign = 'right';
       g.textBaseline = 'middle';
       g.beginPath();
-      const span = y1 - y0;
-      const mantissas = span > 3 ? [1] : span > 1 ? [1, 2, 5] : [1, 2, 3, 4, 5, 6, 7, 8, 9];
-      let lastLabel = Infinity;
-      let labels = 0;
-      for (let d = Math.floor(y0); d <= Math.ceil(y1); d++) {
-        for (const m of mantissas) {
-          const v = m * Math.pow(10, d);
-          const lv = Math.log10(v);
-          if (lv < y0 || lv > y1) continue;
-          const y = Math.round(Y(v)) + 0.5;
-          g.moveTo(L, y); g.lineTo(L + pw, y);
-          if (lastLabel - y >= 14) {
-            g.fillText(m === 1 ? (d === 0 ? '1' : `1e${d}`) : fmt(v, 2), L - 6, y);
-            lastLabel = y;
-            labels += 1;
+      if (scale === 'log') {
+        // Grid and axes: decades, and 2 and 5 (or every digit) within a short range.
+        const span = y1 - y0;
+        const mantissas = span > 3 ? [1] : span > 1 ? [1, 2, 5] : [1, 2, 3, 4, 5, 6, 7, 8, 9];
+        let lastLabel = Infinity;
+        let labels = 0;
+        for (let d = Math.floor(y0); d <= Math.ceil(y1); d++) {
+          for (const m of mantissas) {
+            const v = m * Math.pow(10, d);
+            const lv = Math.log10(v);
+            if (lv < y0 || lv > y1) continue;
+            const y = Math.round(Y(v)) + 0.5;
+            g.moveTo(L, y); g.lineTo(L + pw, y);
+            if (lastLabel - y >= 14) {
+              g.fillText(m === 1 ? (d === 0 ? '1' : `1e${d}`) : fmt(v, 2), L - 6, y);
+              lastLabel = y;
+              labels += 1;
+            }
           }
         }
+        if (labels < 2) {
+          for (const v of [Math.pow(10, y0), Math.pow(10, y1)]) g.fillText(fmt(v, 3), L - 6, Y(v));
+        }
+      } else {
+        const ystep = niceStep(y1 - y0, 6);
+        for (let v = Math.ceil(y0 / ystep) * ystep; v <= y1; v += ystep) {
+          const y = Math.round(Y(v)) + 0.5;
+          g.moveTo(L, y); g.lineTo(L + pw, y);
+          g.fillText(fmt(Math.abs(v) < ystep / 1e6 ? 0 : v, 3), L - 6, y);
+        }
       }
-      if (labels < 2) for (const v of [lo, hi]) g.fillText(fmt(v, 3), L - 6, Y(v));
       g.stroke();
       g.textAlign = 'center';
       g.textBaseline = 'top';
@@ -107,13 +114,12 @@ export function traceChart(box, st, legend) {
       const r = n > 5000 ? 1 : n > 500 ? 1.5 : 2.5;
       const groups = new Map();
       for (let i = 0; i < n; i++) {
-        const v = st.val[i];
-        if (!(v > 0 && v < Infinity)) continue;
-        const ph = st.phase ? st.phase[i] : undefined;
+        if (Y(st.val[i]) === null) continue;
+        const phase = st.phase ? st.phase[i] : undefined;
         const sn = st.start ? st.start[i] : 0;
-        const key = phaseKey(ph, sn);
+        const key = phaseKey(phase, sn);
         let gp = groups.get(key);
-        if (!gp) { gp = { phase: ph, start: sn, idx: [] }; groups.set(key, gp); }
+        if (!gp) { gp = { phase, start: sn, idx: [] }; groups.set(key, gp); }
         gp.idx.push(i);
       }
       g.globalAlpha = 0.6;
@@ -125,6 +131,7 @@ export function traceChart(box, st, legend) {
       }
       g.globalAlpha = 1;
       box.dataset.phases = [...groups.keys()].join(',');
+      box.dataset.scale = scale;
       if (legend) phaseLegend(legend, groups);
       // Best so far: a step line.
       g.strokeStyle = '#d9480f';
@@ -133,9 +140,9 @@ export function traceChart(box, st, legend) {
       let started = false;
       let lastY = 0;
       for (let i = 0; i < n; i++) {
-        const b = st.best[i];
-        if (!(b > 0 && b < Infinity)) continue;
-        const x = X(st.seq[i]), y = Y(b);
+        const y = Y(st.best[i]);
+        if (y === null) continue;
+        const x = X(st.seq[i]);
         if (!started) { g.moveTo(x, y); started = true; } else if (y !== lastY) { g.lineTo(x, lastY); g.lineTo(x, y); }
         lastY = y;
       }
@@ -148,87 +155,11 @@ export function traceChart(box, st, legend) {
       g.textAlign = 'center';
       g.textBaseline = 'middle';
       g.fillStyle = '#4a5263';
-      g.fillText('L̂ = L / L(X0)', 0, 0);
+      g.fillText(scale === 'log' ? 'L̂ = L / L(X0)' : 'F (filter objective)', 0, 0);
       g.restore();
     },
   };
   return chart;
-}
-
-// The trace of a filter's F on a linear axis (traceChart's layout `f`): ticks at a nice
-// step, the dots by phase and the best so far as traceChart draws them on its log axis.
-function drawLinearTrace(g, st, box, legend, f) {
-  const { L, T, pw, ph, n } = f;
-  const [y0, y1] = traceRange(st.val, 'linear');
-  const x0 = 0, x1 = Math.max(st.seq[n - 1], 1);
-  const X = (s) => L + (s - x0) / (x1 - x0) * pw;
-  const Y = (v) => T + (1 - (v - y0) / (y1 - y0)) * ph;
-  g.textAlign = 'right';
-  g.textBaseline = 'middle';
-  g.beginPath();
-  const ystep = niceStep(y1 - y0, 6);
-  for (let v = Math.ceil(y0 / ystep) * ystep; v <= y1; v += ystep) {
-    const y = Math.round(Y(v)) + 0.5;
-    g.moveTo(L, y); g.lineTo(L + pw, y);
-    g.fillText(fmt(Math.abs(v) < ystep / 1e6 ? 0 : v, 3), L - 6, y);
-  }
-  g.stroke();
-  g.textAlign = 'center';
-  g.textBaseline = 'top';
-  const step = niceStep(x1 - x0, 8);
-  for (let s = 0; s <= x1; s += step) g.fillText(String(Math.round(s)), X(s), T + ph + 6);
-  g.fillText('evaluation (seq)', L + pw / 2, T + ph + 19);
-  g.strokeStyle = '#8d95a5';
-  g.strokeRect(L + 0.5, T + 0.5, pw, ph);
-  g.save();
-  g.beginPath();
-  g.rect(L, T, pw, ph);
-  g.clip();
-  const r = n > 5000 ? 1 : n > 500 ? 1.5 : 2.5;
-  const groups = new Map();
-  for (let i = 0; i < n; i++) {
-    if (traceY(st.val[i], 'linear') === null) continue;
-    const phase = st.phase ? st.phase[i] : undefined;
-    const sn = st.start ? st.start[i] : 0;
-    const key = phaseKey(phase, sn);
-    let gp = groups.get(key);
-    if (!gp) { gp = { phase, start: sn, idx: [] }; groups.set(key, gp); }
-    gp.idx.push(i);
-  }
-  g.globalAlpha = 0.6;
-  for (const gp of groups.values()) {
-    g.fillStyle = phaseColour(gp.phase, gp.start);
-    g.beginPath();
-    for (const i of gp.idx) g.rect(X(st.seq[i]) - r, Y(st.val[i]) - r, 2 * r, 2 * r);
-    g.fill();
-  }
-  g.globalAlpha = 1;
-  box.dataset.phases = [...groups.keys()].join(',');
-  box.dataset.scale = 'linear';
-  if (legend) phaseLegend(legend, groups);
-  g.strokeStyle = '#d9480f';
-  g.lineWidth = 2;
-  g.beginPath();
-  let started = false;
-  let lastY = 0;
-  for (let i = 0; i < n; i++) {
-    const b = st.best[i];
-    if (traceY(b, 'linear') === null) continue;
-    const x = X(st.seq[i]), y = Y(b);
-    if (!started) { g.moveTo(x, y); started = true; } else if (y !== lastY) { g.lineTo(x, lastY); g.lineTo(x, y); }
-    lastY = y;
-  }
-  if (started) g.lineTo(X(st.seq[n - 1]), lastY);
-  g.stroke();
-  g.restore();
-  g.save();
-  g.translate(14, T + ph / 2);
-  g.rotate(-Math.PI / 2);
-  g.textAlign = 'center';
-  g.textBaseline = 'middle';
-  g.fillStyle = '#4a5263';
-  g.fillText('F (filter objective)', 0, 0);
-  g.restore();
 }
 
 // A filter's terms (lib.js termRows): band, goal, Θ, 10 log10 Θ, the floor, whether it
