@@ -465,20 +465,6 @@ async fn wait_campaign(api: &support::Api, id: &str, timeout: Duration) -> serde
     }
 }
 
-/// The files of a tar archive, by name.
-fn untar(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
-    let mut out = std::collections::BTreeMap::new();
-    let mut archive = tar::Archive::new(bytes);
-    for entry in archive.entries().expect("tar entries") {
-        let mut entry = entry.expect("tar entry");
-        let name = entry.path().expect("path").to_string_lossy().into_owned();
-        let mut data = Vec::new();
-        std::io::Read::read_to_end(&mut entry, &mut data).expect("read entry");
-        out.insert(name, data);
-    }
-    out
-}
-
 const PNG: &[u8] = b"\x89PNG\r\n\x1a\n";
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -658,7 +644,7 @@ async fn campaign_over_rest_runs_once_and_reports() {
     let (s, content_type, bytes) = api.get_bytes(&format!("/v1/campaigns/{id}/report")).await;
     assert_eq!(s, 200);
     assert_eq!(content_type, "application/x-tar");
-    let files = untar(&bytes);
+    let files = support::untar(&bytes);
     let md = String::from_utf8(files["README.md"].clone()).expect("utf-8");
     assert!(md.contains("# Campaign `rest-tiny`"), "{md}");
     for e in ["P-G2", "P-G4", "light", "contrast"] {
@@ -683,7 +669,7 @@ async fn campaign_over_rest_runs_once_and_reports() {
         .get_bytes(&format!("/v1/jobs/{}/report", job_ids[1]))
         .await;
     assert_eq!((s, content_type.as_str()), (200, "application/x-tar"));
-    let files = untar(&bytes);
+    let files = support::untar(&bytes);
     let md = String::from_utf8(files["README.md"].clone()).expect("utf-8");
     assert!(md.starts_with("# Job `P-G4`"), "{md}");
     let mut names: Vec<&String> = files.keys().collect();
@@ -716,7 +702,10 @@ async fn campaign_over_rest_runs_once_and_reports() {
         .get_bytes(&format!("/v1/jobs/{}/report", job_ids[1]))
         .await;
     assert_eq!(s, 200);
-    assert_eq!(untar(&bytes)["spectrum.png"], files["spectrum.png"]);
+    assert_eq!(
+        support::untar(&bytes)["spectrum.png"],
+        files["spectrum.png"]
+    );
     assert_eq!(support::simulations(&w.url).await, after_report);
     let sims = after_report;
 

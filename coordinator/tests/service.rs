@@ -8,7 +8,9 @@ use std::time::Duration;
 use axum::http::StatusCode;
 use axum::routing::{get, post};
 use serde_json::{json, Value};
-use support::{result_bits, simulations, stripe, tiny, Api, KillableWorker, Process, TestApp};
+use support::{
+    png_size, result_bits, simulations, stripe, tiny, untar, Api, KillableWorker, Process, TestApp,
+};
 
 const LONG: Duration = Duration::from_secs(90);
 
@@ -1096,27 +1098,6 @@ async fn a_job_says_what_it_was_asked() {
     assert_eq!(done["request"], created["request"]);
     t.stop().await;
     w.stop().await;
-}
-
-/// The files of a tar archive by name.
-fn untar(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
-    let mut out = std::collections::BTreeMap::new();
-    let mut archive = tar::Archive::new(bytes);
-    for entry in archive.entries().expect("tar entries") {
-        let mut entry = entry.expect("tar entry");
-        let name = entry.path().expect("path").to_string_lossy().into_owned();
-        let mut data = Vec::new();
-        std::io::Read::read_to_end(&mut entry, &mut data).expect("read entry");
-        out.insert(name, data);
-    }
-    out
-}
-
-/// PNG width and height, from the IHDR chunk.
-fn png_size(bytes: &[u8]) -> (u32, u32) {
-    assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "not a PNG");
-    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
-    (be(&bytes[16..20]), be(&bytes[20..24]))
 }
 
 /// The last `n` cells of a CSV line as float bits (an empty cell: `None`).
